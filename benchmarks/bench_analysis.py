@@ -13,7 +13,7 @@ import numpy as np
 
 from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.analysis import monte_carlo, region_of_attraction
-from dipcontrol.batch import simulate_batch
+from dipcontrol.sim.batch import simulate_batch
 from dipcontrol.presets import controller_preset
 from dipcontrol.simulation import simulate
 

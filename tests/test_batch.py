@@ -10,7 +10,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
+from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
 from dipcontrol.controllers import StateFeedback
 from dipcontrol.errors import ParameterError
 from dipcontrol.rig import RigEffects, simulate_rig

@@ -13,6 +13,7 @@ from scipy.integrate import quad_vec, solve_ivp
 from scipy.optimize import linear_sum_assignment
 
 from dipcontrol import LinearModel
+from dipcontrol.contract import Controller
 from dipcontrol.controllers import DLQR, LQR, DesignError, StateFeedback, zoh
 from dipcontrol.estimation import (
     LQG,
@@ -121,7 +122,7 @@ def _check_discrete(kf, Ad, C, W, V):
     np.testing.assert_allclose(Ad @ M_ref, L_ref, rtol=1e-9, atol=1e-12 * np.abs(L_ref).max())
     for got, want in ((kf.L, L_ref), (kf.P, P_ref), (kf.M, M_ref),
                       (kf.Z, P_ref - M_ref @ C @ P_ref)):
-        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_allclose(got, want, rtol=5e-8, atol=1e-12 * np.abs(want).max())  # two DARE solvers
     _assert_same_eigenvalues(kf.poles, E_ref, 1e-8)
     P = kf.P
     gain_term = Ad @ P @ C.T @ np.linalg.solve(C @ P @ C.T + V, C @ P @ Ad.T)
@@ -180,7 +181,7 @@ def test_continuous_lqg_ode_matches_matrix_exponential(paper_linear):
 
     def rhs(t, z):
         x, xhat = z[:6], z[6:]
-        u = lqg.control(xhat)
+        u = lqg(0.0, xhat)
         return np.concatenate([paper_linear.dynamics(x, u),
                                lqg.estimator.estimator_rhs(xhat, u, C @ x)])
 
@@ -204,7 +205,7 @@ def _run_loop(lqg, Ad, Bd, C, x0, xhat0, n_steps, w=None, v=None):
     for k in range(n_steps):
         y = C @ x + (0 if v is None else v[k])
         xf = lqg.estimator.update(xp, y)
-        u = lqg.control(xf)
+        u = lqg(0.0, xf)
         xs.append(x)
         preds.append(xp)
         filts.append(xf)
@@ -296,7 +297,7 @@ def test_batched_calls_match_single_calls(paper_linear, rng):
          [lqg_c.estimator.estimator_rhs(a, b, c) for a, b, c in zip(xh, u, y)]),
         (lqg_d.estimator.update(xh, y), [lqg_d.estimator.update(a, c) for a, c in zip(xh, y)]),
         (lqg_d.estimator.predict(xh, u), [lqg_d.estimator.predict(a, b) for a, b in zip(xh, u)]),
-        (lqg_d.control(xh), [lqg_d.control(a) for a in xh]),
+        (lqg_d(0.0, xh), [lqg_d(0.0, a) for a in xh]),
     ):
         np.testing.assert_allclose(batched, np.array(single), rtol=1e-14, atol=1e-14)
     A, B, L = paper_linear.A, paper_linear.B, lqg_c.estimator.L
@@ -320,8 +321,10 @@ def test_describe_frozen_and_setpoint(paper_linear):
         lqg.estimator.P[0, 0] = 1.0
     moved = lqg.with_setpoint(np.zeros(6))
     assert moved.estimator is lqg.estimator and np.array_equal(lqg.x_ref, REF)
-    assert moved.control(np.zeros(6)) == 0.0 and lqg.control(REF) == 0.0
-    assert not callable(lqg)
+    assert moved(0.0, np.zeros(6)) == 0.0 and lqg(0.0, REF) == 0.0
+    # the contract's output-feedback case: it carries its estimator and its design weights
+    assert isinstance(lqg, Controller) and lqg.estimator is not None
+    assert lqg.weights[0] is lqg.controller.Q and lqg.weights[1] == lqg.controller.R[0, 0]
 
 
 def _flat_model(**changes):

@@ -1,7 +1,7 @@
 """Robustness analyses: region of attraction and Monte Carlo over parameter errors.
 
 Both run the whole set of initial states or plant samples at once on the Numba batch
-simulator (:func:`dipcontrol.batch.simulate_batch`, fixed-step RK4, 1 ms by default).
+simulator (:func:`dipcontrol.sim.batch.simulate_batch`, fixed-step RK4, 1 ms by default).
 
 Success rule (both analyses, and the exact check): after ``t_final`` seconds the run has not
 fallen, left the track or diverged, and is back within ``SUCCESS_CART_TOL`` (1 cm) of the cart
@@ -90,7 +90,7 @@ def region_of_attraction(params: Params, controller: StateFeedback, grid: int = 
                          u_max: float | None = None, x_max: float | None = None,
                          x_ref: Any = None, tol_deg: float = 0.01) -> RoaResult:
     """Simulate a grid x grid of initial tilts in [-max, max]^2 deg at once; bisect the diagonal."""
-    from dipcontrol.batch import COMPLETED, simulate_batch
+    from dipcontrol.sim.batch import COMPLETED, simulate_batch
 
     grid = _check_grid(grid)
     if not max_angle_deg > 0:
@@ -209,7 +209,7 @@ def monte_carlo(params: Params, controller: StateFeedback, samples: int = 1000,
     Settling time: the last time any of cart error, theta1, theta2 is outside its band
     (2 % of the cart step, at least 1 mm; 0.5 deg for the angles).
     """
-    from dipcontrol.batch import COMPLETED, simulate_batch
+    from dipcontrol.sim.batch import COMPLETED, simulate_batch
     from dipcontrol.presets import PAPER_X0
 
     start = time.perf_counter()

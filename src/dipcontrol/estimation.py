@@ -243,10 +243,10 @@ class LQG:
 
     ``LQG(controller, estimator)`` pairs a StateFeedback (LQR, DLQR, ...) with a KalmanFilter
     (continuous controller) or a DiscreteKalmanFilter (sampled controller of the same period).
-    The simulator runs the estimator (``estimator.estimator_rhs`` as extra ODE states, or
-    ``estimator.update`` / ``estimator.predict`` at each sample) and asks :meth:`control` for
-    the force. An LQG is deliberately not callable as ``u(t, x)``: it must not be fed the true
-    state by a loop that thinks it is state feedback.
+    It is the output-feedback case of :class:`dipcontrol.contract.Controller`: its
+    ``estimator`` is not None, so the loop runs the estimator (``estimator.estimator_rhs`` as
+    extra states, or ``estimator.update`` / ``estimator.predict`` at each sample) on the
+    measurements and calls ``lqg(t, xhat)`` with the estimate, never with the true state.
 
     Attributes
     ----------
@@ -300,12 +300,17 @@ class LQG:
     def u_eq(self) -> float:
         return self.controller.u_eq
 
-    def control(self, xhat: np.ndarray) -> np.ndarray | float:
+    @property
+    def weights(self) -> tuple[np.ndarray, float] | None:
+        """(Q, R) of the state-feedback part, or None."""
+        return self.controller.weights
+
+    def __call__(self, t: float, xhat: np.ndarray) -> np.ndarray | float:
         """Force (N) from an estimate (6,) -> float, or estimates (N, 6) -> (N,).
 
         For the discrete filter pass the a-posteriori estimate ``update(xhat_pred, y)``.
         """
-        return self.controller(0.0, xhat)
+        return self.controller(t, xhat)
 
     def with_setpoint(self, x_ref: np.ndarray | list) -> LQG:
         """The same LQG (same gain and filter) tracking another set-point state."""

@@ -30,83 +30,8 @@ from typing import Any
 import numpy as np
 
 from dipcontrol.errors import ConfigError
+from dipcontrol.sim.effects import RigEffects
 from dipcontrol.simulation import PAPER_ERROR_WEIGHT, Plant, Trajectory, _OutOfTime, prepare
-
-
-@dataclass(frozen=True)
-class RigEffects:
-    """Non-ideal effects of a rig (SI units); ``None`` / 0 means off.
-
-    Attributes
-    ----------
-    sample_time : controller period Ts (s); default the controller's own, else 1 ms
-    noise_std : standard deviations of the noise on [x, theta1, theta2] (m, rad, rad)
-    counts_per_rev : angle encoder counts per revolution (quantisation of theta1, theta2)
-    cart_resolution : cart encoder resolution (m per count)
-    delay : computation delay between sampling and applying the force (s), >= 0
-    actuator_tau : time constant of a first-order actuator lag (s), >= 0
-    seed : seed of the noise generator
-    """
-
-    sample_time: float | None = None
-    noise_std: tuple[float, float, float] | None = None
-    counts_per_rev: int | None = None
-    cart_resolution: float | None = None
-    delay: float = 0.0
-    actuator_tau: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.sample_time is not None and not _pos(self.sample_time):
-            raise ConfigError(f"sample_time must be > 0 s, got {self.sample_time!r}")
-        if self.noise_std is not None:
-            try:
-                std = tuple(float(v) for v in np.broadcast_to(np.asarray(self.noise_std, float), (3,)))
-            except (TypeError, ValueError):
-                raise ConfigError(f"noise_std must be 3 numbers >= 0 (m, rad, rad), "
-                                  f"got {self.noise_std!r}") from None
-            if not all(math.isfinite(v) and v >= 0 for v in std):
-                raise ConfigError(f"noise_std must be 3 numbers >= 0 (m, rad, rad), got {self.noise_std!r}")
-            object.__setattr__(self, "noise_std", std)
-        if self.counts_per_rev is not None and not (isinstance(self.counts_per_rev, int)
-                                                    and self.counts_per_rev > 0):
-            raise ConfigError(f"counts_per_rev must be a whole number > 0, got {self.counts_per_rev!r}")
-        if self.cart_resolution is not None and not _pos(self.cart_resolution):
-            raise ConfigError(f"cart_resolution must be > 0 m, got {self.cart_resolution!r}")
-        for name in ("delay", "actuator_tau"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float))
-                                               and math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{name} must be >= 0 s, got {value!r}")
-
-    @property
-    def sensor_effects(self) -> bool:
-        return bool(self.noise_std and any(self.noise_std)) or self.counts_per_rev is not None \
-            or self.cart_resolution is not None
-
-    @property
-    def active(self) -> bool:
-        return self.sensor_effects or self.delay > 0 or self.actuator_tau > 0 \
-            or self.sample_time is not None
-
-    def measure(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """y = [x, theta1, theta2] with noise and quantisation."""
-        y = x[[0, 2, 4]].copy()
-        if self.noise_std is not None:
-            y += rng.normal(0.0, 1.0, 3) * np.asarray(self.noise_std)
-        if self.cart_resolution is not None:
-            y[0] = np.round(y[0] / self.cart_resolution) * self.cart_resolution
-        if self.counts_per_rev is not None:
-            q = 2 * np.pi / self.counts_per_rev
-            y[1:] = np.round(y[1:] / q) * q
-        return y
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: v for k, v in self.__dict__.items() if v is not None}
-
-
-def _pos(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
 
 
 def simulate_rig(plant: Plant, controller: Any, x0: Any, t_final: float, effects: RigEffects,
@@ -120,10 +45,10 @@ def simulate_rig(plant: Plant, controller: Any, x0: Any, t_final: float, effects
     ctrl = setup.controller
     own = getattr(ctrl, "sample_time", None)
     Ts = effects.sample_time or own or 1e-3
-    if own is not None and not hasattr(ctrl, "estimator") and abs(own - Ts) > 1e-12 * Ts:
+    if own is not None and ctrl.estimator is None and abs(own - Ts) > 1e-12 * Ts:
         raise ConfigError(f"the controller was designed for a {own} s period but the loop samples "
                           f"at {Ts} s; use the same sample time")
-    if not _pos(dt):
+    if not (isinstance(dt, (int, float)) and dt > 0):
         raise ConfigError(f"dt must be > 0 s, got {dt!r}")
     if effects.delay >= setup.t_final:
         raise ConfigError(f"delay {effects.delay} s is not shorter than the horizon {setup.t_final} s")
@@ -171,10 +96,10 @@ def simulate_rig(plant: Plant, controller: Any, x0: Any, t_final: float, effects
                 y = effects.measure(z[:6], rng)
                 if estimator is not None and not continuous_estimator:
                     x_hat = estimator.update(x_pred, y)
-                    u_cmd = setup.saturate(float(ctrl.control(x_hat)))
+                    u_cmd = setup.saturate(float(ctrl(t, x_hat)))
                     x_pred = estimator.predict(x_hat, u_cmd)
                 elif estimator is not None:
-                    u_cmd = setup.saturate(float(ctrl.control(x_hat)))
+                    u_cmd = setup.saturate(float(ctrl(t, x_hat)))
                 else:
                     x_hat = _measured_state(z[:6], y, y_prev, Ts) if effects.sensor_effects else z[:6]
                     u_cmd = setup.force(t, x_hat)

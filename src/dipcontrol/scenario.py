@@ -50,7 +50,7 @@ from dipcontrol.errors import ConfigError, DipcontrolError
 from dipcontrol.linear import LinearModel
 from dipcontrol.params import Params
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT, PAPER_X0, controller_preset
-from dipcontrol.rig import RigEffects
+from dipcontrol.sim.effects import RigEffects
 
 try:
     import tomllib

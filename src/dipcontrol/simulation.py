@@ -37,7 +37,7 @@ from dipcontrol.model import DoublePendulumCart
 from dipcontrol.serialization import dumps
 
 if TYPE_CHECKING:
-    from dipcontrol.rig import RigEffects
+    from dipcontrol.sim.effects import RigEffects
 
 STATUSES = ("stabilized", "not_settled", "fell", "left_track", "diverged")
 
@@ -191,7 +191,7 @@ def simulate(plant: Plant, controller: Controller, x0: Any, t_final: float,
     effects : non-ideal effects of a real rig (sampling, noise, quantisation, delay, actuator
         lag); when active the run goes through :func:`dipcontrol.rig.simulate_rig`
     """
-    if (effects is not None and effects.active) or hasattr(controller, "estimator"):
+    if (effects is not None and effects.active) or controller.estimator is not None:
         from dipcontrol.rig import RigEffects, simulate_rig
 
         if method != "dop853":

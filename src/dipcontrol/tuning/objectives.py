@@ -30,8 +30,8 @@ Plants (``PLANTS``):
               (batched ``scipy.linalg.expm``, powers ``exp(Acl i h)`` within blocks of about
               ``sqrt(steps)`` samples, so the Python loop runs over time blocks, never over
               candidates); a band entry is interpolated linearly between samples, the
-              convention of ``last_outside`` in :func:`dipcontrol.batch.simulate_batch`.
-``nonlinear`` :func:`dipcontrol.batch.simulate_batch` (fixed-step RK4, ``dt`` = 1 ms, force
+              convention of ``last_outside`` in :func:`dipcontrol.sim.batch.simulate_batch`.
+``nonlinear`` :func:`dipcontrol.sim.batch.simulate_batch` (fixed-step RK4, ``dt`` = 1 ms, force
               saturated at ``u_max``) over ``t_final``. Rows that fall stop early; rows whose
               errors and velocities all drop below ``SETTLE_TOL`` stop as settled (the ITSE
               tail they skip is below ``3 SETTLE_TOL^2 t_final^2 / 2`` ~ 2e-10).
@@ -40,7 +40,7 @@ Region of attraction (``roa``)
 ------------------------------
 Each candidate's gain is run from ``theta1_0 = theta2_0 = a`` for every tilt ``a`` of
 ``tilts`` (default ``ROA_TILTS``, 1 ... 40 deg in 1 deg steps) to balance at ``x = 0``, in ONE
-:func:`~dipcontrol.batch.simulate_batch` call of ``n x len(tilts)`` rows with the force
+:func:`~dipcontrol.sim.batch.simulate_batch` call of ``n x len(tilts)`` rows with the force
 saturated at ``u_max`` over ``t_final``, and judged by the lead's success rule
 :func:`dipcontrol.analysis.recovered` (1 cm, 0.5 deg at ``t_final``; a row that settles to
 ``SETTLE_TOL`` stops early and counts as recovered). The bracket is the one
@@ -340,7 +340,7 @@ class Objective:
 
     def _nonlinear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray
                    ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
-        from dipcontrol.batch import COMPLETED, FELL, simulate_batch  # Numba: load on first use
+        from dipcontrol.sim.batch import COMPLETED, FELL, simulate_batch  # Numba: load on first use
 
         quadratic = self.name == "quadratic"
         band = settling_bands(self.x0, self.x_ref) if self.needs_response else None
@@ -391,7 +391,7 @@ def equal_tilt_recovery(params: Params, K: ArrayLike, tilts: ArrayLike, t_final:
     ----------
     params : plant;  K : (n, 6) or (n, 1, 6) gains;  tilts : (m,) ``theta1_0 = theta2_0``, rad
     t_final : horizon, s;  dt : RK4 step, s;  u_max : saturation, N (None: none)
-    settle_tol : passed to :func:`~dipcontrol.batch.simulate_batch` (stop settled rows early)
+    settle_tol : passed to :func:`~dipcontrol.sim.batch.simulate_batch` (stop settled rows early)
 
     One ``simulate_batch`` call of ``n * m`` rows from rest at ``[0, 0, a, 0, a, 0]``; success
     by :func:`dipcontrol.analysis.recovered` at ``t_final``.
@@ -433,7 +433,7 @@ def _recovers(params: Params, K: NDArray, tilt: NDArray, t_final: float, dt: flo
               u_max: float | None, settle_tol: float | None) -> NDArray[np.bool_]:
     """Row i: does gain K[i] (6,) recover the equal tilt tilt[i] (rad)? One batch call."""
     from dipcontrol.analysis import recovered
-    from dipcontrol.batch import COMPLETED, simulate_batch  # Numba: load on first use
+    from dipcontrol.sim.batch import COMPLETED, simulate_batch  # Numba: load on first use
 
     x0 = np.zeros((len(tilt), 6))
     x0[:, 2] = x0[:, 4] = tilt

@@ -1,0 +1,105 @@
+"""Shared argument checks (private, in the style of SciPy's ``_lib``): one place for the rules.
+
+Every check raises :class:`~dipcontrol.errors.ConfigError` with one line that names the field,
+the value received and the rule, so that the CLI can print it as ``error: ...``. The work
+bounds (:func:`check_memory`, :func:`check_steps`) estimate what an input asks of the machine
+before anything is allocated and say how to get past the limit.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+from typing import Any
+
+import numpy as np
+
+from dipcontrol.errors import ConfigError
+
+STATE_NAMES = "[x, xdot, theta1, theta1dot, theta2, theta2dot]"
+
+#: Largest allocation one call may plan for, as a fraction of the machine's physical memory.
+MEMORY_FRACTION = 0.5
+#: Largest number of fixed steps one call may plan (rows x steps of the batch kernel).
+MAX_WORK_STEPS = 5e11
+
+
+def is_number(value: Any) -> bool:
+    """A finite real number (booleans are not numbers here)."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+            and math.isfinite(value))
+
+
+def positive(name: str, value: Any, *, allow_none: bool = False, allow_zero: bool = False,
+             allow_inf: bool = False, unit: str = "") -> float | None:
+    """``value`` as a float > 0 (>= 0 with ``allow_zero``); None passes with ``allow_none``."""
+    if value is None and allow_none:
+        return None
+    ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) \
+        and not math.isnan(value) and (allow_inf or math.isfinite(value))
+    if not ok or value < 0 or (value == 0 and not allow_zero):
+        rule = (">= 0" if allow_zero else "> 0") + (f" {unit}" if unit else "")
+        kind = "a number, inf for none" if allow_inf else "a finite number"
+        raise ConfigError(f"{name} must be {rule} ({kind}), got {value!r}")
+    return float(value)
+
+
+def count(name: str, value: Any, minimum: int = 0) -> int:
+    """``value`` as a whole number >= ``minimum`` (booleans refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) \
+            or value < minimum:
+        raise ConfigError(f"{name} must be a whole number >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def state(name: str, value: Any) -> np.ndarray:
+    """A finite state vector (6,) ``[x, xdot, theta1, theta1dot, theta2, theta2dot]``."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be 6 numbers {STATE_NAMES}, got {value!r}") from None
+    if arr.shape != (6,):
+        raise ConfigError(f"{name} must have 6 entries {STATE_NAMES}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} contains NaN or inf; give finite values")
+    return arr
+
+
+def floats(name: str, value: Any) -> np.ndarray:
+    """``value`` as a C-ordered float array (any shape)."""
+    try:
+        return np.array(value, dtype=float, order="C")
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number or an array of numbers, got {value!r}"
+                          ) from None
+
+
+def physical_memory() -> int:
+    """Bytes of physical memory of this machine (8 GiB if the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):
+        return 8 << 30
+
+
+def check_memory(nbytes: float, what: str, fix: str) -> None:
+    """Refuse a planned allocation of ``nbytes`` beyond ``MEMORY_FRACTION`` of the machine."""
+    limit = MEMORY_FRACTION * physical_memory()
+    if nbytes > limit:
+        raise ConfigError(f"{what} would need {_size(nbytes)} of memory, more than the "
+                          f"{_size(limit)} allowed here; {fix}")
+
+
+def check_steps(steps: float, what: str, fix: str) -> None:
+    """Refuse a planned amount of fixed-step work beyond ``MAX_WORK_STEPS``."""
+    if steps > MAX_WORK_STEPS:
+        raise ConfigError(f"{what} would take {steps:.3g} integration steps, more than the "
+                          f"{MAX_WORK_STEPS:.0e} allowed; {fix}")
+
+
+def _size(nbytes: float) -> str:
+    for unit, scale in (("TiB", 1 << 40), ("GiB", 1 << 30), ("MiB", 1 << 20)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.3g} {unit}"
+    return f"{nbytes:.0f} bytes"

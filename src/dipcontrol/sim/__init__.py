@@ -1,0 +1,14 @@
+"""The simulation core: one closed loop, every controller through one contract.
+
+Parts, one idea each:
+
+- :mod:`.trajectory` -- :class:`Trajectory` (a run's record) and :data:`STATUSES`;
+- :mod:`.effects` -- :class:`RigEffects`, the non-ideal effects of a real rig (a leaf);
+- :mod:`.closed_loop` -- :class:`ClosedLoop`, the validated inputs of a run, its right-hand
+  side, terminal events and final record, and :func:`rk4_step`, the one fixed step;
+- :mod:`.continuous` -- the reference path: DOP853 with terminal events;
+- :mod:`.sampled` -- the one fixed-step loop (RK4 or Euler, sampled control, rig effects, LQG);
+- :mod:`.batch` -- the Numba kernel that runs many closed loops at once, cross-checked
+  against the sampled loop;
+- :func:`simulate` (:mod:`.core`) chooses between the continuous and the sampled path.
+"""
