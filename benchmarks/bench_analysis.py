@@ -12,10 +12,10 @@ import time
 import numpy as np
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.analysis import monte_carlo, region_of_attraction
-from dipcontrol.sim.batch import simulate_batch
 from dipcontrol.presets import controller_preset
-from dipcontrol.simulation import simulate
+from dipcontrol.robustness import monte_carlo, region_of_attraction
+from dipcontrol.sim import simulate
+from dipcontrol.sim.batch import simulate_batch
 
 
 def main() -> None:

@@ -23,12 +23,12 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from threadpoolctl import threadpool_limits
 
+from dipcontrol.metrics import settling_bands
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
-from dipcontrol.presets import PAPER_X0
-from dipcontrol.simulation import PAPER_ERROR_WEIGHT
+from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
 from dipcontrol.tuning.linear_batch import care_batch
-from dipcontrol.tuning.objectives import Objective, linear_response, paper_setpoint, settling_bands
+from dipcontrol.tuning.objectives import Objective, linear_response
 from dipcontrol.tuning.search import SearchSpace, _batch_problem, _ParticleSwarm, tune
 
 POP, GENS, SEED = 100, 50, 0

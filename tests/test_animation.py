@@ -14,8 +14,8 @@ import pytest
 from PIL import Image, ImageSequence
 
 from dipcontrol.animation import Animator
-from dipcontrol.controllers import LQR
-from dipcontrol.simulation import simulate
+from dipcontrol.controllers import LQR, OpenLoop
+from dipcontrol.sim import simulate
 
 X0 = [0.0, 0.0, 0.0873, 0.0, 0.0873, 0.0]
 
@@ -28,7 +28,7 @@ def lqr_run(paper_plant, paper_linear):
 
 @pytest.fixture(scope="module")
 def fall_run(paper_plant):
-    run = simulate(paper_plant, lambda t, x: 0.0, X0, 3.0)
+    run = simulate(paper_plant, OpenLoop(), X0, 3.0)
     assert run.status == "fell"
     return run
 

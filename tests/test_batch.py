@@ -10,10 +10,10 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
 from dipcontrol.controllers import StateFeedback
 from dipcontrol.errors import ParameterError
-from dipcontrol.rig import RigEffects, simulate_rig
+from dipcontrol.sim import RigEffects, simulate
+from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
 
 W_DEFAULT = np.array([1.0, 0, 1, 0, 1, 0])
 X0 = np.array([0.1, 0.0, 0.12, 0.0, -0.08, 0.1])
@@ -374,10 +374,10 @@ def test_rig_effects_match_the_rig_loop(plant, K_lqr, rig_batch, case):
     """Each row of the mixed batch is the rig's run of its effects (final state to 1e-10)."""
     batch, _ = rig_batch
     effects, cart_velocity = RIG_CASES[case]
-    traj = simulate_rig(plant, StateFeedback(K=K_lqr[None, :]), rig_x0(cart_velocity), RIG_T,
-                        RigEffects(sample_time=TS, **effects), x_ref=RIG_REF, u_max=RIG_U_MAX,
-                        x_max=RIG_X_MAX, dt_out=1e-3, dt=1e-3,
-                        cost_weights=(np.diag(RIG_Q), RIG_R))  # dt_out = h: every force kept
+    traj = simulate(plant, StateFeedback(K=K_lqr[None, :]), rig_x0(cart_velocity), RIG_T,
+                    effects=RigEffects(sample_time=TS, **effects), x_ref=RIG_REF, u_max=RIG_U_MAX,
+                    x_max=RIG_X_MAX, dt_out=1e-3, dt=1e-3,
+                    cost_weights=(np.diag(RIG_Q), RIG_R))  # dt_out = h: every force kept
     assert_matches_rig(list(RIG_CASES).index(case), batch, traj)
 
 
@@ -393,9 +393,10 @@ def test_rig_cases_cover_every_stop_and_saturation(rig_batch):
 def test_sample_time_not_a_multiple_of_dt_matches_the_rig(plant, K_lqr):
     """Ts = 4 ms with dt = 1.5 ms: three steps of 4/3 ms per sample, all effects on."""
     effects = {**ALL, "delay": 3.5e-3}  # 2.625 steps: rounded to 3
-    traj = simulate_rig(plant, StateFeedback(K=K_lqr[None, :]), RIG_X0, RIG_T,
-                        RigEffects(sample_time=4e-3, **effects), x_ref=RIG_REF, u_max=RIG_U_MAX,
-                        dt_out=4e-3 / 3, dt=1.5e-3, cost_weights=(np.diag(RIG_Q), RIG_R))
+    traj = simulate(plant, StateFeedback(K=K_lqr[None, :]), RIG_X0, RIG_T,
+                    effects=RigEffects(sample_time=4e-3, **effects), x_ref=RIG_REF,
+                    u_max=RIG_U_MAX, dt_out=4e-3 / 3, dt=1.5e-3,
+                    cost_weights=(np.diag(RIG_Q), RIG_R))
     kw = {**batch_effects([effects]), "sample_time": 4e-3}
     batch = simulate_batch(Params(), K_lqr, RIG_X0, RIG_T, dt=1.5e-3, x_ref=RIG_REF,
                            u_max=RIG_U_MAX, q_diag=RIG_Q, r=RIG_R, **kw)

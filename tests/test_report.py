@@ -24,7 +24,7 @@ from dipcontrol.animation import Animator
 from dipcontrol.controllers import LQR
 from dipcontrol.metrics import step_info
 from dipcontrol.report import build_report
-from dipcontrol.simulation import simulate
+from dipcontrol.sim import simulate
 
 EVIL = "<script>alert(1)</script>"
 COMMAND = "dipcontrol run scenarios/paper.toml --out runs/paper"

@@ -8,8 +8,8 @@ import pytest
 from dipcontrol.controllers import StateFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.presets import PAPER_X0, controller_preset
+from dipcontrol.sim import simulate
 from dipcontrol.sim.effects import RigEffects
-from dipcontrol.simulation import simulate
 
 REF = np.array([0.1, 0, 0, 0, 0, 0])
 

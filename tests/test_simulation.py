@@ -13,7 +13,7 @@ from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.controllers import DLQR, StateFeedback
 from dipcontrol.errors import DipcontrolError
 from dipcontrol.presets import PAPER_X0, controller_preset
-from dipcontrol.simulation import simulate
+from dipcontrol.sim import simulate
 
 REF = np.array([0.1, 0, 0, 0, 0, 0])
 
@@ -205,10 +205,23 @@ def test_final_time_is_always_an_output(paper_plant, paper_linear):
     ({"error_weight": [1, 2]}, "error_weight"),
     ({"cost_weights": ([1, 2, 3], 1.0)}, "cost weight Q"),
     ({"u_max": True}, "u_max"),
-    ({"method": "rk4", "dt": 0.003}, "not a multiple"),
+    ({"method": "rk3"}, "unknown method"),
 ])
 def test_bad_weights_and_steps(paper_plant, paper_linear, kwargs, match):
-    c = DLQR(paper_linear, np.eye(6), 1.0, 0.01) if "dt" in kwargs else \
-        controller_preset("paper-q2", paper_linear)
+    c = controller_preset("paper-q2", paper_linear)
     with pytest.raises(DipcontrolError, match=match):
         simulate(paper_plant, c, PAPER_X0, 0.1, **kwargs)
+
+
+def test_a_plain_function_is_not_a_controller(paper_plant):
+    with pytest.raises(DipcontrolError, match="controller contract.*OpenLoop"):
+        simulate(paper_plant, lambda t, x: 0.0, PAPER_X0, 0.1)
+
+
+def test_sampled_period_not_a_multiple_of_dt_takes_equal_sub_steps(paper_plant, paper_linear):
+    """Ts = 10 ms with dt = 3 ms: 4 sub-steps of 2.5 ms, the force held over each period."""
+    c = DLQR(paper_linear, np.eye(6), 1.0, 0.01)
+    traj = simulate(paper_plant, c, PAPER_X0, 0.1, method="rk4", dt=0.003, dt_out=0.0025)
+    assert traj.inputs["dt"] == pytest.approx(0.0025) and traj.inputs["sample_time"] == 0.01
+    held = traj.u[:-1].reshape(-1, 4)
+    assert np.all(held == held[:, :1]) and len(np.unique(held[:, 0])) == held.shape[0]

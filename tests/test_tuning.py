@@ -13,7 +13,7 @@ from dipcontrol.controllers import LQR
 from dipcontrol.errors import ConfigError
 from dipcontrol.presets import PAPER_X0
 from dipcontrol.scenario import build_controller, read_toml
-from dipcontrol.simulation import simulate
+from dipcontrol.sim import simulate
 from dipcontrol.tuning.objectives import FAILED, INFEASIBLE, Objective
 from dipcontrol.tuning.search import SearchSpace, nonlinear_check, paper_weights_status, tune
 
@@ -204,7 +204,7 @@ def test_spaces_and_scaling():
     ({"lower": [10, 1, 1, 1e-3], "upper": [1, 1e4, 1e4, 10]}, "lower bound 10 > upper bound 1"),
     ({"lower": [1, 1, 1]}, "need 4 finite numbers"),
     ({"lower": [0, 1, 1, 1e-3]}, "log scaling needs bounds > 0"),
-    ({"u_max": -5.0}, "u_max must be a positive number"),
+    ({"u_max": -5.0}, "u_max must be > 0"),
     ({"time_limit": 0}, "time_limit must be a positive number"),
     ({"space": "diagonal", "scaling": "linear", "lower": [0] * 6 + [1e-3],
       "upper": [0] * 6 + [10], "population": 4, "generations": 2},

@@ -1,7 +1,7 @@
 """Robust tuning (objective roa): the equal-tilt region of attraction under a force limit.
 
 The objective's batched recovery is checked against the lead's
-:func:`dipcontrol.analysis.region_of_attraction` (its own grid, SciPy-designed LQR, exact
+:func:`dipcontrol.robustness.region_of_attraction` (its own grid, SciPy-designed LQR, exact
 bisection on DOP853) and its settling constraint against a fixed-step :func:`simulate` run.
 """
 
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from _helpers import settling_from_samples
 
-from dipcontrol.analysis import region_of_attraction
 from dipcontrol.controllers import LQR
 from dipcontrol.errors import ConfigError
 from dipcontrol.params import Params
 from dipcontrol.presets import PAPER_X0
-from dipcontrol.simulation import simulate
+from dipcontrol.robustness import region_of_attraction
+from dipcontrol.sim import simulate
 from dipcontrol.tuning.objectives import INFEASIBLE, ROA_SETTLING_MARGIN, Objective
 from dipcontrol.tuning.search import roa_check, tune
 

@@ -13,9 +13,9 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from dipcontrol import viz
-from dipcontrol.controllers import LQR
+from dipcontrol.controllers import LQR, OpenLoop
 from dipcontrol.metrics import step_info
-from dipcontrol.simulation import simulate
+from dipcontrol.sim import simulate
 
 X0 = [0.0, 0.0, 0.0873, 0.0, 0.0873, 0.0]
 Q_PAPER = [10, 1, 100, 50, 1000, 1000]
@@ -29,7 +29,7 @@ def lqr_run(paper_plant, paper_linear):
 
 @pytest.fixture(scope="module")
 def passive_run(paper_plant):
-    return simulate(paper_plant, lambda t, x: 0.0, X0, 2.0)
+    return simulate(paper_plant, OpenLoop(), X0, 2.0)
 
 
 def _by_gid(ax, gid):

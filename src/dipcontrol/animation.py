@@ -36,7 +36,7 @@ from dipcontrol.viz import finite_table, new_figure
 
 if TYPE_CHECKING:
     from dipcontrol.model import DoublePendulumCart
-    from dipcontrol.simulation import Trajectory
+    from dipcontrol.sim.trajectory import Trajectory
 
 #: Figure size (inches): at dpi 80 / 100 the frames are 512 x 288 / 640 x 360 pixels.
 FIGSIZE = (6.4, 3.6)
@@ -62,7 +62,7 @@ def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
 
 
 class Animator:
-    """Animation of a :class:`~dipcontrol.simulation.Trajectory` (one figure, reused artists).
+    """Animation of a :class:`~dipcontrol.sim.Trajectory` (one figure, reused artists).
 
     Parameters
     ----------

@@ -16,7 +16,7 @@ from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
 from dipcontrol.performance import SIGNALS, evaluate
 from dipcontrol.presets import PAPER_CONTROLLERS, PAPER_RESULTS, PAPER_SETPOINT, PAPER_X0, controller_preset
-from dipcontrol.simulation import Trajectory, simulate
+from dipcontrol.sim import Trajectory, simulate
 
 METRICS = ("rise_time", "settling_time", "peak", "steady_state_error")
 

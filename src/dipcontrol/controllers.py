@@ -12,6 +12,7 @@ what is written here is the checking that turns their failures into one clear se
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -447,4 +448,40 @@ class TimeVaryingFeedback:
         return {"type": "time-varying", "name": self.name, "knots": int(self.t.size),
                 "t_span": [float(self.t[0]), float(self.t[-1])], "x_ref": self.x_ref.tolist(),
                 "u_eq": self.u_eq, "K_final": self.K[-1, 0].tolist(),
+                "sample_time": self.sample_time}
+
+
+@dataclass(frozen=True, eq=False)
+class OpenLoop:
+    """A force that ignores the state: ``u = force`` (N), or ``u = force(t)`` for a schedule.
+
+    The controller of passive runs (``OpenLoop()`` applies 0 N) and of replayed open-loop
+    plans; ``x_ref`` (6,) only names the set-point the run's metrics measure against.
+    """
+
+    force: float | Callable[[float], float] = 0.0
+    x_ref: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    name: str = "open-loop"
+    sample_time: float | None = None
+
+    estimator: ClassVar[None] = None
+
+    @property
+    def u_eq(self) -> float:
+        return 0.0
+
+    @property
+    def weights(self) -> None:
+        return None
+
+    def __call__(self, t: float, x: np.ndarray) -> float | np.ndarray:
+        u = float(self.force(t)) if callable(self.force) else float(self.force)
+        return u if np.ndim(x) == 1 else np.full(len(x), u)
+
+    def with_setpoint(self, x_ref: Any) -> OpenLoop:
+        return OpenLoop(self.force, np.array(x_ref, dtype=float), self.name, self.sample_time)
+
+    def describe(self) -> dict[str, Any]:
+        force = "schedule" if callable(self.force) else float(self.force)
+        return {"type": "open-loop", "name": self.name, "force": force,
                 "sample_time": self.sample_time}

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from dipcontrol.metrics import max_abs, steady_state_error, step_info
-from dipcontrol.simulation import Trajectory
+from dipcontrol.sim.trajectory import Trajectory
 
 SIGNALS = ("cart", "theta1", "theta2")
 

@@ -19,6 +19,16 @@ from dipcontrol.linear import LinearModel
 PAPER_X0 = np.array([0.0, 0.0, np.deg2rad(5.0), 0.0, np.deg2rad(5.0), 0.0])
 PAPER_SETPOINT = 0.1
 
+#: e^2 of the paper's eq. (30): cart error, theta1 and theta2 (rad) with unit weights (the
+#: diagonal of W in ``itse = int t e' W e dt``).
+PAPER_ERROR_WEIGHT = np.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+PAPER_ERROR_WEIGHT.setflags(write=False)
+
+
+def paper_setpoint() -> np.ndarray:
+    """The paper's set-point state ``[0.1, 0, 0, 0, 0, 0]`` (m, rad)."""
+    return np.array([PAPER_SETPOINT, 0.0, 0.0, 0.0, 0.0, 0.0])
+
 #: The paper's pole-placement design: 4.6 % overshoot and 1 s settling, separation factor 2.
 PAPER_POLES = [-4 + 4.08j, -4 - 4.08j, -8, -8, -8, -8]
 

@@ -29,7 +29,7 @@ from dipcontrol.performance import evaluate
 from dipcontrol.presets import PAPER_RESULTS
 from dipcontrol.scenario import Scenario, build_controller
 from dipcontrol.serialization import dumps
-from dipcontrol.simulation import Trajectory, simulate
+from dipcontrol.sim import Trajectory, simulate
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,7 +14,7 @@ method = "dop853"              # or "rk4", "euler" (fixed step dt)
 [params]                       # Params fields; "preset" gives the base
 preset = "habib-ayankoso"
 
-[rig]                          # optional non-ideal effects (dipcontrol.rig.RigEffects)
+[rig]                          # optional non-ideal effects (dipcontrol.sim.effects.RigEffects)
 sample_time = 0.002            # controller period, s (zero-order hold)
 noise_std = [1e-4, 1e-3, 1e-3] # sensor noise on x, theta1, theta2 (m, rad, rad)
 counts_per_rev = 4096          # angle encoder; cart_resolution = 1e-4 (m per count)

@@ -31,7 +31,7 @@ from dipcontrol.params import Params
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from dipcontrol.simulation import Trajectory
+    from dipcontrol.sim.trajectory import Trajectory
 
 FORMATS = ("png", "svg")
 
@@ -303,7 +303,7 @@ def write_plots(traj: Trajectory, out_dir: str | Path, formats: Sequence[str] = 
 
 
 def plot_roa(result: Any) -> Figure:
-    """Heat map of a region of attraction (:class:`dipcontrol.analysis.RoaResult`).
+    """Heat map of a region of attraction (:class:`dipcontrol.robustness.RoaResult`).
 
     Recovered initial tilts are light, the others coloured by how they failed; the equal-tilt
     diagonal and the bisected largest equal tilt are marked.

@@ -67,7 +67,7 @@ def _controllers(args: argparse.Namespace, lin, x_ref):
 
 
 def run(args: argparse.Namespace) -> int:
-    from dipcontrol import analysis, viz
+    from dipcontrol import robustness, viz
 
     params = params_from_args(args)
     lin = DoublePendulumCart(params).linearize()
@@ -79,14 +79,14 @@ def run(args: argparse.Namespace) -> int:
     results, figures = [], []
     for ctrl in ctrls:
         if args.kind == "roa":
-            res = analysis.region_of_attraction(
+            res = robustness.region_of_attraction(
                 params, ctrl, grid=args.grid, max_angle_deg=args.max_angle,
                 t_final=args.t_final or 10.0, u_max=args.u_max, x_max=args.x_max)
             fig = viz.plot_roa(res)
         else:
             if not 0 <= args.spread < 100:
                 raise ConfigError(f"--spread is a percentage in [0, 100), got {args.spread}")
-            res = analysis.monte_carlo(params, ctrl, samples=args.samples,
+            res = robustness.monte_carlo(params, ctrl, samples=args.samples,
                                        spread=args.spread / 100, seed=args.seed,
                                        t_final=args.t_final or 5.0, u_max=args.u_max,
                                        x_max=args.x_max, sample_time=args.sample_time,

@@ -12,3 +12,9 @@ Parts, one idea each:
   against the sampled loop;
 - :func:`simulate` (:mod:`.core`) chooses between the continuous and the sampled path.
 """
+
+from dipcontrol.sim.core import simulate
+from dipcontrol.sim.effects import RigEffects
+from dipcontrol.sim.trajectory import STATUSES, Trajectory
+
+__all__ = ["STATUSES", "RigEffects", "Trajectory", "simulate"]

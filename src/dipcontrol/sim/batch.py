@@ -36,7 +36,7 @@ remainder under ``1e-9 h`` stretches the last step instead).
 
 Rig effects
 -----------
-The keyword options reproduce :func:`dipcontrol.rig.simulate_rig` for a state-feedback
+The keyword options reproduce the sampled loop (:mod:`dipcontrol.sim.sampled`) for a state-feedback
 controller, convention for convention (the tests cross-check the two), with per-row values:
 
 - sensors: at a sample the controller sees ``y = [x, theta1, theta2] + noise``, rounded to
@@ -498,7 +498,7 @@ def _noise(drawn: dict[str, np.ndarray], n_samples: int) -> np.ndarray:
     """(m, n_samples, 3) noise, m = 1 (shared) or n; (0, 1, 3) without noise.
 
     Row i of drawn noise is ``default_rng(seed_i).normal(0, 1, (n_samples, 3)) * noise_std_i``,
-    the values of :meth:`dipcontrol.rig.RigEffects.measure`'s successive draws.
+    the values of :meth:`dipcontrol.sim.effects.RigEffects.measure`'s successive draws.
     """
     if "noise" in drawn:
         arr = drawn["noise"]
@@ -586,7 +586,7 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     noise : (n, n_samples, 3) pre-drawn noise on [x, theta1, theta2] (m, rad, rad), one row per
         controller sample, ``n_samples = ceil(n_steps / n_sub)``; or
     noise_std, seeds : (3,) or (n, 3) standard deviations (m, rad, rad) and a scalar or (n,)
-        whole-number seeds to draw it from, as :class:`dipcontrol.rig.RigEffects` does
+        whole-number seeds to draw it from, as :class:`dipcontrol.sim.effects.RigEffects` does
     counts_per_rev : scalar or (n,) angle encoder counts per revolution (0 or None: exact)
     cart_resolution : scalar or (n,) cart encoder resolution, m (0 or None: exact)
 

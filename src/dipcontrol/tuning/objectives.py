@@ -11,7 +11,7 @@ is scored on starts from the paper's initial state ``PAPER_X0`` with the cart se
 ``quadratic`` ``int (z'Qz + R u^2) dt``, which for the candidate's own LQR gain is
               ``z(0)' S z(0)`` (twice the paper's ``J_lqr``, eq. (28))
 ``settling``  the settling time: the last time any of cart error, theta1, theta2 is outside
-              its band (:func:`settling_bands`), s
+              its band (:func:`dipcontrol.metrics.settling_bands`), s
 ``roa``       robust tuning, nonlinear plant only, ``u_max`` required: minus the largest
               equal tilt ``theta1_0 = theta2_0`` (deg) recovered under the force limit, subject
               to settling (< 3 s, the ``settling`` definition) from the paper's initial state;
@@ -42,9 +42,9 @@ Each candidate's gain is run from ``theta1_0 = theta2_0 = a`` for every tilt ``a
 ``tilts`` (default ``ROA_TILTS``, 1 ... 40 deg in 1 deg steps) to balance at ``x = 0``, in ONE
 :func:`~dipcontrol.sim.batch.simulate_batch` call of ``n x len(tilts)`` rows with the force
 saturated at ``u_max`` over ``t_final``, and judged by the lead's success rule
-:func:`dipcontrol.analysis.recovered` (1 cm, 0.5 deg at ``t_final``; a row that settles to
+:func:`dipcontrol.metrics.recovered` (1 cm, 0.5 deg at ``t_final``; a row that settles to
 ``SETTLE_TOL`` stops early and counts as recovered). The bracket is the one
-:func:`dipcontrol.analysis.max_equal_tilt` takes on a grid: the last tilt of the run of
+:func:`dipcontrol.recovery.recovery_bracket` takes on a grid: the last tilt of the run of
 recovered tilts from the first (0 if the first fails) and the next tilt. ``bisections``
 (default ``ROA_BISECTIONS``) then halve every open bracket at once, one batch call of one
 row per candidate each; 0 keeps the grid value. The result is term ``max_equal_tilt_deg``
@@ -85,20 +85,21 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import ThreadpoolController
 
+from dipcontrol import _validation as check
 from dipcontrol.errors import ConfigError
 from dipcontrol.linear import LinearModel
+from dipcontrol.metrics import band_entry, recovered, settling_bands
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
 from dipcontrol.performance import OVERSHOOT_LIMIT, SETTLING_LIMIT
-from dipcontrol.presets import PAPER_SETPOINT, PAPER_X0
-from dipcontrol.simulation import PAPER_ERROR_WEIGHT, SETTLE_ANGLE_TOL, SETTLE_CART_TOL
+from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
+from dipcontrol.recovery import bisect_recovery, recovery_bracket
 from dipcontrol.tuning.linear_batch import care_batch, j_optim_terms
 
 __all__ = [
@@ -115,9 +116,6 @@ __all__ = [
     "equal_tilt_recovery",
     "linear_response",
     "max_recovered_tilt",
-    "paper_setpoint",
-    "sampled_settling",
-    "settling_bands",
 ]
 
 OBJECTIVES = ("j_optim", "itse", "quadratic", "settling", "roa")
@@ -129,9 +127,6 @@ INFEASIBLE = 1e6
 
 #: A nonlinear row stops as settled once every |error| and |velocity| is below this (SI).
 SETTLE_TOL = 1e-6
-
-#: Cart band of the settling time, as a fraction of the cart step (MATLAB stepinfo's 2 %).
-SETTLING_THRESHOLD = 0.02
 
 _SIGNALS = (0, 2, 4)  # cart, theta1, theta2 in the state
 _CHUNK_SAMPLES = 250_000  # candidate-samples of the linear response held at once (~8 MB)
@@ -145,25 +140,6 @@ ROA_TILTS = np.deg2rad(np.arange(1.0, 41.0))
 ROA_SETTLING_MARGIN = 0.01
 #: Batched bisections of the bracket by default: 1 deg / 2^6, a 0.016 deg resolution.
 ROA_BISECTIONS = 6
-
-
-def paper_setpoint() -> NDArray[np.float64]:
-    """The paper's set-point state ``[0.1, 0, 0, 0, 0, 0]`` (m, rad)."""
-    return np.array([PAPER_SETPOINT, 0.0, 0.0, 0.0, 0.0, 0.0])
-
-
-def settling_bands(x0: ArrayLike, x_ref: ArrayLike) -> NDArray[np.float64]:
-    """Bands (6,) on ``|x - x_ref|`` that define settling (inf: not tracked).
-
-    Cart: ``SETTLING_THRESHOLD`` times the cart step ``|x_ref[0] - x0[0]|`` (2 mm for the
-    paper), or ``SETTLE_CART_TOL`` of the simulator without a step; angles:
-    ``SETTLE_ANGLE_TOL`` (0.5 deg), the simulator's own "stabilized" tolerance.
-    """
-    step = abs(float(np.asarray(x_ref)[0]) - float(np.asarray(x0)[0]))
-    band = np.full(6, np.inf)
-    band[0] = SETTLING_THRESHOLD * step if step > 0 else SETTLE_CART_TOL
-    band[[2, 4]] = SETTLE_ANGLE_TOL
-    return band
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,13 +165,6 @@ class Scores:
     K: NDArray[np.float64]
     failed: NDArray[np.bool_]
     violation: NDArray[np.float64]
-
-
-def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise ConfigError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,9 +210,9 @@ class Objective:
         if self.plant not in PLANTS:
             raise ConfigError(f"unknown plant {self.plant!r}; use one of {', '.join(PLANTS)}")
         if self.u_max is not None:
-            _positive("u_max", self.u_max)
-        _positive("t_final", self.t_final)
-        _positive("dt", self.dt)
+            check.positive("u_max", self.u_max, unit="N")
+        check.positive("t_final", self.t_final, unit="s")
+        check.positive("dt", self.dt, unit="s")
         if self.name == "roa":
             if self.plant != "nonlinear":
                 raise ConfigError("objective roa needs the nonlinear plant (a linear loop "
@@ -394,7 +363,7 @@ def equal_tilt_recovery(params: Params, K: ArrayLike, tilts: ArrayLike, t_final:
     settle_tol : passed to :func:`~dipcontrol.sim.batch.simulate_batch` (stop settled rows early)
 
     One ``simulate_batch`` call of ``n * m`` rows from rest at ``[0, 0, a, 0, a, 0]``; success
-    by :func:`dipcontrol.analysis.recovered` at ``t_final``.
+    by :func:`dipcontrol.metrics.recovered` at ``t_final``.
     """
     K = np.asarray(K, dtype=float).reshape(-1, 6)
     tilts = np.asarray(tilts, dtype=float)
@@ -409,7 +378,7 @@ def max_recovered_tilt(params: Params, K: ArrayLike, tilts: ArrayLike, t_final: 
     """Largest equal tilt each gain recovers, rad (n,): grid bracket, then batched bisection.
 
     The bracket is the last tilt of the run of recovered ``tilts`` from the first one (0 if
-    the first fails) and the next tilt, as :func:`dipcontrol.analysis.max_equal_tilt` takes
+    the first fails) and the next tilt, as :func:`dipcontrol.recovery.recovery_bracket` takes
     it; then ``bisections`` halvings of every open bracket at once, one ``simulate_batch``
     call of one row per candidate each. A row whose every tilt recovers keeps the last tilt.
     Arguments as for :func:`equal_tilt_recovery`.
@@ -417,48 +386,24 @@ def max_recovered_tilt(params: Params, K: ArrayLike, tilts: ArrayLike, t_final: 
     K = np.asarray(K, dtype=float).reshape(-1, 6)
     tilts = np.asarray(tilts, dtype=float)
     ok = equal_tilt_recovery(params, K, tilts, t_final, dt, u_max, settle_tol)
-    run = np.where(ok.all(axis=1), len(tilts), np.argmin(ok, axis=1))
-    lo = np.where(run > 0, tilts[np.maximum(run - 1, 0)], 0.0)
-    hi = tilts[np.minimum(run, len(tilts) - 1)]
-    open_ = np.flatnonzero(run < len(tilts))
-    for _ in range(bisections if open_.size else 0):
-        mid = 0.5 * (lo[open_] + hi[open_])
-        rec = _recovers(params, K[open_], mid, t_final, dt, u_max, settle_tol)
-        lo[open_] = np.where(rec, mid, lo[open_])
-        hi[open_] = np.where(rec, hi[open_], mid)
+    lo, hi, open_ = recovery_bracket(ok, tilts)
+    rows = np.flatnonzero(open_)
+    if rows.size:
+        lo[rows] = bisect_recovery(
+            lambda j, tilt: _recovers(params, K[rows[j]], tilt, t_final, dt, u_max, settle_tol),
+            lo[rows], hi[rows], bisections)
     return lo
 
 
 def _recovers(params: Params, K: NDArray, tilt: NDArray, t_final: float, dt: float,
               u_max: float | None, settle_tol: float | None) -> NDArray[np.bool_]:
     """Row i: does gain K[i] (6,) recover the equal tilt tilt[i] (rad)? One batch call."""
-    from dipcontrol.analysis import recovered
     from dipcontrol.sim.batch import COMPLETED, simulate_batch  # Numba: load on first use
 
     x0 = np.zeros((len(tilt), 6))
     x0[:, 2] = x0[:, 4] = tilt
     res = simulate_batch(params, K, x0, t_final, dt=dt, u_max=u_max, settle_tol=settle_tol)
     return recovered(res.x_final, res.status == COMPLETED, np.zeros(6))
-
-
-def sampled_settling(t: ArrayLike, x: ArrayLike, x_ref: ArrayLike,
-                     band: ArrayLike) -> NDArray[np.float64]:
-    """Settling time (3,) s of cart error, theta1, theta2 from samples x (T, 6) at t (T,).
-
-    The last time ``|x_i - x_ref_i|`` is outside ``band[i]`` (6,), interpolated linearly into
-    the band between samples: 0 if never outside, ``t[-1]`` if still outside at the end.
-    """
-    t = np.asarray(t, dtype=float)
-    e = np.abs(np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float))[:, _SIGNALS]
-    b = np.asarray(band, dtype=float)[list(_SIGNALS)]
-    outside = e > b
-    last = len(t) - 1 - np.argmax(outside[::-1], axis=0)
-    k = np.clip(last, 0, max(len(t) - 2, 0))
-    cols = np.arange(len(b))
-    nxt = np.minimum(k + 1, len(t) - 1)
-    with np.errstate(divide="ignore", invalid="ignore"):  # entries masked out just below
-        entry = t[k] + (t[nxt] - t[k]) * (e[k, cols] - b) / (e[k, cols] - e[nxt, cols])
-    return np.where(~outside.any(axis=0), 0.0, np.where(last == len(t) - 1, t[-1], entry))
 
 
 def _excess(value: NDArray, limit: float) -> NDArray:
@@ -521,8 +466,7 @@ def linear_response(Acl: NDArray, K: NDArray, z0: NDArray, band: NDArray, t_fina
     z_k = np.einsum("nsab,nsb->nsa", powers[rows, k % m], starts[rows, k // m])
     y_k = np.abs(z_k[:, np.arange(3), list(_SIGNALS)])
     y_next = np.abs(np.einsum("nab,nsb->nsa", step, z_k)[:, np.arange(3), list(_SIGNALS)])
-    with np.errstate(divide="ignore", invalid="ignore"):  # rows masked out just below
-        entry = (k + (y_k - signal_band) / (y_k - y_next)) * h
+    entry = band_entry(k * h, (k + 1) * h, y_k, y_next, signal_band)
     settling = np.where(last < 0, 0.0, np.where(last >= n_samples - 1, t_final, entry))
     return {"settling_time": settling.max(axis=1), "max_angle": peak[:, 1:3].max(axis=1),
             "max_abs_u": peak[:, 3]}

@@ -40,7 +40,7 @@ Robust tuning (objective ``roa``)
 ---------------------------------
 Maximises the equal-tilt region of attraction under ``u_max`` subject to settling < 3 s from
 the paper's start (:mod:`.objectives`); the winner is then checked exactly by
-:func:`roa_check`: :func:`dipcontrol.analysis.max_equal_tilt` (bisection on DOP853) and a
+:func:`roa_check`: :func:`dipcontrol.recovery.max_equal_tilt` (bisection on DOP853) and a
 DOP853 run from ``PAPER_X0``. Paper's plant, ``u_max = 20`` N, tilts 1 ... 40 deg, seed 0
 (search tilt / exact tilt, exact settling time, search wall time on this 2-core machine):
 
@@ -82,19 +82,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from dipcontrol.controllers import LQR, DesignError
 from dipcontrol.errors import ConfigError
+from dipcontrol.metrics import band_settling_times, settling_bands
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
 from dipcontrol.performance import SETTLING_LIMIT, evaluate
-from dipcontrol.presets import PAPER_X0, controller_preset
-from dipcontrol.simulation import simulate
+from dipcontrol.presets import PAPER_X0, controller_preset, paper_setpoint
+from dipcontrol.recovery import max_equal_tilt
+from dipcontrol.sim import simulate
 from dipcontrol.tuning.objectives import (
     OBJECTIVES,
     ROA_BISECTIONS,
     Objective,
     equal_tilt_recovery,
-    paper_setpoint,
-    sampled_settling,
-    settling_bands,
 )
 
 __all__ = [
@@ -466,7 +465,7 @@ def nonlinear_check(Q: ArrayLike, R: float, u_max: float | None = None,
     """Simulate the LQR of weights (Q, R) on the nonlinear plant from the paper's start.
 
     Designs :class:`~dipcontrol.controllers.LQR` on the upright linearisation, runs
-    :func:`~dipcontrol.simulation.simulate` (DOP853) from ``PAPER_X0`` to the set-point
+    :func:`~dipcontrol.sim.simulate` (DOP853) from ``PAPER_X0`` to the set-point
     0.1 m with the force limit ``u_max`` (N) and returns its status and
     :func:`~dipcontrol.performance.evaluate` metrics. Q is (6,) diagonal or (6, 6).
     """
@@ -483,20 +482,18 @@ def roa_check(Q: ArrayLike, R: float, u_max: float, params: Params | None = None
 
     Designs :class:`~dipcontrol.controllers.LQR` (SciPy CARE) of weights (Q, R); Q is (6,)
     diagonal or (6, 6). The tilt ``0, tilts`` (rad, default ``ROA_TILTS``) diagonal is run on
-    the batch simulator without early stops (as :func:`dipcontrol.analysis.region_of_attraction`
-    runs its grid) and :func:`dipcontrol.analysis.max_equal_tilt` brackets on it, then bisects
+    the batch simulator without early stops (as :func:`dipcontrol.robustness.region_of_attraction`
+    runs its grid) and :func:`dipcontrol.recovery.max_equal_tilt` brackets on it, then bisects
     to ``tol_deg`` on the exact simulator (DOP853), balancing at ``x = 0`` under ``u_max`` (N)
     for ``t_final`` s. Then one DOP853 run from ``PAPER_X0`` to the set-point 0.1 m (samples
     every 1 ms) gives the settling time per signal with the bands of
-    :func:`~.objectives.settling_bands` (2 % of the cart step, 0.5 deg), interpolated into
+    :func:`~dipcontrol.metrics.settling_bands` (2 % of the cart step, 0.5 deg), interpolated into
     the band; ``t_final`` for a run that fell.
 
     Returns a JSON-ready dict: ``max_equal_tilt_deg``, ``settling_time`` (the largest, s),
     ``settling_times`` (cart, theta1, theta2), ``settles`` (< 3 s), ``paper_status``,
     ``tilts_deg`` ([first, last] of the tilt set), ``seconds``.
     """
-    from dipcontrol.analysis import max_equal_tilt
-
     start = time.perf_counter()
     params = params if params is not None else Params()
     checked = Objective("roa", params=params, u_max=u_max, t_final=t_final, dt=dt, tilts=tilts)
@@ -504,12 +501,12 @@ def roa_check(Q: ArrayLike, R: float, u_max: float, params: Params | None = None
     ctrl = LQR(checked.linear, Q, R, x_ref=np.zeros(6), name="roa-check")
     angles = np.r_[0.0, checked.tilts]
     diagonal = equal_tilt_recovery(params, ctrl.K, angles, t_final, dt, u_max)[0]
-    tilt = max_equal_tilt(params, ctrl, np.diag(diagonal), angles, t_final=t_final,
-                          u_max=u_max, x_max=None, tol_deg=tol_deg)
+    tilt = max_equal_tilt(params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max,
+                          x_max=None, tol_deg=tol_deg)
     x_ref = paper_setpoint()
     traj = simulate(plant, ctrl.with_setpoint(x_ref), PAPER_X0, t_final, u_max=u_max,
                     dt_out=1e-3)
-    settling = sampled_settling(traj.t, traj.x, x_ref, settling_bands(PAPER_X0, x_ref))
+    settling = band_settling_times(traj.t, traj.x, x_ref, settling_bands(PAPER_X0, x_ref))
     if traj.status not in ("stabilized", "not_settled"):
         settling[:] = t_final
     return {"max_equal_tilt_deg": tilt, "settling_time": float(settling.max()),

@@ -3,15 +3,13 @@
 Both run the whole set of initial states or plant samples at once on the Numba batch
 simulator (:func:`dipcontrol.sim.batch.simulate_batch`, fixed-step RK4, 1 ms by default).
 
-Success rule (both analyses, and the exact check): after ``t_final`` seconds the run has not
-fallen, left the track or diverged, and is back within ``SUCCESS_CART_TOL`` (1 cm) of the cart
-set-point with both angles within ``SUCCESS_ANGLE_TOL`` (0.5 deg) of upright.
+Success rule (both analyses, and the exact check): "recovered" of :mod:`dipcontrol.metrics`
+(after ``t_final`` seconds not fallen, left the track or diverged, and back within 1 cm of the
+cart set-point with both angles within 0.5 deg of upright).
 
 The largest recovered equal tilt ``theta1_0 = theta2_0`` is not read off the grid: the grid's
-diagonal brackets it (the last recovered tilt of the run of recovered tilts from 0, and the
-next grid tilt), then bisection on the exact simulator (:func:`dipcontrol.simulate`, DOP853)
-narrows it to ``tol_deg``. The plant is symmetric under ``(x, theta) -> (-x, -theta)``, so
-negative tilts recover alike.
+diagonal brackets it, then bisection on the exact simulator narrows it to ``tol_deg``
+(:func:`dipcontrol.recovery.max_equal_tilt`).
 """
 
 from __future__ import annotations
@@ -24,21 +22,13 @@ import numpy as np
 
 from dipcontrol.controllers import StateFeedback
 from dipcontrol.errors import ConfigError
-from dipcontrol.model import DoublePendulumCart
+from dipcontrol.metrics import recovered, settling_bands
 from dipcontrol.params import Params
-
-SUCCESS_CART_TOL = 0.01
-SUCCESS_ANGLE_TOL = np.deg2rad(0.5)
+from dipcontrol.presets import PAPER_X0
+from dipcontrol.recovery import max_equal_tilt
 
 #: Parameters perturbed by the Monte Carlo analysis (relative errors, uniform in +-spread).
 PERTURBED = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "b0", "b1", "b2")
-
-
-def recovered(x_final: np.ndarray, finished: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
-    """Success rule on final states (n, 6) of runs that ``finished`` (n,) without failing."""
-    err = x_final - x_ref
-    return finished & (np.abs(err[:, 0]) <= SUCCESS_CART_TOL) & \
-        (np.abs(err[:, [2, 4]]).max(axis=1) <= SUCCESS_ANGLE_TOL)
 
 
 def _check_grid(grid: int) -> int:
@@ -105,50 +95,13 @@ def region_of_attraction(params: Params, controller: StateFeedback, grid: int = 
     res = simulate_batch(params, ctrl.K[0], x0, t_final, dt=dt, x_ref=ref, u_max=u_max, x_max=x_max,
                          sample_time=ctrl.sample_time)
     ok = recovered(res.x_final, res.status == COMPLETED, ref).reshape(grid, grid)
-    tilt = max_equal_tilt(params, ctrl, ok, angles, t_final=t_final, u_max=u_max, x_max=x_max,
-                          tol_deg=tol_deg)
+    pos = angles >= 0
+    tilt = max_equal_tilt(params, ctrl, angles[pos], np.diagonal(ok)[pos], t_final=t_final,
+                          u_max=u_max, x_max=x_max, tol_deg=tol_deg)
     return RoaResult(controller=ctrl.name, u_max=u_max, theta1=angles, theta2=angles, success=ok,
                      status=res.status.reshape(grid, grid), max_equal_tilt_deg=tilt,
                      t_final=t_final, seconds=time.perf_counter() - start,
                      inputs={"dt": dt, "x_max": x_max})
-
-
-def exact_recovers(params: Params, controller: StateFeedback, tilt: float, t_final: float,
-                   u_max: float | None, x_max: float | None) -> bool:
-    """The success rule on the exact simulator for theta1_0 = theta2_0 = tilt (rad)."""
-    from dipcontrol.simulation import simulate
-
-    traj = simulate(DoublePendulumCart(params), controller, [0, 0, tilt, 0, tilt, 0], t_final,
-                    u_max=u_max, x_max=x_max, dt_out=t_final / 10)
-    finished = np.array([traj.status in ("stabilized", "not_settled")])
-    return bool(recovered(traj.x[-1:], finished, controller.x_ref)[0])
-
-
-def max_equal_tilt(params: Params, controller: StateFeedback, success: np.ndarray,
-                   angles: np.ndarray, t_final: float, u_max: float | None, x_max: float | None,
-                   tol_deg: float = 0.01) -> float:
-    """Largest equal tilt (deg) recovered, bracketed on the grid diagonal, bisected exactly."""
-    diag = np.diagonal(success)
-    pos = np.flatnonzero(angles >= 0)
-    run = pos[: np.argmin(diag[pos]) if not diag[pos].all() else len(pos)]
-    lo = angles[run[-1]] if len(run) else 0.0
-    hi = angles[pos[len(run)]] if len(run) < len(pos) else None
-    if hi is None:  # the whole diagonal recovered: the grid is too small to bracket
-        return float(np.rad2deg(lo))
-    def ok(a: float) -> bool:
-        return exact_recovers(params, controller, a, t_final, u_max, x_max)
-
-    while lo > 0 and not ok(lo):  # the exact simulator may disagree at a grid point
-        lo, hi = max(0.0, lo - (hi - lo)), lo
-    if lo == 0.0 and not ok(lo):
-        return 0.0
-    while hi < np.pi / 2 and ok(hi):  # ... at the failing grid point too
-        lo, hi = hi, hi + (hi - lo)
-    tol = np.deg2rad(tol_deg)
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return float(np.rad2deg(lo))
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,21 +157,18 @@ def monte_carlo(params: Params, controller: StateFeedback, samples: int = 1000,
     """Run ``controller`` (designed on the nominal ``params``) on ``samples`` perturbed plants.
 
     Each sample also gets its own seeded sensor noise (``noise_std`` on [x, theta1, theta2], m
-    and rad; velocities then by backward differences, as :mod:`dipcontrol.rig` does) and the
+    and rad; velocities then by backward differences, as :mod:`dipcontrol.sim.sampled` does) and the
     computation ``delay`` (s), at the controller period ``sample_time`` (s; default dt).
-    Settling time: the last time any of cart error, theta1, theta2 is outside its band
-    (2 % of the cart step, at least 1 mm; 0.5 deg for the angles).
+    Settling time: the band definition of :mod:`dipcontrol.metrics` (the last time any of cart
+    error, theta1, theta2 is outside :func:`~dipcontrol.metrics.settling_bands`).
     """
     from dipcontrol.sim.batch import COMPLETED, simulate_batch
-    from dipcontrol.presets import PAPER_X0
 
     start = time.perf_counter()
     rows = sample_params(params, samples, spread, seed)
     x0 = PAPER_X0 if x0 is None else np.asarray(x0, dtype=float)
     ref = controller.x_ref
-    step = abs(ref[0] - x0[0])
-    band = np.array([max(0.02 * step, 1e-3), np.inf, SUCCESS_ANGLE_TOL, np.inf,
-                     SUCCESS_ANGLE_TOL, np.inf])
+    band = settling_bands(x0, ref)
     if controller.sample_time is not None and sample_time not in (None, controller.sample_time):
         raise ConfigError(f"the controller was designed for a {controller.sample_time} s period; "
                           f"sample_time {sample_time} s differs")

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.analysis import exact_recovers, monte_carlo, recovered, region_of_attraction, sample_params
 from dipcontrol.cli import main
 from dipcontrol.errors import ConfigError
+from dipcontrol.metrics import recovered
 from dipcontrol.presets import controller_preset
-from dipcontrol.simulation import simulate
+from dipcontrol.recovery import exact_recovers
+from dipcontrol.robustness import monte_carlo, region_of_attraction, sample_params
+from dipcontrol.sim import simulate
 
 
 @pytest.fixture(scope="module")

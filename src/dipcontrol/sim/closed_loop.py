@@ -1,0 +1,195 @@
+"""One closed loop: validated inputs, right-hand side, terminal events, the record, one RK4 step.
+
+:class:`ClosedLoop` is what both paths of :func:`dipcontrol.simulate` share: the continuous
+reference path (:mod:`.continuous`, DOP853) and the fixed-step loop (:mod:`.sampled`). It holds
+the validated inputs of a run, integrates ``dx/dt = f(x, u)`` together with the cost integrals
+(``effort = int u^2 dt``, ``itse = int t e'We dt``, ``quadratic = int e'Qe + R u^2 dt``,
+``e = x - x_ref``) as extra states, stops on a fall, a track exit, divergence or the wall-time
+budget, and assembles the :class:`~.trajectory.Trajectory`. :func:`rk4_step` is the one
+fixed step of every Python loop (the compiled batch kernel has its own, cross-checked against it).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dipcontrol import _validation as check
+from dipcontrol.contract import Controller
+from dipcontrol.errors import ConfigError
+from dipcontrol.linear import LinearModel
+from dipcontrol.metrics import final_status
+from dipcontrol.model import DoublePendulumCart
+from dipcontrol.presets import PAPER_ERROR_WEIGHT
+from dipcontrol.sim.trajectory import Trajectory, output_grid
+
+#: Any state entry beyond this magnitude (m, m/s, rad, rad/s) ends the run as "diverged".
+DIVERGED = 1e4
+#: Output samples one run may record (a (n, 6) float array each, plus the force).
+MAX_OUTPUT_SAMPLES = 50_000_000
+
+Plant = DoublePendulumCart | LinearModel
+
+
+class WallTimeError(Exception):
+    """Raised from the right-hand side when the run's wall-time budget is spent."""
+
+    message = "the wall-time budget ran out (stiff or diverging run)"
+
+
+def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray,
+             h: float) -> np.ndarray:
+    """One classical Runge-Kutta step of ``dz/dt = f(t, z)`` from ``(t, z)`` over ``h`` (s)."""
+    k1 = f(t, z)
+    k2 = f(t + h / 2, z + h / 2 * k1)
+    k3 = f(t + h / 2, z + h / 2 * k2)
+    k4 = f(t + h, z + h * k3)
+    return z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _cost_weights(Q: Any, R: Any, W: Any) -> tuple[np.ndarray, float, np.ndarray]:
+    """Cost weights: Q (6, 6) or its diagonal (6,), R a number, W the ITSE diagonal (6,) >= 0."""
+    try:
+        Qm = np.array(Q, dtype=float)
+        Qm = np.diag(Qm) if Qm.shape == (6,) else Qm
+        Rv = np.array(R, dtype=float).reshape(-1)
+        Wv = np.array(W, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError("cost weights must be numbers: Q (6x6 or 6), R (1), W (6)") from None
+    if Qm.shape != (6, 6) or not np.all(np.isfinite(Qm)):
+        raise ConfigError(f"cost weight Q must be a finite 6x6 matrix or 6 diagonal entries, "
+                          f"got shape {Qm.shape}")
+    if Rv.shape != (1,) or not np.isfinite(Rv[0]):
+        raise ConfigError(f"cost weight R must be one finite number, got {R!r}")
+    if Wv.shape != (6,) or not np.all(np.isfinite(Wv)) or np.any(Wv < 0):
+        raise ConfigError(f"error_weight must be 6 finite numbers >= 0 (the ITSE diagonal), "
+                          f"got {W!r}")
+    return Qm, float(Rv[0]), Wv
+
+
+@dataclass(eq=False)
+class ClosedLoop:
+    """The validated inputs of one run and what every integrator of it shares (SI units).
+
+    Build it with :meth:`build` (which validates); attributes: ``plant``, ``controller`` (the
+    contract's, set-point applied), ``x0`` (6,), ``t_final``, ``dt_out`` (s), ``u_max`` (N) and
+    ``x_max`` (m) or None, ``ref`` (6,) the set-point, cost weights ``Q`` (6, 6), ``R``, ``W``
+    (6,), ``fall_angle`` (rad) or None, ``deadline`` (time.monotonic() value).
+    """
+
+    plant: Plant
+    controller: Controller
+    x0: np.ndarray
+    t_final: float
+    dt_out: float
+    u_max: float | None
+    x_max: float | None
+    ref: np.ndarray
+    Q: np.ndarray
+    R: float
+    W: np.ndarray
+    fall_angle: float | None
+    deadline: float
+
+    @classmethod
+    def build(cls, plant: Plant, controller: Controller, x0: Any, t_final: float,
+              x_ref: Any = None, u_max: float | None = None, x_max: float | None = None,
+              dt_out: float = 0.01, fall_angle: float | None = np.pi / 2,
+              cost_weights: tuple[Any, Any] | None = None, max_wall_time: float = 20.0,
+              error_weight: Any = PAPER_ERROR_WEIGHT) -> ClosedLoop:
+        """Validate the arguments of :func:`dipcontrol.simulate` (one-line ConfigErrors)."""
+        x0 = check.state("x0", x0)
+        t_final = check.positive("t_final", t_final, unit="s")
+        dt_out = check.positive("dt_out", dt_out, unit="s")
+        samples = t_final / dt_out
+        if samples > MAX_OUTPUT_SAMPLES:
+            raise ConfigError(f"t_final / dt_out = {samples:.3g} output samples is more than the "
+                              f"{MAX_OUTPUT_SAMPLES:.0e} one run records; choose a larger output "
+                              "period dt_out or a shorter t_final")
+        check.check_memory(samples * 8 * 14, "the recorded trajectory",
+                           "choose a larger output period dt_out or a shorter t_final")
+        u_max = check.positive("u_max", u_max, allow_none=True, unit="N")
+        x_max = check.positive("x_max", x_max, allow_none=True, unit="m")
+        fall_angle = check.positive("fall_angle", fall_angle, allow_none=True, unit="rad")
+        if x_ref is not None:
+            controller = controller.with_setpoint(check.state("x_ref", x_ref))
+        ref = np.array(controller.x_ref, dtype=float)
+        weights = cost_weights if cost_weights is not None else controller.weights
+        Q, R = weights if weights is not None else (np.eye(6), 1.0)
+        Q, R, W = _cost_weights(Q, R, error_weight)
+        budget = check.positive("max_wall_time", max_wall_time, unit="s")
+        return cls(plant, controller, x0, t_final, dt_out, u_max, x_max, ref, Q, R, W,
+                   fall_angle, time.monotonic() + budget)
+
+    def output_grid(self) -> np.ndarray:
+        """Output times (s): every ``dt_out`` from 0, and ``t_final``."""
+        return output_grid(self.t_final, self.dt_out)
+
+    def saturate(self, u: float) -> float:
+        """``u`` clipped to ``|u| <= u_max`` (N)."""
+        return u if self.u_max is None else min(max(u, -self.u_max), self.u_max)
+
+    def force(self, t: float, x: np.ndarray) -> float:
+        """The saturated force (N) of the controller for the state (or estimate) x at t (s)."""
+        return self.saturate(float(np.asarray(self.controller(t, x)).reshape(-1)[0]))
+
+    def rhs(self, t: float, z: np.ndarray, u: float) -> np.ndarray:
+        """d/dt of ``[x (6), int u^2, int t e'We, int e'Qe + R u^2]`` for an applied force u."""
+        if time.monotonic() > self.deadline:
+            raise WallTimeError
+        x = z[:6]
+        e = x - self.ref
+        out = np.empty(9)
+        out[:6] = self.plant.dynamics(x, u)
+        out[6] = u * u
+        out[7] = t * (e * self.W) @ e
+        out[8] = e @ self.Q @ e + self.R * u * u
+        return out
+
+    def event_functions(self) -> list[Callable[[float, np.ndarray], float]]:
+        """Terminal events (a fall, a track exit, divergence), negative once they happened."""
+        fns = []
+        if self.fall_angle is not None:
+            fall = self.fall_angle
+            fns += [lambda t, z: fall - abs(z[2]), lambda t, z: fall - abs(z[4])]
+        if self.x_max is not None:
+            x_max = self.x_max
+            fns.append(lambda t, z: x_max - abs(z[0]))
+        fns.append(lambda t, z: 1.0 if np.all(np.isfinite(z)) and np.abs(z[:6]).max() < DIVERGED
+                   else -1.0)
+        for f in fns:
+            f.terminal, f.direction = True, -1
+        return fns
+
+    def classify(self, z: np.ndarray) -> tuple[str, str]:
+        """Status and message of a run stopped by an event at state z."""
+        if not np.all(np.isfinite(z)) or np.abs(z[:6]).max() >= DIVERGED * (1 - 1e-9):
+            return "diverged", f"the state became non-finite or passed {DIVERGED:g} (SI units)"
+        if self.fall_angle is not None and max(abs(z[2]), abs(z[4])) >= self.fall_angle * (1 - 1e-9):
+            which = 1 if abs(z[2]) >= abs(z[4]) else 2
+            return "fell", f"link {which} passed {np.rad2deg(self.fall_angle):.0f} deg from upright"
+        return "left_track", f"the cart left the track |x| <= {self.x_max} m"
+
+    def finish(self, ts: np.ndarray, zs: np.ndarray, us: np.ndarray, status: str | None,
+               message: str | None, t_event: float, x_est: np.ndarray | None = None,
+               **inputs: Any) -> Trajectory:
+        """Assemble the Trajectory: final status (when no event ended it), integrals, inputs."""
+        xs = zs[:, :6]
+        if status is None:
+            status, message = final_status(ts, xs, self.ref, self.t_final)
+        last = zs[-1, 6:9] if np.all(np.isfinite(zs[-1, 6:9])) else np.full(3, np.nan)
+        record = {
+            "plant": "linear" if isinstance(self.plant, LinearModel) else "nonlinear",
+            "params": self.plant.params.to_dict() if self.plant.params is not None else None,
+            "controller": self.controller.describe(),
+            "x0": self.x0, "x_ref": self.ref, "t_final": self.t_final, "u_max": self.u_max,
+            "x_max": self.x_max, "fall_angle": self.fall_angle, "dt_out": self.dt_out, **inputs,
+        }
+        return Trajectory(t=ts, x=xs, u=us, status=status, message=message, t_event=t_event,
+                          integrals={"effort": float(last[0]), "itse": float(last[1]),
+                                     "quadratic": float(last[2]), "R": self.R},
+                          inputs=record, x_est=x_est)

@@ -1,0 +1,154 @@
+"""The fixed-step loop: RK4 or Euler, sampled control, a real rig's effects and output feedback.
+
+One loop serves every fixed-step run: plain RK4 or Euler with the controller updated every
+step, a sampled controller, the rig effects of :class:`~.effects.RigEffects` and LQG. It runs
+at the controller period ``Ts`` (the rig's ``sample_time``, else the controller's, else the
+step ``dt``); between samples the plant is integrated with ``n_sub = ceil(Ts / dt)`` steps of
+``h = Ts / n_sub`` by :func:`~.closed_loop.rk4_step` (or Euler), the force held or, with an
+actuator lag, the applied force ``f`` following ``tau df/dt = u_cmd - f`` as an extra state.
+The last step is shortened to end at ``t_final`` exactly.
+
+What the controller sees at sample k (time ``k Ts``):
+
+- the measurement ``y = [x, theta1, theta2] + noise`` (seeded Gaussian, ``noise_std``), rounded
+  to the encoder resolution (``counts_per_rev`` for the angles, ``cart_resolution`` for the cart);
+- an output-feedback controller (``estimator`` not None, an LQG) gets the estimate: a discrete
+  Kalman filter (period Ts) updates on ``y``, a continuous one integrates ``estimator_rhs`` as
+  extra states with ``y`` held; either starts from the true initial state and is told the
+  saturated command (not the delayed or lagged force, which it does not model); a
+  state-feedback controller gets the true state when there are no sensor effects, otherwise the
+  measured positions with velocities from backward differences ``(y_k - y_{k-1}) / Ts`` (what a
+  rig without an observer does);
+- its command is applied ``delay`` seconds later (rounded to a whole number of steps).
+
+Explicit Euler (the course report's scheme) is for comparison only. It pumps energy into the
+passive plant: hanging near down-down (theta = 3 rad) for 10 s, the total energy grows by 0.42 %
+at dt = 1 ms and by 50 % at dt = 10 ms (RK4: 1e-13 and 1e-8); in closed loop its error hides
+behind the force held over each step (``tests/test_simulation.py::test_euler_drifts``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from dipcontrol import _validation as check
+from dipcontrol.errors import ConfigError
+from dipcontrol.sim.closed_loop import ClosedLoop, WallTimeError, rk4_step
+from dipcontrol.sim.effects import RigEffects
+from dipcontrol.sim.trajectory import Trajectory
+
+METHODS = ("rk4", "euler")
+
+
+def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3,
+                method: str = "rk4") -> Trajectory:
+    """Run ``loop`` with fixed steps of at most ``dt`` (s) under ``effects``; see module docstring."""
+    if method not in METHODS:
+        raise ConfigError(f"unknown fixed-step method {method!r}; use {' or '.join(METHODS)}")
+    dt = check.positive("dt", dt, unit="s")
+    ctrl = loop.controller
+    estimator = ctrl.estimator
+    own = ctrl.sample_time
+    Ts = effects.sample_time or own or dt
+    if own is not None and estimator is None and abs(own - Ts) > 1e-12 * Ts:
+        raise ConfigError(f"the controller was designed for a {own} s period but the loop samples "
+                          f"at {Ts} s; use the same sample time")
+    continuous_estimator = estimator is not None and estimator.sample_time is None
+    if estimator is not None and not continuous_estimator and \
+            abs(estimator.sample_time - Ts) > 1e-12 * Ts:
+        raise ConfigError(f"the discrete Kalman filter runs at {estimator.sample_time} s but the "
+                          f"loop samples at {Ts} s; design it for the loop's sample time")
+    if effects.delay >= loop.t_final:
+        raise ConfigError(f"delay {effects.delay} s is not shorter than the horizon {loop.t_final} s")
+    n_sub = max(1, math.ceil(Ts / dt - 1e-9))
+    h = Ts / n_sub
+    n_steps = math.ceil(loop.t_final / h - 1e-9)
+    check.check_steps(n_steps, "this run", "choose a larger step dt or a shorter t_final")
+    every = max(1, int(round(loop.dt_out / h)))
+    delay_steps = int(round(effects.delay / h))
+    tau = effects.actuator_tau
+    rng = np.random.default_rng(effects.seed)
+    euler = method == "euler"
+
+    # s = [x (6), effort, itse, quadratic, applied force f, xhat (6) of a continuous filter]
+    s = np.concatenate([loop.x0, np.zeros(4), loop.x0 if continuous_estimator else []])
+    queue: deque[float] = deque([0.0] * delay_steps)  # commands in flight, one per step
+    u_cmd = u_in = 0.0
+    y = y_prev = None
+    x_hat = loop.x0.copy()  # an estimator starts from the true initial state (documented)
+    x_pred = loop.x0.copy()
+
+    def derivative(t: float, state: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(state)
+        applied = state[9] if tau > 0 else u_in
+        out[:9] = loop.rhs(t, state[:9], applied)
+        if tau > 0:
+            out[9] = (u_in - state[9]) / tau
+        if continuous_estimator:  # the analogue observer, driven by held y and the command
+            out[10:] = estimator.estimator_rhs(state[10:], u_cmd, y)
+        return out
+
+    ts: list[float] = []
+    zs: list[np.ndarray] = []
+    us: list[float] = []
+    xe: list[np.ndarray] = []
+
+    def record(t: float) -> None:
+        ts.append(t)
+        zs.append(s[:9].copy())
+        us.append(float(s[9]) if tau > 0 else u_in)
+        xe.append(s[10:].copy() if continuous_estimator else x_hat.copy())
+
+    status = message = None
+    t_event = float("nan")
+    fns = loop.event_functions()
+    t = 0.0
+    try:
+        for k in range(n_steps):
+            t = k * h
+            if k % n_sub == 0:  # a controller sample
+                y = effects.measure(s[:6], rng)
+                if continuous_estimator:
+                    x_hat = s[10:].copy()
+                    u_cmd = loop.force(t, x_hat)
+                elif estimator is not None:
+                    x_hat = estimator.update(x_pred, y)
+                    u_cmd = loop.force(t, x_hat)
+                    x_pred = estimator.predict(x_hat, u_cmd)
+                else:
+                    x_hat = _measured_state(y, y_prev, Ts) if effects.sensor_effects else s[:6]
+                    u_cmd = loop.force(t, x_hat)
+                y_prev = y
+            queue.append(u_cmd)
+            u_in = queue.popleft()
+            if k % every == 0:  # u[i] is the force applied from t[i] on
+                record(t)
+            hk = min(h, loop.t_final - t)
+            s = s + hk * derivative(t, s) if euler else rk4_step(derivative, t, s, hk)
+            t += hk
+            if any(fn(t, s[:9]) < 0 for fn in fns):
+                status, message = loop.classify(s[:9])
+                t_event = t
+                break
+        record(t)
+    except WallTimeError:
+        status, message, t_event = "diverged", WallTimeError.message, ts[-1] if ts else 0.0
+        if not ts:
+            record(0.0)
+    keep_estimate = effects.active or estimator is not None
+    inputs = {"method": method, "dt": h, "sample_time": Ts}
+    if effects.active:
+        inputs["rig"] = effects.to_dict()
+    return loop.finish(np.array(ts), np.array(zs), np.array(us), status, message, t_event,
+                       x_est=np.array(xe) if keep_estimate else None, **inputs)
+
+
+def _measured_state(y: np.ndarray, y_prev: np.ndarray | None, Ts: float) -> np.ndarray:
+    """Positions from the sensors, velocities by backward difference (0 at the first sample)."""
+    out = np.empty(6)
+    out[[0, 2, 4]] = y
+    out[[1, 3, 5]] = 0.0 if y_prev is None else (y - y_prev) / Ts
+    return out

@@ -1,0 +1,93 @@
+"""The record of one simulated run: :class:`Trajectory`, its statuses and output grid."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dipcontrol.errors import DipcontrolError
+from dipcontrol.serialization import dumps
+
+#: How a run can end: "stabilized" / "not_settled" (:func:`dipcontrol.metrics.final_status`),
+#: or a failure: "fell", "left_track", "diverged" (non-finite, beyond 1e4, or out of time).
+STATUSES = ("stabilized", "not_settled", "fell", "left_track", "diverged")
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A simulated run (SI units).
+
+    Attributes
+    ----------
+    t : (n,) s;  x : (n, 6) states;  u : (n,) applied (saturated) force, N
+    y : (n, 3) outputs [x, theta1, theta2]
+    status : one of STATUSES;  message : why the run ended
+    t_event : time of the fall / track exit / divergence (NaN if none)
+    integrals : ``effort``, ``itse``, ``quadratic`` up to the end of the run
+    inputs : what produced it (plant, controller, x0, x_ref, limits, method)
+    x_est : (n, 6) the controller's state estimate (output feedback / noisy rigs), else None
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    status: str
+    message: str
+    t_event: float
+    integrals: dict[str, float]
+    inputs: dict[str, Any] = field(default_factory=dict)
+    x_est: np.ndarray | None = None
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.x[:, [0, 2, 4]]
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        return np.asarray(self.inputs.get("x_ref", np.zeros(6)), dtype=float)
+
+    COLUMNS = ("t", "x", "xdot", "theta1", "theta1dot", "theta2", "theta2dot", "u")
+
+    def table(self) -> np.ndarray:
+        """(n, 8) array of the COLUMNS."""
+        return np.column_stack([self.t, self.x, self.u])
+
+    def to_csv(self, path: str | None = None) -> str:
+        """CSV text with a header row (also written to ``path`` if given)."""
+        buf = io.StringIO()
+        np.savetxt(buf, self.table(), delimiter=",", header=",".join(self.COLUMNS),
+                   comments="", fmt="%.10g")
+        text = buf.getvalue()
+        if path is not None:
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        return text
+
+    def to_json(self) -> str:
+        """JSON text of the whole trajectory (NaN as null)."""
+        return dumps({"status": self.status, "message": self.message, "t_event": self.t_event,
+                      "integrals": self.integrals, "inputs": self.inputs, "t": self.t, "x": self.x,
+                      "u": self.u}, indent=None)
+
+    def to_pandas(self):
+        """A pandas DataFrame of the COLUMNS indexed by nothing (needs pandas)."""
+        try:
+            import pandas as pd
+        except ModuleNotFoundError:
+            raise DipcontrolError("pandas is not installed: pip install 'dipcontrol[pandas]'") from None
+        return pd.DataFrame(self.table(), columns=list(self.COLUMNS))
+
+    def plot(self, **kwargs: Any):
+        """Matplotlib figure of x, theta1, theta2 with set-point, band and settling time (viz.plot_states)."""
+        from dipcontrol.viz import plot_states
+
+        return plot_states(self, **kwargs)
+
+
+def output_grid(t_final: float, dt_out: float) -> np.ndarray:
+    """Output times 0, dt_out, 2 dt_out, ... and always t_final itself (s)."""
+    grid = np.arange(0.0, t_final, dt_out)
+    return np.append(grid[grid < t_final * (1 - 1e-12)], t_final)
