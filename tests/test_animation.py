@@ -134,9 +134,9 @@ def test_gif_frames_and_pixel_size(tmp_path, lqr_run, paper_plant, dpi):
 
 
 def test_invalid_arguments(lqr_run, paper_plant):
-    with pytest.raises(ValueError, match="fps must be a finite number > 0"):
+    with pytest.raises(ValueError, match="fps must be > 0"):
         Animator(lqr_run, paper_plant, fps=0)
-    with pytest.raises(ValueError, match="trail must be a finite number >= 0"):
+    with pytest.raises(ValueError, match="trail must be >= 0 s"):
         Animator(lqr_run, paper_plant, trail=-1)
     anim = Animator(lqr_run, paper_plant, fps=5)
     with pytest.raises(ValueError, match=r"frame index must be an integer in \[0, 11\)"):

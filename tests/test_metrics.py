@@ -185,7 +185,8 @@ def test_result_dicts():
     d = s.to_dict()
     assert set(d) == {
         "rise_time", "transient_time", "settling_time", "settling_min", "settling_max",
-        "overshoot", "undershoot", "peak", "peak_time", "yinit", "yfinal", "definition"}
+        "overshoot", "undershoot", "peak", "peak_time", "yinit", "yfinal", "definition",
+        "settling_band"}
     assert all(type(v) is float for k, v in d.items() if k != "definition")
     assert d["definition"] == "classic"
     m = s.matlab_names()
@@ -285,3 +286,14 @@ def test_against_matlab_published_examples(num, den, published):
             assert got[key] == pytest.approx(published[key], rel=1e-3), key
         assert got["Overshoot"] == pytest.approx(published["Overshoot"], rel=5e-3)
         assert got["PeakTime"] == pytest.approx(published["PeakTime"], abs=0.05)
+
+
+def test_settling_band_is_the_band_the_settling_time_enters():
+    t = _grid(5.0, 0.01)
+    y = 1 - np.exp(-t)
+    classic = step_info(t, y)
+    assert classic.settling_band == pytest.approx(0.02 * np.max(np.abs(y - y[-1])))
+    after = t > classic.settling_time
+    assert np.all(np.abs(y[after] - y[-1]) <= classic.settling_band)
+    modern = step_info(t, y, yinit=0.0, yfinal=1.0)
+    assert modern.settling_band == pytest.approx(0.02)

@@ -15,6 +15,7 @@ from PIL import Image
 from dipcontrol import viz
 from dipcontrol.controllers import LQR, OpenLoop
 from dipcontrol.metrics import step_info
+from dipcontrol.performance import evaluate
 from dipcontrol.sim import simulate
 
 X0 = [0.0, 0.0, 0.0873, 0.0, 0.0873, 0.0]
@@ -54,32 +55,35 @@ def test_plot_states_axes_units_and_data(lqr_run):
         np.testing.assert_allclose(line.get_xdata(), lqr_run.t)
         np.testing.assert_allclose(line.get_ydata(), lqr_run.x[:, col] * scale)
         texts = _legend_texts(ax)
-        assert "set-point" in texts and "±2 % band" in texts
+        assert "set-point" in texts and any(t.startswith("stepinfo band") for t in texts)
         assert any(t.startswith("settling time") for t in texts)
 
 
-@pytest.mark.parametrize("threshold", [0.02, 0.05])
-def test_settling_marker_is_step_info_and_enters_the_band(lqr_run, threshold):
-    fig = viz.plot_states(lqr_run, settling_threshold=threshold)
+def test_settling_marker_is_the_metrics_stepinfo_and_enters_the_band(lqr_run):
+    """The plot shows the metrics table's settling time: stepinfo, 2 % of the peak error about
+    y(end); the band is checked from its definition, the time against metrics.json's number."""
+    fig = viz.plot_states(lqr_run)
+    table = evaluate(lqr_run)["signals"]
     targets = {0: 0.1, 2: 0.0, 4: 0.0}  # the set-point of each signal
-    for ax, (col, target) in zip(fig.axes, targets.items()):
+    for ax, (col, target), name in zip(fig.axes, targets.items(), ("cart", "theta1", "theta2")):
         y = lqr_run.x[:, col]
         scale = 1.0 if col == 0 else 180 / np.pi
         (marker,) = _by_gid(ax, "settling-time")
         ts = marker.get_xdata()[0]
-        expected = step_info(lqr_run.t, y, yfinal=target, settling_threshold=threshold)
+        assert ts == table[name]["settling_time"]
+        expected = step_info(lqr_run.t, y)  # yfinal = y(end), classic: as the paper's table
         assert ts == pytest.approx(expected.settling_time, abs=1e-12)
-        # The band's definition (classic: a fraction of the largest error) checked directly.
-        half = threshold * np.max(np.abs(y - target))
+        half = 0.02 * np.max(np.abs(y - y[-1]))
         (band,) = _by_gid(ax, "settling-band")
         lo, hi = band.get_y(), band.get_y() + band.get_height()
-        assert (lo, hi) == pytest.approx(((target - half) * scale, (target + half) * scale))
+        assert (lo, hi) == pytest.approx(((y[-1] - half) * scale, (y[-1] + half) * scale))
         after = lqr_run.t > ts + 1e-9
-        assert np.all(np.abs(y[after] - target) <= half)
+        assert np.all(np.abs(y[after] - y[-1]) <= half)
         before = np.flatnonzero(lqr_run.t < ts)[-1]
-        assert abs(y[before] - target) > half
+        assert abs(y[before] - y[-1]) > half
         (setpoint,) = _by_gid(ax, "setpoint")
         assert setpoint.get_ydata()[0] == pytest.approx(target * scale)
+        assert "stepinfo" in " ".join(_legend_texts(ax))
 
 
 def test_unsettled_run_has_no_settling_marker(passive_run):

@@ -31,11 +31,12 @@ from matplotlib.colors import to_rgba
 from matplotlib.patches import FancyArrow, Rectangle
 from PIL import Image
 
+from dipcontrol import _validation as check
 from dipcontrol.errors import DipcontrolError
+from dipcontrol.model import DoublePendulumCart
 from dipcontrol.viz import finite_table, new_figure
 
 if TYPE_CHECKING:
-    from dipcontrol.model import DoublePendulumCart
     from dipcontrol.sim.trajectory import Trajectory
 
 #: Figure size (inches): at dpi 80 / 100 the frames are 512 x 288 / 640 x 360 pixels.
@@ -51,14 +52,6 @@ def status_text(traj: Trajectory) -> str:
     """How the run ended, e.g. ``"fell at 1.84 s"`` or ``"stabilized"``."""
     word = _ENDINGS.get(traj.status, traj.status)
     return f"{word} at {traj.t_event:.2f} s" if np.isfinite(traj.t_event) else word
-
-
-def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-    if not ok or value < 0 or (value == 0 and not allow_zero):
-        rule = ">= 0" if allow_zero else "> 0"
-        raise DipcontrolError(f"{name} must be a finite number {rule}, got {value!r}")
-    return float(value)
 
 
 class Animator:
@@ -80,12 +73,12 @@ class Animator:
 
     def __init__(self, traj: Trajectory, plant: DoublePendulumCart, fps: float = 30,
                  speed: float = 1.0, dpi: float = 100, trail: float = 1.0) -> None:
-        if not hasattr(plant, "positions"):
+        if not isinstance(plant, DoublePendulumCart):
             raise DipcontrolError("plant must be a DoublePendulumCart (it needs positions(x))")
-        self.fps = _positive("fps", fps)
-        self.speed = _positive("speed", speed)
-        self.dpi = _positive("dpi", dpi)
-        self.trail = _positive("trail", trail, allow_zero=True)
+        self.fps = check.positive("fps", fps)
+        self.speed = check.positive("speed", speed)
+        self.dpi = check.positive("dpi", dpi)
+        self.trail = check.positive("trail", trail, allow_zero=True, unit="s")
         table = finite_table(traj)
         if table.shape[0] == 0:
             raise DipcontrolError("the trajectory has no finite sample to animate")

@@ -3,7 +3,8 @@
 Each controller of the paper is designed on the upright linearisation of the ``habib-ayankoso``
 plant and simulated from the paper's initial state with the 0.1 m cart set-point; rise time,
 settling time and peak are MATLAB's classic ``stepinfo`` on the recorded signal
-(``yfinal = y(end)``), the steady-state error the distance of the final value from the target.
+(``yfinal = y(end)``; the "stepinfo" settling definition of :mod:`dipcontrol.metrics`), the
+steady-state error the distance of the final value from the target.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from dipcontrol.metrics import SETTLING_DEFINITIONS
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
 from dipcontrol.performance import SIGNALS, evaluate
@@ -53,5 +55,6 @@ def compare_with_paper(t_final: float = 10.0, plants: tuple[str, ...] = ("linear
                        and np.isfinite(ours[k]) else None for k in METRICS}
                 rows.append({"controller": name, "signal": signal, "plant": plant,
                              "status": traj.status, **{k: ours[k] for k in METRICS},
+                             "settling_definition": SETTLING_DEFINITIONS["stepinfo"],
                              "paper": dict(paper), "relative_difference": rel})
     return rows

@@ -192,6 +192,8 @@ class StepInfo:
     yinit : baseline used (``y[0]`` for the classic definition), signal units
     yfinal : steady-state value used, signal units
     definition : ``"classic"`` (MATLAB R2010-R2021a) or ``"r2021b"`` (R2021b and later)
+    settling_band : half-width of the band about ``yfinal`` that ``settling_time`` enters,
+        signal units
     """
 
     rise_time: float
@@ -206,6 +208,7 @@ class StepInfo:
     yinit: float
     yfinal: float
     definition: str
+    settling_band: float
 
     def to_dict(self) -> dict[str, float | str]:
         """Return every field as a plain Python float (NaN kept), ``definition`` as str."""
@@ -323,12 +326,10 @@ def step_info(
     nan = float("nan")
 
     # Classic band: a fraction of the largest error (MATLAB R2021a); R2021b: of the step size.
-    transient = _settling_time(
-        t_arr, y_arr, y_final, settling_threshold * float(np.max(np.abs(y_arr - y_final)))
-    )
-    settling = transient if classic else _settling_time(
-        t_arr, y_arr, y_final, settling_threshold * abs(step)
-    )
+    peak_band = settling_threshold * float(np.max(np.abs(y_arr - y_final)))
+    band = peak_band if classic else settling_threshold * abs(step)
+    transient = _settling_time(t_arr, y_arr, y_final, peak_band)
+    settling = transient if classic else _settling_time(t_arr, y_arr, y_final, band)
 
     rise = overshoot = undershoot = settling_min = settling_max = nan
     if step != 0.0:
@@ -356,6 +357,7 @@ def step_info(
         yinit=base,
         yfinal=y_final,
         definition="classic" if classic else "r2021b",
+        settling_band=band,
     )
 
 

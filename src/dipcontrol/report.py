@@ -26,6 +26,7 @@ import numpy as np
 
 from dipcontrol import __version__
 from dipcontrol.errors import DipcontrolError
+from dipcontrol.metrics import SETTLING_DEFINITIONS
 
 try:  # Python 3.11+
     import tomllib
@@ -40,9 +41,9 @@ DEPENDENCIES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pillow")
 PLOT_ORDER = ("states", "velocities", "control", "energy")
 IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"}
 SIGNAL_UNITS = {"cart": "m", "theta1": "rad", "theta2": "rad"}
-METRIC_COLUMNS = (("rise_time", "rise time (s)"), ("settling_time", "settling time (s)"),
-                  ("peak", "peak"), ("overshoot", "overshoot (%)"),
-                  ("steady_state_error", "steady-state error"))
+METRIC_COLUMNS = (("rise_time", "rise time (s)"), ("settling_time", "settling time (s), stepinfo"),
+                  ("band_settling_time", "settling time (s), band"), ("peak", "peak"),
+                  ("overshoot", "overshoot (%)"), ("steady_state_error", "steady-state error"))
 
 CSS = """
 :root { --fg: #1f2328; --muted: #59636e; --line: #d1d9e0; --bg: #f6f8fa;
@@ -333,8 +334,10 @@ def _performance(metrics: dict[str, Any]) -> str:
     return (f'<table><tr><th class="name">signal</th><th class="name">source</th>{header}'
             f"<th class=\"name\">requirements (paper's Table II)</th></tr>{''.join(rows)}</table>"
             '<p class="sub">Peak and steady-state error in the signal unit; "paper" rows are the '
-            "published values for this design where known; — means undefined (e.g. not "
-            "settled).</p>")
+            "published values for this design where known (the paper's settling times are "
+            "stepinfo's); — means undefined (e.g. not settled). Settling time, "
+            f"{_e(SETTLING_DEFINITIONS['stepinfo'])} (the states plot marks this one); "
+            f"{_e(SETTLING_DEFINITIONS['band'])}.</p>")
 
 
 def _figures(plots: list[Path]) -> str:

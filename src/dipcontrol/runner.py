@@ -21,8 +21,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from dipcontrol.controllers import StateFeedback
+from dipcontrol.contract import Controller
+from dipcontrol.controllers import DLQR, LQR, PolePlacement
 from dipcontrol.errors import ConfigError
+from dipcontrol.estimation import LQG
 from dipcontrol.linear import LinearModel
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.performance import evaluate
@@ -38,7 +40,7 @@ class RunResult:
 
     scenario: Scenario
     linear: LinearModel
-    controller: StateFeedback
+    controller: Controller
     trajectory: Trajectory
     metrics: dict[str, Any]
     out_dir: Path | None = None
@@ -70,7 +72,8 @@ def execute(scenario: Scenario) -> RunResult:
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
         row["paper"] = paper[name] if paper else None
-    poles = ctrl.poles if hasattr(ctrl, "poles") else ctrl.closed_loop_poles(lin)
+    # the design's own poles (continuous or z-plane), else those of A - B K on the model
+    poles = ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) else ctrl.closed_loop_poles(lin)
     metrics.update({
         "scenario": scenario.name,
         "plant": scenario.plant,

@@ -45,8 +45,10 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from dipcontrol.contract import Controller
 from dipcontrol.controllers import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.errors import ConfigError, DipcontrolError
+from dipcontrol.estimation import LQG, DiscreteKalmanFilter, KalmanFilter
 from dipcontrol.linear import LinearModel
 from dipcontrol.params import Params
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT, PAPER_X0, controller_preset
@@ -98,7 +100,7 @@ def controller_table(data: Any, source: str = "controller file") -> dict[str, An
     return table
 
 
-def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None) -> StateFeedback:
+def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None) -> Controller:
     """Design the controller a ``[controller]`` table describes, on ``model``."""
     spec = dict(controller_table(spec, "scenario"))
     if "preset" in spec:
@@ -150,10 +152,8 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
         raise ConfigError(f"bad controller value: {exc}") from None
 
 
-def _lqg(spec: dict[str, Any], model: LinearModel, x_ref: Any, name: str) -> Any:
+def _lqg(spec: dict[str, Any], model: LinearModel, x_ref: Any, name: str) -> LQG:
     """LQR + Kalman filter, or DLQR + discrete Kalman filter with ``sample_time``."""
-    from dipcontrol.estimation import LQG, DiscreteKalmanFilter, KalmanFilter
-
     dt = spec.get("sample_time")
     if dt is None:
         sf = LQR(model, spec["Q"], spec["R"], x_ref=x_ref, name=name)
@@ -174,7 +174,7 @@ def _compact(matrix: Any) -> Any:
     return m.tolist()
 
 
-def controller_spec(ctrl: StateFeedback) -> dict[str, Any]:
+def controller_spec(ctrl: Controller) -> dict[str, Any]:
     """The ``[controller]`` table that rebuilds ``ctrl`` (numbers, not a preset name)."""
     d = ctrl.describe()
     if d["type"] in ("lqr", "dlqr", "lqg"):
@@ -273,7 +273,7 @@ class Scenario:
     def from_toml(cls, path: str | Path) -> Scenario:
         return cls.from_dict(read_toml(path, "scenario file"))
 
-    def resolved(self, ctrl: StateFeedback) -> dict[str, Any]:
+    def resolved(self, ctrl: Controller) -> dict[str, Any]:
         """Plain dict of the scenario with all parameters and the designed controller's numbers."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["params"] = self.params.to_dict()
@@ -285,5 +285,5 @@ class Scenario:
         d["x0"] = list(self.x0)
         return {k: v for k, v in d.items() if v is not None}
 
-    def to_toml(self, ctrl: StateFeedback) -> str:
+    def to_toml(self, ctrl: Controller) -> str:
         return tomli_w.dumps(self.resolved(ctrl))

@@ -4,11 +4,11 @@ Figures are built as ``matplotlib.figure.Figure`` with an Agg canvas attached, n
 ``pyplot``: no display is needed, no global figure registry fills up, and the backend chosen by
 the user's own scripts is left alone. Angles are drawn in degrees, everything else in SI units.
 
-The settling marks of :func:`plot_states` are :func:`dipcontrol.metrics.step_info` with the classic
-(MATLAB R2010-R2021a) definition and ``yfinal`` = the set-point of each signal (``x_ref[0]`` for
-the cart, ``x_ref[2]`` and ``x_ref[4]`` for the angles): the band is
-``yfinal +- settling_threshold * max|y - yfinal|`` and the settling time is when the signal enters
-it for good.
+The settling marks of :func:`plot_states` are the run's metrics themselves
+(:func:`dipcontrol.performance.signal_metrics`, the "stepinfo" definition of
+:data:`dipcontrol.metrics.SETTLING_DEFINITIONS`): the band ``y(end) +- 2 % of max|y - y(end)|``
+and the time the signal enters it for good, the same numbers as the metrics table and
+``metrics.json``, named in the legend.
 """
 
 from __future__ import annotations
@@ -24,9 +24,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.metrics import step_info
+from dipcontrol.metrics import SETTLING_DEFINITIONS
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
+from dipcontrol.performance import signal_metrics
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -87,44 +88,44 @@ def _plot_signal(ax: Axes, table: np.ndarray, name: str, **line: Any) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _mark_settling(ax: Axes, table: np.ndarray, name: str, target: float,
-                   settling_threshold: float) -> None:
-    """Set-point line, the classic settling band and the settling time of one signal."""
+def _mark_settling(ax: Axes, name: str, target: float, row: dict[str, Any]) -> None:
+    """Set-point line, the stepinfo settling band and settling time of one signal (``row``)."""
     sig = SIGNALS[name]
-    t, y = table[:, 0], table[:, sig.column]
     ax.axhline(target * sig.scale, color="k", ls="--", lw=1, label="set-point", gid="setpoint")
-    if t.size < 2:
+    if not np.isfinite(row["yfinal"]):  # a failed run has no step response
+        ax.plot([], [], " ", label="not settled in the record")
         return
-    info = step_info(t, y, yfinal=target, settling_threshold=settling_threshold)
-    half = settling_threshold * float(np.max(np.abs(y - target))) * sig.scale
-    ax.axhspan(target * sig.scale - half, target * sig.scale + half, color="tab:green", alpha=0.2,
-               label=f"±{settling_threshold * 100:g} % band", gid="settling-band")
-    if np.isfinite(info.settling_time):
-        ax.axvline(info.settling_time, color="tab:red", ls=":", lw=1.5,
-                   label=f"settling time {info.settling_time:.3g} s", gid="settling-time")
+    centre, half = row["yfinal"] * sig.scale, row["settling_band"] * sig.scale
+    ax.axhspan(centre - half, centre + half, color="tab:green", alpha=0.2,
+               label="stepinfo band: ±2 % of the peak error about y(end)", gid="settling-band")
+    ts = row["settling_time"]
+    if np.isfinite(ts):
+        ax.axvline(ts, color="tab:red", ls=":", lw=1.5, gid="settling-time",
+                   label=f"settling time {ts:.3f} s ({SETTLING_DEFINITIONS['stepinfo']})")
     else:
         ax.plot([], [], " ", label="not settled in the record")
 
 
-def plot_states(traj: Trajectory, settling_threshold: float = 0.02) -> Figure:
+def plot_states(traj: Trajectory) -> Figure:
     """Cart position (m) and both angles (deg) against time, with set-points and settling marks.
 
     Parameters
     ----------
     traj : the run (samples after a first non-finite state are dropped)
-    settling_threshold : band half-width as a fraction of the largest error (default 2 %)
 
     Returns
     -------
     Figure with three axes (cart, theta1, theta2); the settling time is the vertical line with
-    gid ``"settling-time"``, the band the span with gid ``"settling-band"``.
+    gid ``"settling-time"`` (at ``signal_metrics(traj)[name]["settling_time"]``), its band the
+    span with gid ``"settling-band"``.
     """
     table = finite_table(traj)
     fig = new_figure(7.0, 7.0)
     ref = traj.x_ref
-    for ax, name in zip(_axes_column(fig, 3), ("cart", "theta1", "theta2")):
+    rows = signal_metrics(traj)
+    for ax, name in zip(_axes_column(fig, 3), ("cart", "theta1", "theta2"), strict=True):
         _plot_signal(ax, table, name, color="tab:blue", label=SIGNALS[name].label)
-        _mark_settling(ax, table, name, float(ref[SETPOINT_INDEX[name]]), settling_threshold)
+        _mark_settling(ax, name, float(ref[SETPOINT_INDEX[name]]), rows[name])
         ax.legend(loc="best", fontsize="small")
     fig.suptitle(f"States ({traj.status})")
     return fig

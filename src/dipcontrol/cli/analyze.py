@@ -61,7 +61,7 @@ def _controllers(args: argparse.Namespace, lin, x_ref):
     else:
         spec = {"preset": args.controller}
     ctrl = build_controller(spec, lin, x_ref=x_ref)
-    if not hasattr(ctrl, "with_setpoint") or ctrl.estimator is not None:
+    if ctrl.estimator is not None:
         raise ConfigError("analyze needs a state-feedback controller (not an LQG)")
     return [ctrl]
 

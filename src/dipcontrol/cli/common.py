@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from dipcontrol.metrics import SETTLING_DEFINITIONS
 from dipcontrol.params import Params
 from dipcontrol.serialization import dumps
 
@@ -46,14 +47,16 @@ def signal_table(signals: dict[str, dict[str, Any]]) -> list[str]:
     """Lines of the per-signal metrics table (and the paper's values when the rows have them)."""
     with_paper = any(row.get("paper") for row in signals.values())
     paper_head = f"{'paper Tr/Ts/PA':>26}" if with_paper else ""
-    lines = [f"{'signal':<8}{'rise (s)':>10}{'settle (s)':>12}{'peak':>10}{'ss error':>10}"
-             f"{paper_head}  Table II"]
+    lines = [f"{'signal':<8}{'rise (s)':>10}{'settle (s)':>12}{'band (s)':>10}{'peak':>10}"
+             f"{'ss error':>10}{paper_head}  Table II"]
     for name, row in signals.items():
         paper = row.get("paper")
         ptxt = ("/".join(f"{paper[k]:g}" for k in ("rise_time", "settling_time", "peak"))
                 if paper else "-") if with_paper else ""
         verdict = ", ".join(f"{k}: {'pass' if ok else 'FAIL'}" for k, ok in row["requirements"].items())
         lines.append(f"{name:<8}{fmt_num(row['rise_time']):>10}{fmt_num(row['settling_time']):>12}"
-                     f"{fmt_num(row['peak']):>10}{fmt_num(row['steady_state_error']):>10}"
+                     f"{fmt_num(row.get('band_settling_time')):>10}{fmt_num(row['peak']):>10}"
+                     f"{fmt_num(row['steady_state_error']):>10}"
                      f"{ptxt:>{26 if with_paper else 0}}  {verdict}")
+    lines.append(f"settle = {SETTLING_DEFINITIONS['stepinfo']}; band = {SETTLING_DEFINITIONS['band']}")
     return lines

@@ -11,6 +11,7 @@ import numpy as np
 from dipcontrol.cli.common import dumps
 from dipcontrol.comparison import METRICS, compare_with_paper, paper_trajectories
 from dipcontrol.errors import ConfigError
+from dipcontrol.metrics import SETTLING_DEFINITIONS
 from dipcontrol.runner import check_out_dir, default_out_dir, staged_folder
 
 
@@ -73,4 +74,5 @@ def run(args: argparse.Namespace) -> int:
         for r in (r for r in rows if r["plant"] == plant):
             cells = "".join(_cell(r[m], r["paper"][m]) for m in METRICS)
             print(f"{r['controller']:<12}{r['signal']:<8}{r['status']:<12}{cells}")
+    print(f"\nsettling time = {SETTLING_DEFINITIONS['stepinfo']}, as in the paper's tables")
     return 0
