@@ -10,19 +10,13 @@ the end, so a failure leaves no half-written results; a non-empty ``out_dir`` is
 
 from __future__ import annotations
 
-import os
-import shutil
 import sys
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from dipcontrol.controllers import StateFeedback
-from dipcontrol.errors import ConfigError
 from dipcontrol.linear import LinearModel
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.performance import evaluate
@@ -30,6 +24,7 @@ from dipcontrol.presets import PAPER_RESULTS
 from dipcontrol.scenario import Scenario, build_controller
 from dipcontrol.serialization import dumps
 from dipcontrol.simulation import Trajectory, simulate
+from dipcontrol.staging import check_out_dir, staged_folder
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,40 +75,6 @@ def execute(scenario: Scenario) -> RunResult:
         "versions": versions(),
     })
     return RunResult(scenario, lin, ctrl, traj, metrics)
-
-
-def default_out_dir(name: str, root: str | Path = "runs") -> Path:
-    from datetime import datetime
-
-    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in name) or "run"
-    return Path(root) / f"{datetime.now():%Y%m%d-%H%M%S}-{safe}"
-
-
-def check_out_dir(out_dir: str | Path, force: bool) -> Path:
-    """Refuse an existing non-empty results folder unless ``force`` (one-line ConfigError)."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir()) and not force)):
-        raise ConfigError(f"output folder {out_dir} is not empty; choose another --out or add --force")
-    return out_dir
-
-
-@contextmanager
-def staged_folder(out_dir: Path) -> Iterator[Path]:
-    """Yield a temporary folder beside ``out_dir``; on success move its files into ``out_dir``,
-    on any error delete it, so that a failure leaves no half-written results."""
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".dipcontrol-", dir=out_dir.parent))
-    try:
-        yield tmp
-        if out_dir.exists():
-            for path in tmp.iterdir():
-                os.replace(path, out_dir / path.name)
-            tmp.rmdir()
-        else:
-            os.rename(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path, *, force: bool = False,

@@ -9,8 +9,8 @@ from dipcontrol.cli.common import add_plant_arguments, dumps, params_from_args
 from dipcontrol.errors import ConfigError
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT
-from dipcontrol.runner import check_out_dir, staged_folder
 from dipcontrol.scenario import build_controller, controller_table, read_toml
+from dipcontrol.staging import check_out_dir, staged_folder
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

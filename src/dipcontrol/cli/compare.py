@@ -11,7 +11,7 @@ import numpy as np
 from dipcontrol.cli.common import dumps
 from dipcontrol.comparison import METRICS, compare_with_paper, paper_trajectories
 from dipcontrol.errors import ConfigError
-from dipcontrol.runner import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

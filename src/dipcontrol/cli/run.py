@@ -18,8 +18,9 @@ from dipcontrol.cli.common import (
 )
 from dipcontrol.errors import ConfigError
 from dipcontrol.presets import CONTROLLER_PRESETS
-from dipcontrol.runner import RunResult, default_out_dir, run_scenario
+from dipcontrol.runner import RunResult, run_scenario
 from dipcontrol.scenario import Scenario, controller_table, read_toml, rig_from_dict
+from dipcontrol.staging import default_out_dir
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

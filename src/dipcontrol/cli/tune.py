@@ -29,7 +29,7 @@ from dipcontrol.cli.common import (
     signal_table,
 )
 from dipcontrol.errors import ConfigError
-from dipcontrol.runner import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
 from dipcontrol.tuning.objectives import OBJECTIVES, PLANTS, ROA_TILTS
 from dipcontrol.tuning.search import (
     METHODS,
