@@ -9,16 +9,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dipcontrol.errors import ParameterError
+from dipcontrol.errors import ConfigError, DipcontrolError, ParameterError
 
 try:  # Python 3.11+
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
+
+#: Largest TOML file :func:`read_toml` reads, bytes: parameter, scenario and controller files
+#: are a few kB, so anything near this is a mistake (a log, an image), not a configuration.
+MAX_TOML_BYTES = 10 << 20
 
 _PRESETS: dict[str, str] = {
     "habib-ayankoso": "Habib & Ayankoso, Table I, with the geometry of eqs. (5)-(6): "
@@ -26,6 +32,58 @@ _PRESETS: dict[str, str] = {
     "uniform-rods": "Table I masses and lengths as uniform slender rods: l = L/2, J = m L^2/12 "
                     "(the Japanese derivation's convention)",
 }
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a pipe (FIFO)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
+def read_toml(path: str | Path, what: str, *,
+              error: type[DipcontrolError] = ConfigError) -> dict[str, Any]:
+    """Parse the TOML file ``path``; ``what`` names it in the messages ("scenario file").
+
+    Every failure is one ``error`` (a one-line :class:`~dipcontrol.errors.DipcontrolError`):
+    a missing or unreadable file, anything that is not a regular file (a directory, a FIFO,
+    ``/dev/zero``, ``/dev/stdin``), a file over :data:`MAX_TOML_BYTES`, text that is not UTF-8
+    and invalid TOML. The file is opened without blocking and checked with ``fstat`` before a
+    byte is read, so a FIFO or a device gives the error at once instead of a read that never
+    ends; at most ``MAX_TOML_BYTES + 1`` bytes are read, whatever the file claims its size is.
+    """
+    path = Path(path)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise error(f"{what} {path} is {_file_kind(info.st_mode)}, not a regular file; "
+                        f"give the path of a TOML file")
+        limit = f"{what} {path} is larger than {MAX_TOML_BYTES >> 20} MiB; give a TOML file"
+        if info.st_size > MAX_TOML_BYTES:
+            raise error(limit)
+        with os.fdopen(fd, "rb") as file:
+            fd = -1  # the file object closes it now
+            data = file.read(MAX_TOML_BYTES + 1)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    finally:
+        if fd >= 0:
+            os.close(fd)
+    if len(data) > MAX_TOML_BYTES:
+        raise error(limit)
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {path} is not valid TOML: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -132,14 +190,11 @@ class Params:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Params:
-        """Read a TOML file holding the parameters at top level or in a ``[params]`` table."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"parameter file {path} is not valid TOML: {exc}") from None
+        """Read a TOML file holding the parameters at top level or in a ``[params]`` table.
+
+        The file is read by :func:`read_toml` (regular files up to 10 MiB; ParameterError).
+        """
+        data = read_toml(path, "parameter file", error=ParameterError)
         if set(data) == {"params"}:
             data = data["params"]
         return cls.from_dict(data)

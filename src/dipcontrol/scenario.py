@@ -48,14 +48,9 @@ import tomli_w
 from dipcontrol.controllers import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.errors import ConfigError, DipcontrolError
 from dipcontrol.linear import LinearModel
-from dipcontrol.params import Params
+from dipcontrol.params import Params, read_toml  # read_toml: the one bounded TOML reader
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT, PAPER_X0, controller_preset
 from dipcontrol.sim.effects import RigEffects
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 _CONTROLLER_KEYS = {
     "lqr": {"type", "name", "Q", "R", "sample_time"},
@@ -68,17 +63,6 @@ _CONTROLLER_KEYS = {
 def _number(value: Any) -> bool:
     """A finite real number (booleans are not numbers here)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
-
-
-def read_toml(path: str | Path, what: str) -> dict[str, Any]:
-    """Parse a TOML file, turning I/O and syntax errors into one-line ConfigErrors."""
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read {what} {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{what} {path} is not valid TOML: {exc}") from None
 
 
 def _poles(values: Any) -> np.ndarray:
