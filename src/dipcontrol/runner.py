@@ -10,6 +10,7 @@ the end, so a failure leaves no half-written results; a non-empty ``out_dir`` is
 
 from __future__ import annotations
 
+import shlex
 import sys
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -81,10 +82,17 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, force: bool = False
                  plots: bool = True, animation: bool = True, report: bool = True,
                  formats: tuple[str, ...] = ("png",), fps: int = 30, speed: float = 1.0,
                  dpi: int = 100, command: str | None = None, mp4: bool = False) -> RunResult:
-    """Execute ``scenario`` and write its results into ``out_dir`` (see module docstring)."""
+    """Execute ``scenario`` and write its results into ``out_dir`` (see module docstring).
+
+    ``command`` is the command line recorded in metrics.json (the CLI passes the one it was
+    given); None records ``dipcontrol run --config OUT_DIR/scenario.toml``, which reproduces
+    the run. Nothing here reads ``sys.argv``.
+    """
     out_dir = check_out_dir(out_dir, force)
     result = execute(scenario)
-    result.metrics["command"] = command or f"dipcontrol run --config {out_dir / 'scenario.toml'}"
+    # without the caller's command line, the command that reproduces the run from its files
+    result.metrics["command"] = command or "dipcontrol run --config " + shlex.quote(
+        str(out_dir / "scenario.toml"))
     with staged_folder(out_dir) as tmp:
         (tmp / "scenario.toml").write_text(scenario.to_toml(result.controller), encoding="utf-8")
         (tmp / "metrics.json").write_text(dumps(result.metrics), encoding="utf-8")

@@ -1,7 +1,27 @@
-"""Command-line interface: ``dipcontrol <command> ...`` (thin: parse, call the library, print).
+"""Command-line interface: ``dipcontrol [--debug] <command> ...`` (thin: parse, call the library, print).
 
-Every input error ends as one line on stderr starting with ``error:`` and exit code 2.
-Each command lives in its own module exposing ``add_parser(subparsers)`` and ``run(args)``.
+Each command lives in its own module exposing ``add_parser(subparsers)`` and ``run(args)``;
+:func:`main` parses, stores the argument list it was given on ``args.argv`` (the command that
+``run`` and ``tune`` record in their files, see :func:`~dipcontrol.cli.common.command_line`)
+and turns every exception into an exit code and at most one line on stderr.
+
+Exit codes
+----------
+0
+    Success. A simulation that falls or a tuning whose winner misses the constraints is still
+    a success: the status is part of the output (``status: fell``), not an error.
+1
+    Internal error: an exception dipcontrol did not expect, i.e. a bug. One line
+    ``error: internal error: <Type>: <message>; ...`` asks to rerun with ``--debug`` (which
+    prints the traceback) and to report it.
+2
+    Bad input: a bad flag, value or file, an output folder that is not empty, an input that
+    would need more memory or time than the machine has, or a file that cannot be written.
+    One line ``error: <what to fix>``; nothing is written.
+130
+    Interrupted (Ctrl-C); nothing half-written is left behind.
+
+No traceback reaches the user unless ``--debug`` is given (``dipcontrol --debug run ...``).
 """
 
 from __future__ import annotations
@@ -9,6 +29,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 from collections.abc import Sequence
 
 from dipcontrol import __version__
@@ -16,6 +37,13 @@ from dipcontrol.errors import DipcontrolError
 
 #: Command modules, in the order ``--help`` lists them.
 COMMANDS = ("linearize", "run", "compare", "tune", "analyze", "report")
+
+#: Exit codes (see the module docstring).
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+#: Where the one-line internal-error message sends the user.
+REPORT_HINT = ("rerun with --debug for the traceback and report it to the dipcontrol maintainers "
+               "with the command and 'dipcontrol --version'")
 
 
 class UsageError(DipcontrolError):
@@ -29,8 +57,12 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dipcontrol",
-                     description="Model, simulate and balance a double inverted pendulum on a cart.")
+                     description="Model, simulate and balance a double inverted pendulum on a cart.",
+                     epilog="exit codes: 0 success, 1 internal error (a bug; rerun with --debug), "
+                            "2 bad input, 130 interrupted")
     parser.add_argument("--version", action="version", version=f"dipcontrol {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an error (for bug reports)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:
@@ -38,18 +70,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code (0 success, 1 a run that failed its goal, 2 bad input)."""
+    """Run ``dipcontrol`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code
+    (0 success, 1 internal error, 2 bad input, 130 interrupted; see the module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv  # until parsed: an error while building the parser
     try:
         args = build_parser().parse_args(argv)
-        return int(args.handler(args) or 0)
-    except (DipcontrolError, ValueError, OSError) as exc:
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"error: {message}", file=sys.stderr)
-        return 2
+        debug = args.debug
+        args.argv = argv
+        return int(args.handler(args) or EXIT_OK)
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except (DipcontrolError, OSError) as exc:
+        if debug:
+            traceback.print_exc()
+        print(f"error: {_one_line(exc) or type(exc).__name__}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # the last resort: a bug, said in one line unless --debug
+        if debug:
+            traceback.print_exc()
+        message = _one_line(exc)
+        kind = type(exc).__name__ + (f": {message}" if message else "")
+        print(f"error: internal error: {kind}; {REPORT_HINT}", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

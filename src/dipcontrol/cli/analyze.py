@@ -5,11 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dipcontrol.cli.common import add_plant_arguments, dumps, params_from_args
+from dipcontrol.cli.common import (
+    add_controller_arguments,
+    add_plant_arguments,
+    controller_from_args,
+    dumps,
+    params_from_args,
+)
 from dipcontrol.errors import ConfigError
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT
-from dipcontrol.scenario import build_controller, controller_table, read_toml
+from dipcontrol.scenario import build_controller
 from dipcontrol.staging import check_out_dir, staged_folder
 
 
@@ -20,10 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "on N plants with parameter errors.")
     p.add_argument("kind", choices=("roa", "robustness"))
     add_plant_arguments(p)
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--controller", metavar="NAME", default="report",
-                   help=f"controller preset: {', '.join(CONTROLLER_PRESETS)} (default report)")
-    g.add_argument("--controller-file", metavar="FILE", help="TOML file with a [controller] table")
+    add_controller_arguments(p, default="report")
     p.add_argument("--compare", metavar="A,B,...", help="roa: rank several controller presets")
     p.add_argument("--u-max", type=float, metavar="N", help="force limit |u| <= N")
     p.add_argument("--x-max", type=float, metavar="M", help="track half-length |x| <= M")
@@ -56,11 +59,7 @@ def _controllers(args: argparse.Namespace, lin, x_ref):
             raise ConfigError(f"unknown controller(s) {', '.join(unknown) or '(none)'} in --compare; "
                               f"known: {', '.join(CONTROLLER_PRESETS)}")
         return [build_controller({"preset": n}, lin, x_ref=x_ref) for n in names]
-    if args.controller_file:
-        spec = controller_table(read_toml(args.controller_file, "controller file"))
-    else:
-        spec = {"preset": args.controller}
-    ctrl = build_controller(spec, lin, x_ref=x_ref)
+    ctrl = build_controller(controller_from_args(args), lin, x_ref=x_ref)
     if not hasattr(ctrl, "with_setpoint") or ctrl.estimator is not None:
         raise ConfigError("analyze needs a state-feedback controller (not an LQG)")
     return [ctrl]

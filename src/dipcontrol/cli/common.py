@@ -1,17 +1,29 @@
-"""Arguments and helpers shared by several commands."""
+"""Arguments and helpers shared by several commands.
+
+Each option group shared by commands is defined here once, with its parsing and validation:
+``--preset | --params`` (:func:`add_plant_arguments`), ``--controller | --controller-file``
+(:func:`add_controller_arguments`) and ``--format png,svg`` (:func:`add_format_argument`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import shlex
 from typing import Any
 
 import numpy as np
 
 from dipcontrol.params import Params
+from dipcontrol.presets import CONTROLLER_PRESETS
+from dipcontrol.scenario import controller_table, read_toml
 from dipcontrol.serialization import dumps
 
-__all__ = ["add_plant_arguments", "dumps", "fmt_num", "format_matrix", "params_from_args",
-           "signal_table"]
+__all__ = ["FIGURE_FORMATS", "add_controller_arguments", "add_format_argument",
+           "add_plant_arguments", "command_line", "controller_from_args", "dumps", "fmt_num",
+           "format_matrix", "params_from_args", "signal_table"]
+
+#: Image formats of ``--format``.
+FIGURE_FORMATS = ("png", "svg")
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +39,54 @@ def params_from_args(args: argparse.Namespace) -> Params:
     if getattr(args, "params", None):
         return Params.from_toml(args.params)
     return Params.preset(args.preset or "habib-ayankoso")
+
+
+def add_controller_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
+    """``--controller NAME | --controller-file FILE``; ``default`` is the preset used without
+    either (None: the command has its own, e.g. the scenario file's)."""
+    group = parser.add_mutually_exclusive_group()
+    shown = f" (default {default})" if default else " (default: the scenario's, else report)"
+    group.add_argument("--controller", metavar="NAME", type=_controller_name,
+                       help=f"controller preset: {', '.join(CONTROLLER_PRESETS)}{shown}")
+    group.add_argument("--controller-file", metavar="FILE",
+                       help="TOML file with a [controller] table (e.g. tune's tuned.toml)")
+    parser.set_defaults(controller_default=default)
+
+
+def _controller_name(name: str) -> str:
+    if name not in CONTROLLER_PRESETS:
+        raise argparse.ArgumentTypeError(f"unknown controller {name!r}; known: "
+                                         f"{', '.join(CONTROLLER_PRESETS)}")
+    return name
+
+
+def controller_from_args(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The ``[controller]`` table the flags select: the table of ``--controller-file``,
+    ``{"preset": NAME}`` for ``--controller NAME``, else the command's default (None if none)."""
+    if args.controller_file:
+        return controller_table(read_toml(args.controller_file, "controller file"))
+    name = args.controller or args.controller_default
+    return None if name is None else {"preset": name}
+
+
+def add_format_argument(parser: argparse.ArgumentParser) -> None:
+    """``--format png,svg``: ``args.format`` is a tuple of :data:`FIGURE_FORMATS`."""
+    parser.add_argument("--format", type=_formats, default="png", metavar="png,svg",
+                        help="plot formats, comma-separated: png, svg or png,svg (default png)")
+
+
+def _formats(text: str) -> tuple[str, ...]:
+    formats = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
+    if not formats or set(formats) - set(FIGURE_FORMATS):
+        raise argparse.ArgumentTypeError(f"takes png and/or svg (comma-separated), got {text!r}")
+    return formats
+
+
+def command_line(args: argparse.Namespace) -> str | None:
+    """The command as given to :func:`dipcontrol.cli.main` (its ``argv``, shell-quoted), for
+    the files that record it; None when the handler was called without ``main``."""
+    argv = getattr(args, "argv", None)
+    return None if argv is None else "dipcontrol " + shlex.join(argv)
 
 
 def format_matrix(name: str, a: np.ndarray, digits: int = 4) -> str:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dipcontrol.cli.common import dumps
+from dipcontrol.cli.common import add_format_argument, dumps
 from dipcontrol.comparison import METRICS, compare_with_paper, paper_trajectories
 from dipcontrol.errors import ConfigError
 from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
@@ -24,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", action="store_true",
                    help="also write one overlay figure per signal (cart, theta1, theta2, u)")
     p.add_argument("--out", metavar="DIR", help="folder for --plot (default runs/<time>-compare)")
-    p.add_argument("--format", default="png", help="plot formats, comma-separated: png,svg")
+    add_format_argument(p)
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.set_defaults(handler=run)
 
@@ -52,16 +52,13 @@ def _cell(ours: float | None, paper: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     if not args.t_final > 0:
-        raise ValueError(f"--t-final must be > 0, got {args.t_final}")
-    formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
-    if not formats or set(formats) - {"png", "svg"}:
-        raise ConfigError(f"--format takes png and/or svg, got {args.format!r}")
+        raise ConfigError(f"--t-final must be > 0, got {args.t_final}")
     out = check_out_dir(args.out or default_out_dir("compare"), args.force) if args.plot else None
     runs = {plant: paper_trajectories(args.t_final, plant) for plant in ("linear", "nonlinear")}
     rows = compare_with_paper(t_final=args.t_final, runs=runs)
     if out is not None:
         with staged_folder(out) as tmp:
-            files = write_overlays(tmp, runs, formats)
+            files = write_overlays(tmp, runs, args.format)
         print(f"wrote {len(files)} figures to {out}", file=sys.stderr)
     if args.json:
         print(dumps([{k: v for k, v in r.items() if k != "relative_difference"} for r in rows]))

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import shlex
-import sys
 from typing import Any
 
 from dipcontrol.cli.common import (
+    add_controller_arguments,
+    add_format_argument,
     add_plant_arguments,
+    command_line,
+    controller_from_args,
     dumps,
     fmt_num,
     format_matrix,
@@ -17,9 +19,8 @@ from dipcontrol.cli.common import (
     signal_table,
 )
 from dipcontrol.errors import ConfigError
-from dipcontrol.presets import CONTROLLER_PRESETS
 from dipcontrol.runner import RunResult, run_scenario
-from dipcontrol.scenario import Scenario, controller_table, read_toml, rig_from_dict
+from dipcontrol.scenario import Scenario, rig_from_dict
 from dipcontrol.staging import default_out_dir
 
 
@@ -30,10 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "plots, animation.gif and report.html into --out.")
     p.add_argument("--config", metavar="FILE", help="scenario TOML file (flags override it)")
     add_plant_arguments(p)
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--controller", metavar="NAME",
-                   help=f"controller preset: {', '.join(CONTROLLER_PRESETS)} (default report)")
-    g.add_argument("--controller-file", metavar="FILE", help="TOML file with a [controller] table")
+    add_controller_arguments(p, default=None)
     p.add_argument("--x0", metavar="X", type=float, nargs=6,
                    help="initial state x xdot theta1 theta1dot theta2 theta2dot (SI, rad)")
     p.add_argument("--setpoint", type=float, metavar="M", help="cart set-point in m (default 0.1)")
@@ -59,7 +57,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--mp4", action="store_true",
                    help="also write animation.mp4 (needs the mp4 extra: pip install 'dipcontrol[mp4]')")
-    p.add_argument("--format", default="png", help="plot formats, comma-separated: png,svg")
+    add_format_argument(p)
     p.add_argument("--fps", type=int, default=30, help="animation frames per second")
     p.add_argument("--speed", type=float, default=1.0, help="animation speed (1 = real time)")
     p.add_argument("--dpi", type=int, default=100, help="plot and animation resolution")
@@ -72,13 +70,9 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     changes: dict[str, Any] = {}
     if args.preset or args.params:
         changes["params"] = params_from_args(args)
-    if args.controller:
-        changes["controller"] = {"preset": args.controller}
-        if args.controller not in CONTROLLER_PRESETS:
-            raise ConfigError(f"unknown controller {args.controller!r}; known: "
-                              f"{', '.join(CONTROLLER_PRESETS)}")
-    if args.controller_file:
-        changes["controller"] = controller_table(read_toml(args.controller_file, "controller file"))
+    controller = controller_from_args(args)
+    if controller is not None:
+        changes["controller"] = controller
     for flag, key in (("x0", "x0"), ("setpoint", "setpoint"), ("t_final", "t_final"),
                       ("u_max", "u_max"), ("x_max", "x_max"), ("plant", "plant")):
         value = getattr(args, flag)
@@ -104,21 +98,16 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def run(args: argparse.Namespace) -> int:
-    formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
-    bad = sorted(set(formats) - {"png", "svg"})
-    if bad or not formats:
-        raise ConfigError(f"--format takes png and/or svg, got {args.format!r}")
     if args.fps <= 0 or args.speed <= 0 or args.dpi <= 0:
         raise ConfigError("--fps, --speed and --dpi must be > 0")
     if args.mp4 and args.no_animation:
         raise ConfigError("--mp4 needs the animation; drop --no-animation")
     scenario = scenario_from_args(args)
     out = args.out or default_out_dir(scenario.name)
-    command = "dipcontrol " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] \
-        else None
+    command = command_line(args)
     result = run_scenario(scenario, out, force=args.force, plots=not args.no_plots,
                           animation=not args.no_animation, report=not args.no_report,
-                          formats=formats, fps=args.fps, speed=args.speed, dpi=args.dpi,
+                          formats=args.format, fps=args.fps, speed=args.speed, dpi=args.dpi,
                           command=command, mp4=args.mp4)
     if args.json:
         print(dumps(result.metrics))

@@ -1,9 +1,10 @@
 """``dipcontrol tune``: GA/PSO search of the LQR weights Q, R, checked on the nonlinear plant.
 
-Prints a progress bar on stderr, then the best weights, gain, objective terms, the metrics of
-the winner's nonlinear simulation and whether the paper's own GA and PSO weights stabilise
-the nonlinear plant (with ``--objective roa`` also the exact check of the winner's equal-tilt
-region of attraction and settling time, :func:`~dipcontrol.tuning.search.roa_check`);
+Shows its progress on stderr (a bar on a terminal, an occasional plain line in a log), then
+prints the best weights, gain, objective terms, the metrics of the winner's nonlinear
+simulation and whether the paper's own GA and PSO weights stabilise the nonlinear plant
+(with ``--objective roa`` also the exact check of the winner's equal-tilt region of
+attraction and settling time, :func:`~dipcontrol.tuning.search.roa_check`);
 writes ``tuned.toml`` (a ``[controller]`` table for ``dipcontrol run --controller-file``),
 ``history.csv`` and ``result.json`` into ``--out``.
 The files are written into a temporary folder beside ``--out`` and moved into place at the
@@ -13,15 +14,17 @@ end, so an error leaves nothing half-written.
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
+import time
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 import tomli_w
 
 from dipcontrol.cli.common import (
     add_plant_arguments,
+    command_line,
     dumps,
     fmt_num,
     format_matrix,
@@ -51,7 +54,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "genetic algorithm or a particle swarm, check the winner "
                                    "on the nonlinear plant and write tuned.toml, history.csv "
                                    "and result.json into --out.")
-    p.add_argument("--method", required=True, metavar="NAME", help=" | ".join(METHODS))
+    p.add_argument("--method", default="pso", metavar="NAME",
+                   help=f"{' | '.join(METHODS)} (default pso)")
     p.add_argument("--population", type=int, default=100, help="candidates per generation")
     p.add_argument("--generations", type=int, default=50, help="maximum generations")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -94,31 +98,76 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
-class _ProgressBar:
-    """A one-line progress bar on stderr, redrawn after every generation."""
+class _ProgressLog:
+    """The search's progress on stderr, after every generation.
 
+    On a terminal a ``tqdm`` bar (or, without tqdm, one line redrawn in place). Anywhere else
+    (a log file, a pipe, CI) no carriage returns: one plain line at most every
+    :attr:`EVERY_SECONDS` seconds, and the last generation's line when the search ends.
+    """
+
+    EVERY_SECONDS = 5.0
     WIDTH = 30
 
-    def __init__(self) -> None:
-        self.drawn = False
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.terminal = bool(isatty and isatty())
+        self.bar = None
+        self.redrawn = False  # the in-place line needs its newline at the end
+        self.printed_at: float | None = None
+        self.pending: Progress | None = None
 
     def __call__(self, p: Progress) -> None:
+        if self.terminal:
+            self._draw(p)
+            return
+        now = time.monotonic()
+        if self.printed_at is None or now - self.printed_at >= self.EVERY_SECONDS:
+            self._line(p)
+            self.printed_at, self.pending = now, None
+        else:
+            self.pending = p
+
+    def _draw(self, p: Progress) -> None:
+        if self.bar is None and not self.redrawn:
+            try:
+                from tqdm import tqdm
+            except ImportError:  # a dependency, but the bar is no reason to fail
+                pass
+            else:
+                self.bar = tqdm(total=p.generations, desc="tune", unit="gen", file=self.stream,
+                                dynamic_ncols=True)
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"best {p.best:.6g}", refresh=False)
+            self.bar.update(p.generation - self.bar.n)
+            return
         done = self.WIDTH * p.generation // p.generations
-        sys.stderr.write(f"\r[{'#' * done}{'.' * (self.WIDTH - done)}] generation "
-                         f"{p.generation}/{p.generations}  best {p.best:.6g}  {p.seconds:.1f} s")
-        sys.stderr.flush()
-        self.drawn = True
+        self.stream.write(f"\r[{'#' * done}{'.' * (self.WIDTH - done)}] generation "
+                          f"{p.generation}/{p.generations}  best {p.best:.6g}  {p.seconds:.1f} s")
+        self.stream.flush()
+        self.redrawn = True
+
+    def _line(self, p: Progress) -> None:
+        self.stream.write(f"generation {p.generation}/{p.generations}  best {p.best:.6g}  "
+                          f"{p.evaluations} evaluations  {p.seconds:.1f} s\n")
+        self.stream.flush()
 
     def close(self) -> None:
-        if self.drawn:
-            sys.stderr.write("\n")
+        if self.bar is not None:
+            self.bar.close()
+        elif self.redrawn:
+            self.stream.write("\n")
+        elif self.pending is not None:
+            self._line(self.pending)
+        self.pending = None
 
 
 def run(args: argparse.Namespace) -> int:
     out = check_out_dir(args.out or default_out_dir(f"tune-{args.method}"), args.force)
     params = params_from_args(args)
     tilts = _tilts(args)
-    bar = _ProgressBar()
+    bar = _ProgressLog()
     try:
         result = tune(args.method, population=args.population, generations=args.generations,
                       seed=args.seed, plant=args.plant, objective=args.objective,
@@ -129,8 +178,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     paper = paper_weights_status(u_max=args.u_max, params=params, t_final=args.t_final)
-    command = "dipcontrol " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] \
-        else None
+    command = command_line(args)
     document = {**result.to_dict(), "paper_weights_nonlinear_status": paper, "command": command}
     header = f"# {command}\n" if command else ""
     from dipcontrol.viz import plot_convergence, save_figure
