@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import shlex
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -57,6 +60,10 @@ def test_linearize_params_file(capsys, tmp_path):
     (["run", "--t-final", "-1"] + NO_MEDIA, "t_final must be > 0"),
     (["run", "--format", "jpg"], "--format"),
     (["compare", "--t-final", "0"], "t-final"),
+    (["compare", "--format", "png,gif"], "--format"),
+    (["analyze", "robustness", "--samples", "1e10"], "argument --samples: invalid int value"),
+    (["tune", "--population", "1e8"], "argument --population: invalid int value"),
+    (["analyze", "roa", "--controller", "nope"], "unknown controller 'nope'"),
 ])
 def test_bad_input_one_line_exit_2(capsys, args, match):
     code, out, err = run_cli(capsys, *args)
@@ -245,3 +252,168 @@ def test_compare_plot_refuses_a_non_empty_folder(capsys, tmp_path):
     (tmp_path / "keep.txt").write_text("x")
     code, _, err = run_cli(capsys, "compare", "--plot", "--out", str(tmp_path), "--t-final", "1")
     assert code == 2 and "--force" in err and sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+# --- habits: the recorded command, exit codes, the last-resort handler, progress ----------
+
+
+def test_recorded_command_is_mains_argv_not_sys_argv(capsys, tmp_path, monkeypatch):
+    """Called from Python, run and tune record the argv given to main, shell-quoted."""
+    monkeypatch.setattr(sys, "argv", ["pytest", "--caller's", "own", "line"])
+    out = tmp_path / "with space" / "run"
+    args = ["run", *NO_MEDIA, "--t-final", "1", "--out", str(out)]
+    assert run_cli(capsys, *args)[0] == 0
+    expected = "dipcontrol " + " ".join(shlex.quote(a) for a in args)
+    assert json.loads((out / "metrics.json").read_text())["command"] == expected
+    tuned = tmp_path / "tuned"
+    args = ["tune", "--population", "4", "--generations", "1", "--json", "--out", str(tuned)]
+    code, text, _ = run_cli(capsys, *args)
+    expected = "dipcontrol " + " ".join(shlex.quote(a) for a in args)
+    assert code == 0 and json.loads(text)["method"] == "pso"  # --method defaults to pso
+    assert json.loads((tuned / "result.json").read_text())["command"] == expected
+    assert (tuned / "tuned.toml").read_text().splitlines()[0] == f"# {expected}"
+
+
+def _raise(exc):
+    def handler(args):
+        raise exc
+    return handler
+
+
+def test_internal_error_is_one_line_exit_1_without_debug(capsys, monkeypatch):
+    monkeypatch.setattr("dipcontrol.cli.linearize.run", _raise(RuntimeError("boom\nsecond line")))
+    code, out, err = run_cli(capsys, "linearize")
+    assert code == 1 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("error: internal error: RuntimeError: boom second line; ")
+    assert "--debug" in err and "report it" in err
+
+
+def test_debug_shows_the_traceback(capsys, monkeypatch):
+    monkeypatch.setattr("dipcontrol.cli.linearize.run", _raise(RuntimeError("boom")))
+    code, _, err = run_cli(capsys, "--debug", "linearize")
+    assert code == 1 and "Traceback (most recent call last)" in err
+    assert err.splitlines()[-1].startswith("error: internal error: RuntimeError: boom")
+
+
+def test_interrupt_exits_130(capsys, monkeypatch):
+    monkeypatch.setattr("dipcontrol.cli.linearize.run", _raise(KeyboardInterrupt()))
+    code, _, err = run_cli(capsys, "linearize")
+    assert code == 130 and err == "error: interrupted\n"
+
+
+def test_tune_progress_off_a_terminal_has_no_carriage_returns(capfd, tmp_path):
+    code = main(["tune", "--population", "4", "--generations", "3", "--out", str(tmp_path / "t")])
+    _, err = capfd.readouterr()
+    assert code == 0 and "\r" not in err and "generation 3/3" in err
+
+
+def test_progress_log_prints_at_most_one_line_every_few_seconds(monkeypatch):
+    import io
+
+    from dipcontrol.cli import tune as tune_cli
+    from dipcontrol.tuning.search import Progress
+
+    clock = iter(np.arange(0.0, 10.0, 0.1))  # 100 generations in 10 s
+    monkeypatch.setattr(tune_cli.time, "monotonic", lambda: next(clock))
+    stream = io.StringIO()
+    log = tune_cli._ProgressLog(stream)
+    for g in range(1, 101):
+        log(Progress(g, 100, 4 * g, 1.0 / g, g / 10))
+    log.close()
+    lines = stream.getvalue().splitlines()
+    assert "\r" not in stream.getvalue()
+    assert len(lines) == 3 and lines[-1].startswith("generation 100/100")  # at 0 s, 5 s, the end
+
+
+def test_progress_on_a_terminal_redraws_one_line():
+    import io
+
+    from dipcontrol.cli.tune import _ProgressLog
+    from dipcontrol.tuning.search import Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    log = _ProgressLog(Terminal())
+    for g in (1, 2):
+        log(Progress(g, 2, 4 * g, 1.0, 0.1 * g))
+    log.close()
+    text = log.stream.getvalue()
+    assert "\r" in text and text.endswith("\n")
+
+
+# --- bounds, tried as a new user would -------------------------------------------------------
+
+posix_only = pytest.mark.skipif(sys.platform == "win32", reason="needs /dev/zero and FIFOs")
+
+
+@posix_only
+@pytest.mark.parametrize("command", [
+    ["run", "--config", "{dir}"],
+    ["run", "--config", "/dev/zero"],
+    ["run", "--config", "{fifo}"],
+    ["run", "--config", "{big}"],
+    ["run", "--params", "/dev/zero"],
+    ["run", "--controller-file", "/dev/zero"],
+    ["run", "--controller-file", "{fifo}"],
+    ["linearize", "--params", "{fifo}"],
+    ["analyze", "roa", "--controller-file", "/dev/zero", "--grid", "3"],
+])
+def test_files_that_are_not_regular_or_too_large_exit_2(capsys, tmp_path, command):
+    """No read that never ends: one error line, exit 2, nothing written."""
+    (tmp_path / "dir").mkdir()
+    os.mkfifo(tmp_path / "fifo")
+    with open(tmp_path / "big.toml", "wb") as f:  # sparse: 11 MiB on paper, no disk used
+        f.truncate(11 << 20)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    args = [a.format(dir=tmp_path / "dir", fifo=tmp_path / "fifo", big=tmp_path / "big.toml")
+            for a in command]
+    extra = [*NO_MEDIA, "--out", str(tmp_path / "o")] if command[0] == "run" else []
+    code, out, err = run_cli(capsys, *args, *extra)
+    assert code == 2 and out == "" and err.startswith("error: ") and err.count("\n") == 1
+    assert ("not a regular file" in err) or ("larger than 10 MiB" in err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def new_user(tmp_path, *args, stdin=subprocess.DEVNULL, timeout=180):
+    """``dipcontrol ARGS`` in a fresh process in ``tmp_path``, as someone at a shell would run
+    it. Its address space is capped (POSIX) at what ``check_memory`` allows plus 2 GiB for the
+    interpreter, so that a missing bound fails the test with a MemoryError instead of taking
+    the machine's memory, while anything the bounds let through still fits."""
+    from dipcontrol._validation import MEMORY_FRACTION, physical_memory
+
+    cap = int(MEMORY_FRACTION * physical_memory()) + (2 << 30)
+
+    def cap_memory():
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(Path(__file__).parents[1] / "src"), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-m", "dipcontrol", *args], cwd=tmp_path, env=env,
+                          stdin=stdin, capture_output=True, text=True, timeout=timeout,
+                          preexec_fn=cap_memory if os.name == "posix" else None)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@posix_only
+def test_params_from_a_pipe_on_stdin_exit_2(tmp_path):
+    """``--params /dev/stdin`` with an open pipe that never ends: refused at once."""
+    code, out, err = new_user(tmp_path, "linearize", "--params", "/dev/stdin",
+                              stdin=subprocess.PIPE, timeout=60)
+    assert code == 2 and out == "" and err.startswith("error: ") and err.count("\n") == 1
+    assert "not a regular file" in err
+
+
+@pytest.mark.parametrize("args", [
+    ["run", "--t-final", "1e12", *NO_MEDIA, "--out", "o"],
+    ["analyze", "roa", "--grid", "100000", "--out", "o"],
+    ["analyze", "robustness", "--samples", "10000000000", "--out", "o"],
+    ["tune", "--population", "100000000", "--out", "o"],
+], ids=["run-t-final", "roa-grid", "robustness-samples", "tune-population"])
+def test_inputs_beyond_the_machine_exit_2_one_line_nothing_written(tmp_path, args):
+    code, out, err = new_user(tmp_path, *args)
+    assert err.startswith("error: ") and err.count("\n") == 1 and "internal error" not in err, err
+    assert code == 2 and out == "" and list(tmp_path.iterdir()) == []
