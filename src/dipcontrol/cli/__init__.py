@@ -88,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (DipcontrolError, OSError) as exc:
-        if debug:
+        if debug and not isinstance(exc, UsageError):  # argparse's own frames help nobody
             traceback.print_exc()
         print(f"error: {_one_line(exc) or type(exc).__name__}", file=sys.stderr)
         return EXIT_BAD_INPUT
