@@ -23,6 +23,12 @@ STATE_NAMES = "[x, xdot, theta1, theta1dot, theta2, theta2dot]"
 MEMORY_FRACTION = 0.5
 #: Largest number of fixed steps one call may plan (rows x steps of the batch kernel).
 MAX_WORK_STEPS = 5e11
+#: Bytes held per row of a batch of closed loops (inputs, outputs and their copies): an upper
+#: estimate used before a grid or a sample set is built.
+BATCH_ROW_BYTES = 1024
+#: Bytes held per candidate while a population is scored on the linear plant (stacked
+#: Hamiltonians, their eigenvectors, sampled responses): an upper estimate.
+CANDIDATE_BYTES = 64 * 1024
 
 
 def is_number(value: Any) -> bool:

@@ -14,11 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from dipcontrol.errors import ParameterError
-
-try:  # Python 3.11+
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from dipcontrol.serialization import read_toml
 
 _PRESETS: dict[str, str] = {
     "habib-ayankoso": "Habib & Ayankoso, Table I, with the geometry of eqs. (5)-(6): "
@@ -132,14 +128,11 @@ class Params:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Params:
-        """Read a TOML file holding the parameters at top level or in a ``[params]`` table."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"parameter file {path} is not valid TOML: {exc}") from None
+        """Read a TOML file holding the parameters at top level or in a ``[params]`` table.
+
+        The file is read by :func:`read_toml` (regular files up to 10 MiB; ParameterError).
+        """
+        data = read_toml(path, "parameter file", error=ParameterError)
         if set(data) == {"params"}:
             data = data["params"]
         return cls.from_dict(data)

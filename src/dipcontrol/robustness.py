@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from dipcontrol import _validation as check
 from dipcontrol.controllers import StateFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.metrics import recovered, settling_bands
@@ -31,10 +32,10 @@ from dipcontrol.recovery import max_equal_tilt
 PERTURBED = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "b0", "b1", "b2")
 
 
-def _check_grid(grid: int) -> int:
-    if not isinstance(grid, (int, np.integer)) or grid < 2:
-        raise ConfigError(f"grid must be a whole number >= 2, got {grid!r}")
-    return int(grid)
+def _check_rows(rows: int, t_final: float, dt: float, what: str, fix: str) -> None:
+    """Refuse a batch of ``rows`` closed loops beyond the machine's memory or time."""
+    check.check_memory(rows * check.BATCH_ROW_BYTES, what, fix)
+    check.check_steps(rows * t_final / dt, what, f"{fix} or a larger dt")
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,9 +83,10 @@ def region_of_attraction(params: Params, controller: StateFeedback, grid: int = 
     """Simulate a grid x grid of initial tilts in [-max, max]^2 deg at once; bisect the diagonal."""
     from dipcontrol.sim.batch import COMPLETED, simulate_batch
 
-    grid = _check_grid(grid)
+    grid = check.count("grid", grid, 2)
     if not max_angle_deg > 0:
         raise ConfigError(f"max_angle_deg must be > 0, got {max_angle_deg!r}")
+    _check_rows(grid * grid, t_final, dt, f"a {grid} x {grid} grid", "use a smaller grid")
     start = time.perf_counter()
     ref = np.zeros(6) if x_ref is None else np.asarray(x_ref, dtype=float)
     ctrl = controller.with_setpoint(ref)
@@ -137,8 +139,9 @@ class MonteCarloResult:
 
 def sample_params(params: Params, samples: int, spread: float, seed: int) -> np.ndarray:
     """(samples, 13) parameter rows with each of PERTURBED scaled by U(1 - spread, 1 + spread)."""
-    if not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ConfigError(f"samples must be a whole number >= 1, got {samples!r}")
+    samples = check.count("samples", samples, 1)
+    check.check_memory(samples * check.BATCH_ROW_BYTES, f"{samples} plant samples",
+                       "use fewer samples, or run them in chunks")
     if not 0 <= spread < 1:
         raise ConfigError(f"spread must be in [0, 1) (a fraction, 0.05 = 5 %), got {spread!r}")
     names = list(params.to_dict())
@@ -166,6 +169,7 @@ def monte_carlo(params: Params, controller: StateFeedback, samples: int = 1000,
 
     start = time.perf_counter()
     rows = sample_params(params, samples, spread, seed)
+    _check_rows(samples, t_final, dt, f"{samples} plant samples", "use fewer samples")
     x0 = PAPER_X0 if x0 is None else np.asarray(x0, dtype=float)
     ref = controller.x_ref
     band = settling_bands(x0, ref)

@@ -10,12 +10,8 @@ the end, so a failure leaves no half-written results; a non-empty ``out_dir`` is
 
 from __future__ import annotations
 
-import os
-import shutil
+import shlex
 import sys
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -23,7 +19,6 @@ from typing import Any
 
 from dipcontrol.contract import Controller
 from dipcontrol.controllers import DLQR, LQR, PolePlacement
-from dipcontrol.errors import ConfigError
 from dipcontrol.estimation import LQG
 from dipcontrol.linear import LinearModel
 from dipcontrol.model import DoublePendulumCart
@@ -32,6 +27,7 @@ from dipcontrol.presets import PAPER_RESULTS
 from dipcontrol.scenario import Scenario, build_controller
 from dipcontrol.serialization import dumps
 from dipcontrol.sim import Trajectory, simulate
+from dipcontrol.staging import check_out_dir, staged_folder
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,48 +81,21 @@ def execute(scenario: Scenario) -> RunResult:
     return RunResult(scenario, lin, ctrl, traj, metrics)
 
 
-def default_out_dir(name: str, root: str | Path = "runs") -> Path:
-    from datetime import datetime
-
-    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in name) or "run"
-    return Path(root) / f"{datetime.now():%Y%m%d-%H%M%S}-{safe}"
-
-
-def check_out_dir(out_dir: str | Path, force: bool) -> Path:
-    """Refuse an existing non-empty results folder unless ``force`` (one-line ConfigError)."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir()) and not force)):
-        raise ConfigError(f"output folder {out_dir} is not empty; choose another --out or add --force")
-    return out_dir
-
-
-@contextmanager
-def staged_folder(out_dir: Path) -> Iterator[Path]:
-    """Yield a temporary folder beside ``out_dir``; on success move its files into ``out_dir``,
-    on any error delete it, so that a failure leaves no half-written results."""
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".dipcontrol-", dir=out_dir.parent))
-    try:
-        yield tmp
-        if out_dir.exists():
-            for path in tmp.iterdir():
-                os.replace(path, out_dir / path.name)
-            tmp.rmdir()
-        else:
-            os.rename(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def run_scenario(scenario: Scenario, out_dir: str | Path, *, force: bool = False,
                  plots: bool = True, animation: bool = True, report: bool = True,
                  formats: tuple[str, ...] = ("png",), fps: int = 30, speed: float = 1.0,
                  dpi: int = 100, command: str | None = None, mp4: bool = False) -> RunResult:
-    """Execute ``scenario`` and write its results into ``out_dir`` (see module docstring)."""
+    """Execute ``scenario`` and write its results into ``out_dir`` (see module docstring).
+
+    ``command`` is the command line recorded in metrics.json (the CLI passes the one it was
+    given); None records ``dipcontrol run --config OUT_DIR/scenario.toml``, which reproduces
+    the run. Nothing here reads ``sys.argv``.
+    """
     out_dir = check_out_dir(out_dir, force)
     result = execute(scenario)
-    result.metrics["command"] = command or f"dipcontrol run --config {out_dir / 'scenario.toml'}"
+    # without the caller's command line, the command that reproduces the run from its files
+    result.metrics["command"] = command or "dipcontrol run --config " + shlex.quote(
+        str(out_dir / "scenario.toml"))
     with staged_folder(out_dir) as tmp:
         (tmp / "scenario.toml").write_text(scenario.to_toml(result.controller), encoding="utf-8")
         (tmp / "metrics.json").write_text(dumps(result.metrics), encoding="utf-8")

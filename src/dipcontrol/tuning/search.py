@@ -80,6 +80,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dipcontrol import _validation as check
 from dipcontrol.controllers import LQR, DesignError
 from dipcontrol.errors import ConfigError
 from dipcontrol.metrics import band_settling_times, settling_bands
@@ -400,6 +401,11 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
         raise ConfigError(f"unknown objective {objective!r}; use one of {', '.join(OBJECTIVES)}")
     population = _count("population", population, 2)
     generations = _count("generations", generations, 1)
+    check.check_memory(population * check.CANDIDATE_BYTES, f"a population of {population}",
+                       "use a smaller population")
+    check.check_steps(population * generations * t_final / dt if plant != "linear" else 0.0,
+                      f"{population} x {generations} candidates on the nonlinear plant",
+                      "use a smaller population, fewer generations or a larger dt")
     seed = _count("seed", seed, 0)
     time_limit = _optional_positive("time_limit", time_limit)
     tol = _optional_positive("tol", tol, allow_zero=True)
