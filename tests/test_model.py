@@ -295,8 +295,31 @@ def test_linear_model_controllability(paper_linear):
     assert 1 < paper_linear.controllability_condition() < 1e8
     ss = paper_linear.to_statespace()
     np.testing.assert_allclose(ss.A, paper_linear.A)
-    poles = paper_linear.poles()
-    np.testing.assert_allclose(np.sort(poles.real), np.sort(np.linalg.eigvals(paper_linear.A).real))
+
+
+def test_upright_poles_from_mass_matrix_and_potential_hessian(paper_plant, paper_linear):
+    """Independent of A: the frictionless linearisation is M q'' + H q = 0 with M the mass
+    matrix at upright and H the Hessian of the potential energy (central differences), so the
+    poles are +-sqrt of the eigenvalues of -M^-1 H."""
+    h = 1e-4
+    eye = np.eye(3)
+
+    def potential(q):
+        return float(paper_plant.energy([q[0], 0, q[1], 0, q[2], 0]).potential)
+
+    H = np.array([[(potential(h * (eye[i] + eye[j])) - potential(h * (eye[i] - eye[j]))
+                    - potential(h * (eye[j] - eye[i])) + potential(-h * (eye[i] + eye[j])))
+                   / (4 * h * h) for j in range(3)] for i in range(3)])
+    M = paper_plant.mass_matrix([0.0, 0.0, 0.0])
+    s2 = np.linalg.eigvals(-np.linalg.solve(M, H)).astype(complex)
+    expected = np.concatenate([np.sqrt(s2), -np.sqrt(s2)])
+    got = paper_linear.poles()
+
+    def by_value(p):
+        return p[np.lexsort((np.round(p.imag, 6), np.round(p.real, 6)))]
+
+    np.testing.assert_allclose(by_value(got), by_value(expected), atol=1e-4)
+    assert np.sum(np.abs(got) < 1e-6) == 2  # the free cart: a double pole at 0
 
 
 def test_uncontrollable_model_is_reported():

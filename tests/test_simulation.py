@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import scipy.linalg
@@ -88,19 +86,16 @@ def test_force_limit_and_track_limit(paper_plant, paper_linear):
 def test_diverging_run_returns_quickly(paper_plant):
     """Positive feedback on the cart position: the state runs away and the run says so."""
     runaway = StateFeedback(K=[[-1e3, 0, 0, 0, 0, 0]], name="runaway")
-    start = time.monotonic()
     traj = simulate(paper_plant, runaway, [0.01, 0, 0, 0, 0, 0], 10.0, fall_angle=None)
-    assert time.monotonic() - start < 5
-    assert traj.status == "diverged" and traj.t_event < 2.0
+    assert traj.status == "diverged" and traj.t_event < 2.0 and "passed 10000" in traj.message
 
 
 def test_stiff_run_is_bounded_by_wall_time(paper_plant):
     """Absurd gains make the loop extremely stiff: the budget ends it, with the part done."""
     stiff = StateFeedback(K=np.full((1, 6), -1e9), name="stiff")
-    start = time.monotonic()
     traj = simulate(paper_plant, stiff, PAPER_X0, 10.0, fall_angle=None, max_wall_time=1.0)
-    assert time.monotonic() - start < 3
     assert traj.status == "diverged" and "wall-time" in traj.message
+    assert traj.t_event < 10.0 and traj.t[-1] == traj.t_event  # the part done, up to the stop
 
 
 def test_wall_time_budget(paper_plant, paper_linear):
@@ -114,15 +109,22 @@ def test_not_settled_status(paper_plant, paper_linear):
     assert simulate(paper_plant, c, PAPER_X0, 2.0).status == "not_settled"
 
 
-def test_rk4_converges_fourth_order_and_euler_drifts(paper_plant, paper_linear):
-    c = controller_preset("paper-q2", paper_linear, x_ref=REF)
-    exact = simulate(paper_plant, c, PAPER_X0, 1.0, rtol=1e-12, atol=1e-13).x[-1]
-    errs = [np.abs(simulate(paper_plant, c, PAPER_X0, 1.0, method="rk4", dt=dt).x[-1] - exact).max()
-            for dt in (2e-3, 1e-3)]
-    # force held over each step: the scheme is first order in the hold, so expect >= 1st order
-    assert errs[1] < errs[0] / 1.8
-    euler = np.abs(simulate(paper_plant, c, PAPER_X0, 1.0, method="euler", dt=1e-3).x[-1] - exact).max()
-    assert euler > 3 * errs[1]
+def test_sampled_rk4_is_fourth_order_and_euler_first_order(paper_plant, paper_linear):
+    """With the force held over 10 ms samples, RK4 sub-steps converge to the exact ZOH loop
+    (DOP853 between samples) at order 4 and Euler at order 1: halving dt divides their errors
+    by about 16 and 2."""
+    c = DLQR(paper_linear, np.eye(6), 1.0, 0.01, x_ref=REF)
+    exact = simulate(paper_plant, c, PAPER_X0, 1.0, rtol=1e-13, atol=1e-14).x[-1]
+
+    def error(method, dt):
+        return np.abs(simulate(paper_plant, c, PAPER_X0, 1.0, method=method, dt=dt).x[-1]
+                      - exact).max()
+
+    rk4 = [error("rk4", dt) for dt in (0.01, 0.005)]
+    euler = [error("euler", dt) for dt in (0.0025, 0.00125)]
+    assert 12 < rk4[0] / rk4[1] < 20
+    assert 1.7 < euler[0] / euler[1] < 2.3
+    assert euler[1] > 100 * rk4[1]
 
 
 def test_euler_drifts(paper_plant, paper_linear):
