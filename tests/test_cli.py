@@ -35,6 +35,7 @@ def test_linearize_json(capsys):
     assert d["params"] == Params().to_dict()
 
 
+@pytest.mark.slow
 def test_linearize_other_equilibrium_and_symbolic(capsys):
     code, out, _ = run_cli(capsys, "linearize", "--at", "down-down", "--preset", "uniform-rods")
     assert code == 0 and "down-down" in out and "controllable: True" in out
@@ -88,6 +89,7 @@ def test_bad_files_exit_2(capsys, tmp_path):
     assert code == 2 and err.startswith("error: ")
 
 
+@pytest.mark.slow
 def test_run_writes_reproducible_results(capsys, tmp_path):
     out = tmp_path / "run1"
     code, text, _ = run_cli(capsys, "run", *NO_MEDIA, "--out", str(out))
@@ -131,6 +133,7 @@ def test_examples_load_and_design():
         assert (np.abs(poles).max() < 1) if ctrl.sample_time else (poles.real.max() < 0), f.name
 
 
+@pytest.mark.slow
 def test_compare_json_rows_and_paper_peaks(capsys):
     code, out, _ = run_cli(capsys, "compare", "--json")
     rows = json.loads(out)
@@ -159,6 +162,7 @@ def test_q1_settling_times_on_the_paper_horizon():
         assert ts == pytest.approx(PAPER_RESULTS["paper-q1"][sig]["settling_time"], rel=0.01)
 
 
+@pytest.mark.slow
 def test_version_and_help():
     out = subprocess.run([sys.executable, "-m", "dipcontrol", "--version"], capture_output=True,
                          text=True, check=True).stdout
@@ -168,6 +172,7 @@ def test_version_and_help():
     assert "linearize" in out and "run" in out and "compare" in out
 
 
+@pytest.mark.slow
 def test_full_run_writes_media_and_report_rebuilds(capsys, tmp_path):
     out = tmp_path / "full"
     code, _, _ = run_cli(capsys, "run", "--out", str(out), "--t-final", "2", "--fps", "10",
@@ -183,6 +188,7 @@ def test_full_run_writes_media_and_report_rebuilds(capsys, tmp_path):
     assert code == 2 and err.startswith("error: ")
 
 
+@pytest.mark.slow
 def test_compare_plot(capsys, tmp_path):
     code, _, err = run_cli(capsys, "compare", "--plot", "--out", str(tmp_path / "c"), "--t-final", "3")
     files = sorted(p.name for p in (tmp_path / "c").iterdir())
@@ -413,6 +419,7 @@ def test_params_from_a_pipe_on_stdin_exit_2(tmp_path):
     ["analyze", "robustness", "--samples", "10000000000", "--out", "o"],
     ["tune", "--population", "100000000", "--out", "o"],
 ], ids=["run-t-final", "roa-grid", "robustness-samples", "tune-population"])
+@pytest.mark.slow
 def test_inputs_beyond_the_machine_exit_2_one_line_nothing_written(tmp_path, args):
     code, out, err = new_user(tmp_path, *args)
     assert err.startswith("error: ") and err.count("\n") == 1 and "internal error" not in err, err

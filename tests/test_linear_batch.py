@@ -66,6 +66,7 @@ def population():
     return Q, R, S_ref, K_ref, care_batch(A_DIP, B_DIP, Q, R)
 
 
+@pytest.mark.slow
 def test_gain_and_solution_match_scipy(population):
     _, R, S_ref, K_ref, care = population
     assert care.ok.all()

@@ -107,6 +107,7 @@ def run(tmp_path_factory, paper_plant, paper_linear):
     return folder, path, page, metrics
 
 
+@pytest.mark.slow
 def test_report_is_written_in_the_run_folder(run):
     folder, path, _, _ = run
     assert path == folder / "report.html" and path.stat().st_size > 0

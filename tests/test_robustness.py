@@ -54,6 +54,7 @@ def test_largest_equal_tilt_is_a_boundary_of_the_exact_simulator(roa, paper_plan
                       "seconds"}
 
 
+@pytest.mark.slow
 def test_force_limit_shrinks_the_region(paper_linear_module):
     ctrl = controller_preset("paper-poles", paper_linear_module)
     free = region_of_attraction(Params(), ctrl, grid=11, max_angle_deg=20, t_final=5.0)

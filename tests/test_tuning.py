@@ -35,6 +35,7 @@ def ode_runs(paper_linear):
                      rtol=1e-12, atol=1e-14, dt_out=1e-3) for q, r in CANDIDATES]
 
 
+@pytest.mark.slow
 def test_linear_j_optim_and_quadratic_match_ode(ode_runs):
     Q, R = _weights(CANDIDATES)
     j = Objective("j_optim")(Q, R)
@@ -144,6 +145,7 @@ def test_pso_full_budget_beats_the_paper_and_sits_on_the_bounds(full_pso):
     assert (np.diff(best) <= 0).all() and best[-1] == full_pso.value
 
 
+@pytest.mark.slow
 def test_ga_full_budget_beats_the_paper(full_pso):
     ga = tune("ga", population=100, generations=50, seed=0)
     paper = Objective()(*_weights([PAPER_PSO, PAPER_GA])).value
@@ -225,6 +227,7 @@ def test_paper_weights_on_the_nonlinear_plant():
 
 
 
+@pytest.mark.slow
 def test_cli_json_files_and_round_trip(tune_cli, capsys, tmp_path, paper_linear):
     out_dir = tmp_path / "tuned"
     code, out, err = tune_cli(capsys, "--method", "pso", "--population", "12",

@@ -22,6 +22,8 @@ from dipcontrol.sim import simulate
 from dipcontrol.tuning.objectives import INFEASIBLE, ROA_SETTLING_MARGIN, Objective
 from dipcontrol.tuning.search import roa_check, tune
 
+pytestmark = pytest.mark.slow  # every test here runs batched ROA searches
+
 U_MAX = 20.0
 X_REF = np.array([0.1, 0, 0, 0, 0, 0])
 STEP_DEG = 4.0  # the lead's grid: 21 points over +-40 deg, so the diagonal steps 4 deg

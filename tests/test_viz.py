@@ -180,6 +180,7 @@ def test_save_figure_png_and_svg(tmp_path, lqr_run):
         viz.save_figure(fig, tmp_path / "x", formats=("jpg",))
 
 
+@pytest.mark.slow
 def test_write_plots_energy_only_for_passive_runs(tmp_path, lqr_run, passive_run):
     active = viz.write_plots(lqr_run, tmp_path / "a")
     assert sorted(p.name for p in active) == ["control.png", "states.png", "velocities.png"]

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.errors import ConfigError
+from dipcontrol.errors import ConfigError, DipcontrolError
 
 STATE_NAMES = "[x, xdot, theta1, theta1dot, theta2, theta2dot]"
 
@@ -38,8 +38,12 @@ def is_number(value: Any) -> bool:
 
 
 def positive(name: str, value: Any, *, allow_none: bool = False, allow_zero: bool = False,
-             allow_inf: bool = False, unit: str = "") -> float | None:
-    """``value`` as a float > 0 (>= 0 with ``allow_zero``); None passes with ``allow_none``."""
+             allow_inf: bool = False, unit: str = "",
+             error: type[DipcontrolError] = ConfigError) -> float | None:
+    """``value`` as a float > 0 (>= 0 with ``allow_zero``); None passes with ``allow_none``.
+
+    ``error`` is the DipcontrolError subclass raised (a design step raises DesignError).
+    """
     if value is None and allow_none:
         return None
     ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) \
@@ -47,7 +51,7 @@ def positive(name: str, value: Any, *, allow_none: bool = False, allow_zero: boo
     if not ok or value < 0 or (value == 0 and not allow_zero):
         rule = (">= 0" if allow_zero else "> 0") + (f" {unit}" if unit else "")
         kind = "a number, inf for none" if allow_inf else "a finite number"
-        raise ConfigError(f"{name} must be {rule} ({kind}), got {value!r}")
+        raise error(f"{name} must be {rule} ({kind}), got {value!r}")
     return float(value)
 
 

@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 import scipy.linalg
 
+from dipcontrol import _validation as check
 from dipcontrol.errors import DipcontrolError
 from dipcontrol.linear import LinearModel
 
@@ -132,8 +133,7 @@ class StateFeedback:
         x_ref = np.array(self.x_ref, dtype=float)
         if x_ref.shape != (K.shape[1],) or not np.all(np.isfinite(x_ref)):
             raise DesignError(f"x_ref must be a finite state of shape ({K.shape[1]},)")
-        if self.sample_time is not None and not self.sample_time > 0:
-            raise DesignError(f"sample_time must be > 0 s, got {self.sample_time}")
+        check.positive("sample_time", self.sample_time, allow_none=True, unit="s", error=DesignError)
         for name, arr in (("K", K), ("x_ref", x_ref)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -211,8 +211,7 @@ class DLQR(StateFeedback):
 
     def __init__(self, model: LinearModel, Q: Any, R: Any, dt: float, x_ref: Any = None,
                  name: str = "dlqr") -> None:
-        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
-            raise DesignError(f"sample time dt must be > 0 s, got {dt!r}")
+        check.positive("sample time dt", dt, unit="s", error=DesignError)
         n, m = model.B.shape
         Qm, Rm = check_weights(Q, R, n, m)
         Ad, Bd = zoh(model.A, model.B, dt)
@@ -373,8 +372,7 @@ class TimeVaryingFeedback:
         if xx.shape != (m, 6) or not np.all(np.isfinite(xx)):
             raise DesignError(f"x_ref must be finite states of shape ({m}, 6), one per knot, "
                               f"got {np.shape(x_ref)}")
-        if sample_time is not None and not (np.isfinite(sample_time) and sample_time > 0):
-            raise DesignError(f"sample_time must be > 0 s, got {sample_time}")
+        check.positive("sample_time", sample_time, allow_none=True, unit="s", error=DesignError)
         for key, value in (("t", tt), ("K", KK), ("u_ff", uu), ("x_plan", xx)):
             value.setflags(write=False)
             object.__setattr__(self, key, value)

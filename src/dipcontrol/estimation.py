@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from dipcontrol import _validation as check
 from dipcontrol.controllers import (
     DesignError,
     StateFeedback,
@@ -95,7 +96,7 @@ def process_noise_covariance(A: np.ndarray, W: Any, dt: float) -> np.ndarray:
     """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
-    _check_dt(dt)
+    check.positive("sample time dt", dt, unit="s", error=DesignError)
     Wm = _process_noise(W, n)
     block = np.zeros((2 * n, 2 * n))
     block[:n, :n], block[:n, n:], block[n:, n:] = -A * dt, Wm * dt, A.T * dt
@@ -197,7 +198,7 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
     KIND = "discrete-kalman"
 
     def __init__(self, model: LinearModel, W: Any, V: Any, dt: float) -> None:
-        _check_dt(dt)
+        check.positive("sample time dt", dt, unit="s", error=DesignError)
         C = _output_matrix(model)
         Wm, Vm = check_noise(W, V, *C.shape[::-1])
         Ad, Bd = zoh(model.A, model.B, dt)
@@ -349,11 +350,6 @@ def _output_matrix(model: LinearModel) -> np.ndarray:
         raise DesignError("the estimators assume y = C x; this model has a nonzero D "
                           "(feed-through from u to y)")
     return model.C
-
-
-def _check_dt(dt: float) -> None:
-    if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
-        raise DesignError(f"sample time dt must be > 0 s, got {dt!r}")
 
 
 def _solve_riccati(solver: Any, A: np.ndarray, C: np.ndarray, W: np.ndarray,

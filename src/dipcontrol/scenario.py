@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from dipcontrol import _validation as check
 from dipcontrol.contract import Controller
 from dipcontrol.controllers import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.errors import ConfigError, DipcontrolError
@@ -61,11 +62,6 @@ _CONTROLLER_KEYS = {
     "gain": {"type", "name", "K", "sample_time"},
     "lqg": {"type", "name", "Q", "R", "W", "V", "sample_time"},
 }
-
-
-def _number(value: Any) -> bool:
-    """A finite real number (booleans are not numbers here)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
 def _poles(values: Any) -> np.ndarray:
@@ -126,7 +122,7 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
             raise ConfigError("controller type gain needs K")
         if np.size(spec["K"]) != model.n_states:
             raise ConfigError(f"controller K must have {model.n_states} entries, got {np.size(spec['K'])}")
-        if spec.get("sample_time") is not None and not _number(spec["sample_time"]):
+        if spec.get("sample_time") is not None and not check.is_number(spec["sample_time"]):
             raise ConfigError(f"controller sample_time must be a number of seconds, "
                               f"got {spec['sample_time']!r}")
         return StateFeedback(K=spec["K"], x_ref=np.zeros(6) if x_ref is None else x_ref,
@@ -226,11 +222,11 @@ class Scenario:
                               f"theta2dot], got {list(self.x0)}")
         object.__setattr__(self, "x0", x0)
         for key in ("setpoint", "t_final", "dt_out"):
-            if not _number(getattr(self, key)):
+            if not check.is_number(getattr(self, key)):
                 raise ConfigError(f"{key} must be a finite number, got {getattr(self, key)!r}")
         for key in ("t_final", "dt_out", "u_max", "x_max"):
             value = getattr(self, key)
-            if value is not None and not (_number(value) and value > 0):
+            if value is not None and not (check.is_number(value) and value > 0):
                 raise ConfigError(f"{key} must be > 0 (a number), got {value!r}")
         if not isinstance(self.controller, dict):
             raise ConfigError("controller must be a table")
