@@ -24,7 +24,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.metrics import SETTLING_DEFINITIONS
 from dipcontrol.model import DoublePendulumCart
 from dipcontrol.params import Params
 from dipcontrol.performance import signal_metrics
@@ -97,11 +96,11 @@ def _mark_settling(ax: Axes, name: str, target: float, row: dict[str, Any]) -> N
         return
     centre, half = row["yfinal"] * sig.scale, row["settling_band"] * sig.scale
     ax.axhspan(centre - half, centre + half, color="tab:green", alpha=0.2,
-               label="stepinfo band: ±2 % of the peak error about y(end)", gid="settling-band")
+               label="stepinfo band: y(end) ± 2 % of the peak error", gid="settling-band")
     ts = row["settling_time"]
     if np.isfinite(ts):
         ax.axvline(ts, color="tab:red", ls=":", lw=1.5, gid="settling-time",
-                   label=f"settling time {ts:.3f} s ({SETTLING_DEFINITIONS['stepinfo']})")
+                   label=f"settling time {ts:.3f} s (stepinfo)")
     else:
         ax.plot([], [], " ", label="not settled in the record")
 

@@ -107,7 +107,7 @@ def signal_table(signals: dict[str, dict[str, Any]]) -> list[str]:
     """Lines of the per-signal metrics table (and the paper's values when the rows have them)."""
     with_paper = any(row.get("paper") for row in signals.values())
     paper_head = f"{'paper Tr/Ts/PA':>26}" if with_paper else ""
-    lines = [f"{'signal':<8}{'rise (s)':>10}{'settle (s)':>12}{'band (s)':>10}{'peak':>10}"
+    lines = [f"{'signal':<8}{'rise (s)':>10}{'Ts stepinfo':>12}{'Ts band':>10}{'peak':>10}"
              f"{'ss error':>10}{paper_head}  Table II"]
     for name, row in signals.items():
         paper = row.get("paper")
@@ -118,5 +118,5 @@ def signal_table(signals: dict[str, dict[str, Any]]) -> list[str]:
                      f"{fmt_num(row.get('band_settling_time')):>10}{fmt_num(row['peak']):>10}"
                      f"{fmt_num(row['steady_state_error']):>10}"
                      f"{ptxt:>{26 if with_paper else 0}}  {verdict}")
-    lines.append(f"settle = {SETTLING_DEFINITIONS['stepinfo']}; band = {SETTLING_DEFINITIONS['band']}")
+    lines.append(f"settling time Ts, {SETTLING_DEFINITIONS['stepinfo']}; {SETTLING_DEFINITIONS['band']}")
     return lines
