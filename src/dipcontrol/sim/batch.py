@@ -132,6 +132,11 @@ COMPLETED, FELL, LEFT_TRACK, DIVERGED = range(4)
 _N_PARAMS = len(Params().as_tuple())
 _MAX_STEPS = 100_000_000  # bound on the time loop (about 10 s of kernel time per row)
 _STEP_SLACK = 1e-9  # fraction of dt below which a remainder of t_final / dt is not a step
+BLOCK = 32  # rows stepped together, one SIMD lane each
+#: LLVM fast-math flags of the kernel: fused multiply-add, no signed zeros, reciprocals. Not
+#: ``nnan``/``ninf`` (the kernel tests for non-finite states) nor ``reassoc`` (it would undo
+#: the Cody-Waite reduction of :func:`_sincos`).
+_FASTMATH = {"contract", "nsz", "arcp", "afn"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,50 +206,70 @@ _mass_matrix = _compile_on_angles(gen.mass_matrix)
 _forcing = _compile_on_angles(gen.forcing)
 _solve3 = numba.njit(inline="always")(solve_symmetric3)
 
-
-@numba.njit(inline="always")
-def _derivative(p, z, u):
-    """dz/dt (6-tuple) of state z (6-tuple) under force u."""
-    th1 = _Angle(np.sin(z[2]), np.cos(z[2]))
-    th2 = _Angle(np.sin(z[4]), np.cos(z[4]))
-    m = _mass_matrix(p, th1, th2)
-    f = _forcing(p, z[0], z[1], th1, z[3], th2, z[5], u)
-    a = _solve3(m[0], m[1], m[2], m[3], m[4], m[5], f[0], f[1], f[2])
-    return (z[1], a[0], z[3], a[1], z[5], a[2])
-
-
-@numba.njit(inline="always")
-def _axpy(z, a, k):
-    """z + a k for 6-tuples."""
-    return (z[0] + a * k[0], z[1] + a * k[1], z[2] + a * k[2],
-            z[3] + a * k[3], z[4] + a * k[4], z[5] + a * k[5])
+# Cody-Waite split of pi/2 (33 + 33 + 53 bits): k * _PIO2_1 and k * _PIO2_2 are exact for
+# |k| < 2^20, so the reduced angle is exact to rounding for |theta| < 1.6e6 rad.
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+_TWO_OVER_PI = 2.0 / math.pi
+# Taylor coefficients (-1)^j / n! of sin (n = 3, 5, ..., 15) and cos (n = 4, 6, ..., 16): on
+# |r| <= pi / 4 the first term left out is below 5e-17 (sin) and 2e-18 (cos).
+_S3, _S5, _S7, _S9, _S11, _S13, _S15 = ((-1) ** j / math.factorial(2 * j + 1) for j in range(1, 8))
+_C4, _C6, _C8, _C10, _C12, _C14, _C16 = ((-1) ** j / math.factorial(2 * j) for j in range(2, 9))
 
 
 @numba.njit(inline="always")
-def _rk4_sum(k1, k2, k3, k4):
-    """k1 + 2 k2 + 2 k3 + k4 for 6-tuples."""
-    return (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0], k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1],
-            k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2], k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3],
-            k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4], k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+def _sincos(a):
+    """``(sin a, cos a)`` within about an ulp, without branches or calls (so it vectorises)."""
+    k = np.rint(a * _TWO_OVER_PI)
+    r = ((a - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    r = min(max(r, -0.8), 0.8)  # bounded (not exact) beyond |a| ~ 1.6e6 rad
+    r2 = r * r
+    s = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (
+        _S13 + r2 * _S15))))))
+    c = 1.0 - 0.5 * r2 + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (
+        _C12 + r2 * (_C14 + r2 * _C16))))))
+    q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0..3 of a
+    odd = (q == 1.0) | (q == 3.0)
+    sa = c if odd else s
+    ca = s if odd else c
+    return (-sa if q >= 2.0 else sa), (-ca if (q == 1.0) | (q == 2.0) else ca)
 
 
 @numba.njit(inline="always")
-def _weighted_square(z, ref, w):
-    """sum_i w_i (z_i - ref_i)^2 for 6-tuples."""
+def _derivatives(PB, Z, F, s, D):
+    """D[:, i] = dz/dt of lane i's state Z[:, i] under the force F[s, i] (one vectorised loop)."""
+    for i in range(BLOCK):
+        p = (PB[0, i], PB[1, i], PB[2, i], PB[3, i], PB[4, i], PB[5, i], PB[6, i], PB[7, i],
+             PB[8, i], PB[9, i], PB[10, i], PB[11, i], PB[12, i])
+        th1 = _Angle(*_sincos(Z[2, i]))
+        th2 = _Angle(*_sincos(Z[4, i]))
+        m = _mass_matrix(p, th1, th2)
+        f = _forcing(p, Z[0, i], Z[1, i], th1, Z[3, i], th2, Z[5, i], F[s, i])
+        a = _solve3(m[0], m[1], m[2], m[3], m[4], m[5], f[0], f[1], f[2])
+        D[0, i] = Z[1, i]
+        D[1, i] = a[0]
+        D[2, i] = Z[3, i]
+        D[3, i] = a[1]
+        D[4, i] = Z[5, i]
+        D[5, i] = a[2]
+
+
+@numba.njit(inline="always")
+def _axpy(out, Z, a, D):
+    """out = Z + a D over the block."""
+    for r in range(6):
+        for i in range(BLOCK):
+            out[r, i] = Z[r, i] + a * D[r, i]
+
+
+@numba.njit(inline="always")
+def _weighted_square(Z, i, ref, w):
+    """sum_j w_j (Z[j, i] - ref[j, i])^2 for one lane."""
     total = 0.0
-    for i in range(6):
-        total += w[i] * (z[i] - ref[i]) ** 2
+    for j in range(6):
+        total += w[j, i] * (Z[j, i] - ref[j, i]) ** 2
     return total
-
-
-@numba.njit(inline="always")
-def _row6(a, i):
-    return (a[i, 0], a[i, 1], a[i, 2], a[i, 3], a[i, 4], a[i, 5])
-
-
-@numba.njit(inline="always")
-def _vec6(a):
-    return (a[0], a[1], a[2], a[3], a[4], a[5])
 
 
 @numba.njit(inline="always")
@@ -257,23 +282,6 @@ def _last_outside(last, e_old, e_new, band, t_old, h, t_new):
     if out_old > 0.0:
         return t_old + h * out_old / (out_old - out_new)  # band entry, interpolated
     return last
-
-
-@numba.njit(inline="always")
-def _stop_code(z, fall_angle, x_max):
-    if abs(z[2]) > fall_angle or abs(z[4]) > fall_angle:
-        return FELL
-    if abs(z[0]) > x_max:
-        return LEFT_TRACK
-    return COMPLETED
-
-
-@numba.njit(inline="always")
-def _settled(z, ref, tol):
-    for i in range(6):
-        if abs(z[i] - ref[i]) >= tol:
-            return False
-    return abs(z[1]) < tol and abs(z[3]) < tol and abs(z[5]) < tol
 
 
 @numba.njit(inline="always")
@@ -295,127 +303,254 @@ def _lag_stages(f, u, tau, h):
     return f, f2, f3, f4, f + h / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
 
 
-@numba.njit(error_model="numpy")
-def _simulate_row(i, P, K, X0, XR, QD, R, w, band, dt, n_steps, t_final, u_max, x_max,
-                  fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise,
-                  status, t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside):
-    """Run row i and write its outputs (see the module docstring for the conventions)."""
-    p = (P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5], P[i, 6], P[i, 7], P[i, 8],
-         P[i, 9], P[i, 10], P[i, 11], P[i, 12])
-    k, ref, q, r = _row6(K, i), _row6(XR, i), _row6(QD, i), R[i]
-    wt, bd = _vec6(w), _vec6(band)
-    with_q = q[0] + q[1] + q[2] + q[3] + q[4] + q[5] > 0.0
-    tau, sensor, cart_q, angle_q = TAU[i], SENSOR[i], QUANTUM[i, 0], QUANTUM[i, 1]
-    noisy, i_noise = noise.shape[0] > 0, i if noise.shape[0] > 1 else 0
-    fifo = np.zeros(DELAY[i])  # commands in flight, one per step (a ring buffer)
-    head = 0
-    z = _row6(X0, i)
-    t, u_peak, eff, ise, quad = 0.0, 0.0, 0.0, 0.0, 0.0
-    lo = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # last_outside, kept in registers until the end
-    f, u_cmd, y_old = 0.0, 0.0, (0.0, 0.0, 0.0)  # lagged force, held command, last y
+@numba.njit(inline="always")
+def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
+    """The tabulated law at time t into every lane, as ``TimeVaryingFeedback.at``; -> knot.
+
+    ``knot`` is the interval of the previous sample (times only grow): it moves forward to the
+    last ``i`` with ``TT[i] <= t``, which is ``searchsorted(TT, t, 'right') - 1``.
+    """
+    m = TT.shape[0]
+    if m == 1:
+        for i in range(BLOCK):
+            for j in range(6):
+                LK[j, i], LR[j, i] = TK[0, j], TX[0, j]
+            LU[i] = TU[0]
+        return knot
+    if t <= TT[0]:
+        k, w = 0, 0.0
+    elif t >= TT[m - 1]:
+        k, w = m - 2, 1.0
+    else:
+        while TT[knot + 1] <= t:
+            knot += 1
+        k, w = knot, (t - TT[knot]) / (TT[knot + 1] - TT[knot])
+    gain = ((1.0 - w) * TK[k, 0] + w * TK[k + 1, 0], (1.0 - w) * TK[k, 1] + w * TK[k + 1, 1],
+            (1.0 - w) * TK[k, 2] + w * TK[k + 1, 2], (1.0 - w) * TK[k, 3] + w * TK[k + 1, 3],
+            (1.0 - w) * TK[k, 4] + w * TK[k + 1, 4], (1.0 - w) * TK[k, 5] + w * TK[k + 1, 5])
+    ref = ((1.0 - w) * TX[k, 0] + w * TX[k + 1, 0], (1.0 - w) * TX[k, 1] + w * TX[k + 1, 1],
+           (1.0 - w) * TX[k, 2] + w * TX[k + 1, 2], (1.0 - w) * TX[k, 3] + w * TX[k + 1, 3],
+           (1.0 - w) * TX[k, 4] + w * TX[k + 1, 4], (1.0 - w) * TX[k, 5] + w * TX[k + 1, 5])
+    u_ff = (1.0 - w) * TU[k] + w * TU[k + 1]
+    for i in range(BLOCK):
+        for j in range(6):
+            LK[j, i], LR[j, i] = gain[j], ref[j]
+        LU[i] = u_ff
+    return knot
+
+
+@numba.njit(fastmath=_FASTMATH, error_model="numpy")
+def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_steps, t_final,
+                    u_max, x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR,
+                    noise, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
+                    last_outside):
+    """Run rows ``b BLOCK ...`` together, one lane each, and write their outputs.
+
+    Lanes past the last row repeat it and are inactive from the start. A stopped lane keeps
+    being computed with the others (a masked lane costs what an active one does) but nothing
+    of it is taken; the block ends when no lane is active.
+    """
+    n = P.shape[0]
+    first = b * BLOCK
+    rows = min(BLOCK, n - first)
+    PB = np.empty((13, BLOCK))
+    lanes6 = np.empty((15, 6, BLOCK))  # states, stages, derivatives, law and weights by lane
+    Z, ZN, Z2, Z3, Z4 = lanes6[0], lanes6[1], lanes6[2], lanes6[3], lanes6[4]
+    D1, D2, D3, D4 = lanes6[5], lanes6[6], lanes6[7], lanes6[8]
+    LK, LR, XRB, QB, WB = lanes6[9], lanes6[10], lanes6[11], lanes6[12], lanes6[13]
+    XS = lanes6[14]  # the state the controller sees
+    YOLD = np.zeros((3, BLOCK))  # last measured positions
+    lanes = np.zeros((15, BLOCK))  # scalars by lane
+    LU, RB, TAUB, CQ, AQ = lanes[0], lanes[1], lanes[2], lanes[3], lanes[4]
+    FS = np.empty((4, BLOCK))  # applied force at the four RK4 stages
+    FN, F, U_CMD, U_APP, U2 = lanes[5], lanes[6], lanes[7], lanes[8], lanes[9]
+    T_END, PEAK, EFF, ISE, QUAD = lanes[10], lanes[11], lanes[12], lanes[13], lanes[14]
+    LO = np.zeros((6, BLOCK))
+    DEL = np.zeros(BLOCK, dtype=np.int64)
+    HEAD = np.zeros(BLOCK, dtype=np.int64)
+    NOISE_ROW = np.zeros(BLOCK, dtype=np.int64)
+    SENS = np.zeros(BLOCK, dtype=np.bool_)
+    ACTIVE = np.zeros(BLOCK, dtype=np.bool_)
+    CODE = np.zeros(BLOCK, dtype=np.int8)
+    for i in range(BLOCK):
+        row = first + min(i, rows - 1)
+        for j in range(13):
+            PB[j, i] = P[row, j]
+        for j in range(6):
+            Z[j, i], LK[j, i], LR[j, i] = X0[row, j], K[row, j], XR[row, j]
+            XRB[j, i], QB[j, i], WB[j, i] = XR[row, j], QD[row, j], w[j]
+        LU[i], RB[i], TAUB[i] = UEQ[row], R[row], TAU[row]
+        CQ[i], AQ[i], SENS[i], DEL[i] = QUANTUM[row, 0], QUANTUM[row, 1], SENSOR[row], DELAY[row]
+        NOISE_ROW[i] = row if noise.shape[0] > 1 else 0
+        if abs(Z[2, i]) > fall_angle or abs(Z[4, i]) > fall_angle:
+            CODE[i] = FELL
+        elif abs(Z[0, i]) > x_max:
+            CODE[i] = LEFT_TRACK
+        ACTIVE[i] = i < rows and CODE[i] == COMPLETED
+    any_sensor, any_lag, with_q = SENS.any(), (TAUB > 0.0).any(), (QB > 0.0).any()
+    track_band = (band < np.inf).any()
+    noisy = noise.shape[0] > 0
+    fifo = np.zeros((max(1, DEL.max()), BLOCK))  # commands in flight, one per step and lane
+    table = TT.shape[0] > 0
+    knot = 0
     sample, sub = 0, 0  # controller samples taken, steps since the last one
-    code = _stop_code(z, fall_angle, x_max)
+    n_active = ACTIVE.sum()
     step = 0
-    while code == COMPLETED and step < n_steps:
+    while n_active > 0 and step < n_steps:
         t0 = step * dt
         h = dt if step < n_steps - 1 else t_final - t0
         if sub == 0:  # a controller sample
-            x_seen = z
-            if sensor:
-                y = (z[0], z[2], z[4])
-                if noisy:
-                    y = (y[0] + noise[i_noise, sample, 0], y[1] + noise[i_noise, sample, 1],
-                         y[2] + noise[i_noise, sample, 2])
-                y = (_quantised(y[0], cart_q), _quantised(y[1], angle_q),
-                     _quantised(y[2], angle_q))
-                v = (0.0, 0.0, 0.0) if sample == 0 else (
-                    (y[0] - y_old[0]) / Ts, (y[1] - y_old[1]) / Ts, (y[2] - y_old[2]) / Ts)
-                x_seen, y_old = (y[0], v[0], y[1], v[1], y[2], v[2]), y
-            u_cmd = -(k[0] * (x_seen[0] - ref[0]) + k[1] * (x_seen[1] - ref[1])
-                      + k[2] * (x_seen[2] - ref[2]) + k[3] * (x_seen[3] - ref[3])
-                      + k[4] * (x_seen[4] - ref[4]) + k[5] * (x_seen[5] - ref[5]))
-            if not np.isfinite(u_cmd):
-                code = DIVERGED
-                break
-            u_cmd = min(max(u_cmd, -u_max), u_max)
+            if table:
+                knot = _law_from_table(TT, TK, TU, TX, t0, knot, LK, LR, LU)
+            seen = Z
+            if any_sensor:
+                seen = XS
+                for i in range(BLOCK):
+                    if not SENS[i]:  # without sensor effects the controller sees the state
+                        for j in range(6):
+                            XS[j, i] = Z[j, i]
+                        continue
+                    y0, y1, y2 = Z[0, i], Z[2, i], Z[4, i]
+                    if noisy:
+                        y0 += noise[NOISE_ROW[i], sample, 0]
+                        y1 += noise[NOISE_ROW[i], sample, 1]
+                        y2 += noise[NOISE_ROW[i], sample, 2]
+                    y0, y1, y2 = _quantised(y0, CQ[i]), _quantised(y1, AQ[i]), _quantised(y2, AQ[i])
+                    if sample == 0:
+                        v0, v1, v2 = 0.0, 0.0, 0.0
+                    else:
+                        v0, v1, v2 = (y0 - YOLD[0, i]) / Ts, (y1 - YOLD[1, i]) / Ts, (y2 - YOLD[2, i]) / Ts
+                    XS[0, i], XS[1, i], XS[2, i], XS[3, i], XS[4, i], XS[5, i] = y0, v0, y1, v1, y2, v2
+                    YOLD[0, i], YOLD[1, i], YOLD[2, i] = y0, y1, y2
+            for i in range(BLOCK):  # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
+                U_CMD[i] = LU[i] - ((seen[0, i] - LR[0, i]) * LK[0, i]
+                                    + (seen[1, i] - LR[1, i]) * LK[1, i]
+                                    + (seen[2, i] - LR[2, i]) * LK[2, i]
+                                    + (seen[3, i] - LR[3, i]) * LK[3, i]
+                                    + (seen[4, i] - LR[4, i]) * LK[4, i]
+                                    + (seen[5, i] - LR[5, i]) * LK[5, i])
+            for i in range(BLOCK):
+                if ACTIVE[i] and not np.isfinite(U_CMD[i]):  # no step is taken on it
+                    CODE[i] = DIVERGED
+                    ACTIVE[i] = False
+                    n_active -= 1
+                U_CMD[i] = min(max(U_CMD[i], -u_max), u_max)
             sample += 1
+            if n_active == 0:
+                break
         sub = sub + 1 if sub < n_sub - 1 else 0
-        u = u_cmd
-        if fifo.size > 0:  # the command computed DELAY steps ago arrives now
-            u, fifo[head] = fifo[head], u_cmd
-            head = head + 1 if head < fifo.size - 1 else 0
-        if tau > 0.0:
-            f1, f2, f3, f4, f_new = _lag_stages(f, u, tau, h)
-            u2 = (f1 * f1 + 2.0 * (f2 * f2 + f3 * f3) + f4 * f4) / 6.0  # mean of f^2 (RK4)
+        applied = U_CMD
+        if DEL.max() > 0:  # the command computed DELAY steps ago arrives now
+            applied = U_APP
+            for i in range(BLOCK):
+                if DEL[i] > 0:
+                    U_APP[i], fifo[HEAD[i], i] = fifo[HEAD[i], i], U_CMD[i]
+                    HEAD[i] = HEAD[i] + 1 if HEAD[i] < DEL[i] - 1 else 0
+                else:
+                    U_APP[i] = U_CMD[i]
+        if any_lag:
+            for i in range(BLOCK):
+                if TAUB[i] > 0.0:
+                    f1, f2, f3, f4, f_new = _lag_stages(F[i], applied[i], TAUB[i], h)
+                    U2[i] = (f1 * f1 + 2.0 * (f2 * f2 + f3 * f3) + f4 * f4) / 6.0  # mean f^2
+                else:
+                    f1 = f2 = f3 = f4 = f_new = applied[i]
+                    U2[i] = f_new * f_new
+                FS[0, i], FS[1, i], FS[2, i], FS[3, i], FN[i] = f1, f2, f3, f4, f_new
         else:
-            f1, f2, f3, f4, f_new = u, u, u, u, u
-            u2 = u * u
-        k1 = _derivative(p, z, f1)
-        z2 = _axpy(z, 0.5 * h, k1)
-        k2 = _derivative(p, z2, f2)
-        z3 = _axpy(z, 0.5 * h, k2)
-        k3 = _derivative(p, z3, f3)
-        z4 = _axpy(z, h, k3)
-        k4 = _derivative(p, z4, f4)
-        z_new = _axpy(z, h / 6.0, _rk4_sum(k1, k2, k3, k4))
-        t_mid = t0 + 0.5 * h
-        d_ise = h / 6.0 * (t0 * _weighted_square(z, ref, wt)
-                           + 2.0 * t_mid * (_weighted_square(z2, ref, wt)
-                                            + _weighted_square(z3, ref, wt))
-                           + (t0 + h) * _weighted_square(z4, ref, wt))
-        d_eff = h * u2
-        d_quad = r * d_eff
-        if with_q:  # skipped for zero state weights (5 % of the step time)
-            d_quad += h / 6.0 * (_weighted_square(z, ref, q) + 2.0 * (
-                _weighted_square(z2, ref, q) + _weighted_square(z3, ref, q))
-                + _weighted_square(z4, ref, q))
-        if not np.isfinite(z_new[0] + z_new[1] + z_new[2] + z_new[3] + z_new[4] + z_new[5]
-                           + d_ise + d_quad + d_eff + f_new):
-            code = DIVERGED
-            break
-        t_new = t_final if step == n_steps - 1 else t0 + h
-        lo = (_last_outside(lo[0], z[0] - ref[0], z_new[0] - ref[0], bd[0], t0, h, t_new),
-              _last_outside(lo[1], z[1] - ref[1], z_new[1] - ref[1], bd[1], t0, h, t_new),
-              _last_outside(lo[2], z[2] - ref[2], z_new[2] - ref[2], bd[2], t0, h, t_new),
-              _last_outside(lo[3], z[3] - ref[3], z_new[3] - ref[3], bd[3], t0, h, t_new),
-              _last_outside(lo[4], z[4] - ref[4], z_new[4] - ref[4], bd[4], t0, h, t_new),
-              _last_outside(lo[5], z[5] - ref[5], z_new[5] - ref[5], bd[5], t0, h, t_new))
-        z, t, f = z_new, t_new, f_new
-        u_peak = max(u_peak, abs(f_new if tau > 0.0 else u))
-        eff += d_eff
-        ise += d_ise
-        quad += d_quad
+            for i in range(BLOCK):
+                u = applied[i]
+                FS[0, i] = FS[1, i] = FS[2, i] = FS[3, i] = FN[i] = u
+                U2[i] = u * u
+        _derivatives(PB, Z, FS, 0, D1)
+        _axpy(Z2, Z, 0.5 * h, D1)
+        _derivatives(PB, Z2, FS, 1, D2)
+        _axpy(Z3, Z, 0.5 * h, D2)
+        _derivatives(PB, Z3, FS, 2, D3)
+        _axpy(Z4, Z, h, D3)
+        _derivatives(PB, Z4, FS, 3, D4)
+        for r in range(6):
+            for i in range(BLOCK):
+                ZN[r, i] = Z[r, i] + h / 6.0 * (D1[r, i] + 2.0 * (D2[r, i] + D3[r, i]) + D4[r, i])
+        t_mid, t_new = t0 + 0.5 * h, t_final if step == n_steps - 1 else t0 + h
+        for i in range(BLOCK):
+            d_ise = h / 6.0 * (t0 * _weighted_square(Z, i, XRB, WB)
+                               + 2.0 * t_mid * (_weighted_square(Z2, i, XRB, WB)
+                                                + _weighted_square(Z3, i, XRB, WB))
+                               + (t0 + h) * _weighted_square(Z4, i, XRB, WB))
+            d_eff = h * U2[i]
+            d_quad = RB[i] * d_eff
+            if with_q:
+                d_quad += h / 6.0 * (_weighted_square(Z, i, XRB, QB) + 2.0 * (
+                    _weighted_square(Z2, i, XRB, QB) + _weighted_square(Z3, i, XRB, QB))
+                    + _weighted_square(Z4, i, XRB, QB))
+            finite = np.isfinite(ZN[0, i] + ZN[1, i] + ZN[2, i] + ZN[3, i] + ZN[4, i] + ZN[5, i]
+                                 + d_ise + d_quad + d_eff + FN[i])
+            if not ACTIVE[i]:
+                continue
+            if not finite:  # the step is not taken
+                CODE[i] = DIVERGED
+                ACTIVE[i] = False
+                n_active -= 1
+                continue
+            if track_band:
+                for j in range(6):
+                    LO[j, i] = _last_outside(LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i],
+                                             band[j], t0, h, t_new)
+            for j in range(6):
+                Z[j, i] = ZN[j, i]
+            F[i] = FN[i]
+            T_END[i] = t_new
+            PEAK[i] = max(PEAK[i], abs(FN[i]))
+            EFF[i] += d_eff
+            ISE[i] += d_ise
+            QUAD[i] += d_quad
+            if abs(Z[2, i]) > fall_angle or abs(Z[4, i]) > fall_angle:
+                CODE[i] = FELL
+            elif abs(Z[0, i]) > x_max:
+                CODE[i] = LEFT_TRACK
+            if CODE[i] != COMPLETED:
+                ACTIVE[i] = False
+                n_active -= 1
+            elif settle_tol > 0.0:
+                settled = (abs(Z[1, i]) < settle_tol and abs(Z[3, i]) < settle_tol
+                           and abs(Z[5, i]) < settle_tol)
+                for j in range(6):
+                    settled = settled and abs(Z[j, i] - XRB[j, i]) < settle_tol
+                if settled:
+                    ACTIVE[i] = False
+                    n_active -= 1
         step += 1
-        code = _stop_code(z, fall_angle, x_max)
-        if code == COMPLETED and settle_tol > 0.0 and _settled(z, ref, settle_tol):
-            break
-    status[i] = code
-    t_end[i] = t
-    for j in range(6):
-        x_final[i, j] = z[j]
-        last_outside[i, j] = lo[j]
-    max_abs_u[i] = u_peak
-    effort[i] = eff
-    itse[i] = ise
-    quadratic[i] = quad
+    for i in range(rows):
+        row = first + i
+        status[row] = CODE[i]
+        t_end[row] = T_END[i]
+        for j in range(6):
+            x_final[row, j] = Z[j, i]
+            last_outside[row, j] = LO[j, i]
+        max_abs_u[row] = PEAK[i]
+        effort[row] = EFF[i]
+        itse[row] = ISE[i]
+        quadratic[row] = QUAD[i]
 
 
 def _make_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
     """The parallel kernel; ``physics_key`` enters Numba's cache key (see module docstring)."""
 
-    def kernel(P, K, X0, XR, QD, R, w, band, dt, n_steps, t_final, u_max, x_max, fall_angle,
-               settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise, n_chunks, status,
-               t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside):
+    def kernel(P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_steps, t_final, u_max,
+               x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise,
+               n_chunks, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
+               last_outside):
         physics_key  # noqa: B018 - referenced so that it is a closure cell (the cache key)
-        n = P.shape[0]
+        n_blocks = (P.shape[0] + BLOCK - 1) // BLOCK
         for chunk in numba.prange(n_chunks):
-            for i in range(chunk, n, n_chunks):
-                _simulate_row(i, P, K, X0, XR, QD, R, w, band, dt, n_steps, t_final, u_max,
-                              x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM,
-                              SENSOR, noise, status, t_end, x_final, max_abs_u, effort, itse,
-                              quadratic, last_outside)
+            for b in range(chunk, n_blocks, n_chunks):
+                _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt,
+                                n_steps, t_final, u_max, x_max, fall_angle, settle_tol, n_sub,
+                                Ts, DELAY, TAU, QUANTUM, SENSOR, noise, status, t_end, x_final,
+                                max_abs_u, effort, itse, quadratic, last_outside)
 
-    return numba.njit(cache=True, parallel=True, fastmath=False, error_model="numpy")(kernel)
+    return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(kernel)
 
 
 _kernel = _make_kernel(hashlib.sha256("".join(
@@ -650,8 +785,9 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     out = BatchResult(status=np.zeros(n, dtype=np.int8), t_end=np.zeros(n),
                       x_final=np.zeros((n, 6)), max_abs_u=np.zeros(n), effort=np.zeros(n),
                       itse=np.zeros(n), quadratic=np.zeros(n), last_outside=np.zeros((n, 6)))
-    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["q_diag"], rows["r"],
-            w, bands, h, n_steps, t_final, *scalars, n_sub, Ts,
+    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], np.zeros(n), rows["q_diag"],
+            rows["r"], w, bands, np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)),
+            h, n_steps, t_final, *scalars, n_sub, Ts,
             np.rint(rows["delay"] / h).astype(np.int64), rows["actuator_tau"], quantum, sensor,
             noise_rows, min(numba.get_num_threads(), n), out.status, out.t_end, out.x_final,
             out.max_abs_u, out.effort, out.itse, out.quadratic, out.last_outside)
