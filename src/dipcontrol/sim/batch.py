@@ -360,7 +360,8 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
     LK, LR, XRB, QB, WB = lanes6[9], lanes6[10], lanes6[11], lanes6[12], lanes6[13]
     XS = lanes6[14]  # the state the controller sees
     YOLD = np.zeros((3, BLOCK))  # last measured positions
-    lanes = np.zeros((15, BLOCK))  # scalars by lane
+    lanes = np.zeros((18, BLOCK))  # scalars by lane
+    D_ISE, D_EFF, D_QUAD = lanes[15], lanes[16], lanes[17]  # the step's integrals
     LU, RB, TAUB, CQ, AQ = lanes[0], lanes[1], lanes[2], lanes[3], lanes[4]
     FS = np.empty((4, BLOCK))  # applied force at the four RK4 stages
     FN, F, U_CMD, U_APP, U2 = lanes[5], lanes[6], lanes[7], lanes[8], lanes[9]
@@ -371,6 +372,7 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
     NOISE_ROW = np.zeros(BLOCK, dtype=np.int64)
     SENS = np.zeros(BLOCK, dtype=np.bool_)
     ACTIVE = np.zeros(BLOCK, dtype=np.bool_)
+    TAKE = np.zeros(BLOCK, dtype=np.bool_)  # lanes whose step is taken
     CODE = np.zeros(BLOCK, dtype=np.int8)
     for i in range(BLOCK):
         row = first + min(i, rows - 1)
@@ -388,6 +390,7 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
             CODE[i] = LEFT_TRACK
         ACTIVE[i] = i < rows and CODE[i] == COMPLETED
     any_sensor, any_lag, with_q = SENS.any(), (TAUB > 0.0).any(), (QB > 0.0).any()
+    any_delay = DEL.max() > 0
     track_band = (band < np.inf).any()
     noisy = noise.shape[0] > 0
     fifo = np.zeros((max(1, DEL.max()), BLOCK))  # commands in flight, one per step and lane
@@ -402,9 +405,11 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
         if sub == 0:  # a controller sample
             if table:
                 knot = _law_from_table(TT, TK, TU, TX, t0, knot, LK, LR, LU)
-            seen = Z
-            if any_sensor:
-                seen = XS
+            if not any_sensor:  # the controller sees the true state
+                for j in range(6):
+                    for i in range(BLOCK):
+                        XS[j, i] = Z[j, i]
+            else:
                 for i in range(BLOCK):
                     if not SENS[i]:  # without sensor effects the controller sees the state
                         for j in range(6):
@@ -422,26 +427,24 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
                         v0, v1, v2 = (y0 - YOLD[0, i]) / Ts, (y1 - YOLD[1, i]) / Ts, (y2 - YOLD[2, i]) / Ts
                     XS[0, i], XS[1, i], XS[2, i], XS[3, i], XS[4, i], XS[5, i] = y0, v0, y1, v1, y2, v2
                     YOLD[0, i], YOLD[1, i], YOLD[2, i] = y0, y1, y2
+            n_active = 0
             for i in range(BLOCK):  # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
-                U_CMD[i] = LU[i] - ((seen[0, i] - LR[0, i]) * LK[0, i]
-                                    + (seen[1, i] - LR[1, i]) * LK[1, i]
-                                    + (seen[2, i] - LR[2, i]) * LK[2, i]
-                                    + (seen[3, i] - LR[3, i]) * LK[3, i]
-                                    + (seen[4, i] - LR[4, i]) * LK[4, i]
-                                    + (seen[5, i] - LR[5, i]) * LK[5, i])
-            for i in range(BLOCK):
-                if ACTIVE[i] and not np.isfinite(U_CMD[i]):  # no step is taken on it
-                    CODE[i] = DIVERGED
-                    ACTIVE[i] = False
-                    n_active -= 1
-                U_CMD[i] = min(max(U_CMD[i], -u_max), u_max)
+                u = LU[i] - ((XS[0, i] - LR[0, i]) * LK[0, i] + (XS[1, i] - LR[1, i]) * LK[1, i]
+                             + (XS[2, i] - LR[2, i]) * LK[2, i] + (XS[3, i] - LR[3, i]) * LK[3, i]
+                             + (XS[4, i] - LR[4, i]) * LK[4, i] + (XS[5, i] - LR[5, i]) * LK[5, i])
+                bad = ACTIVE[i] and not np.isfinite(u)  # no step is taken on it
+                CODE[i] = DIVERGED if bad else CODE[i]
+                ACTIVE[i] = ACTIVE[i] and not bad
+                n_active += ACTIVE[i]
+                U_CMD[i] = min(max(u, -u_max), u_max)
             sample += 1
             if n_active == 0:
                 break
         sub = sub + 1 if sub < n_sub - 1 else 0
-        applied = U_CMD
-        if DEL.max() > 0:  # the command computed DELAY steps ago arrives now
-            applied = U_APP
+        if not any_delay:
+            for i in range(BLOCK):
+                U_APP[i] = U_CMD[i]
+        else:  # the command computed DELAY steps ago arrives now
             for i in range(BLOCK):
                 if DEL[i] > 0:
                     U_APP[i], fifo[HEAD[i], i] = fifo[HEAD[i], i], U_CMD[i]
@@ -451,15 +454,15 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
         if any_lag:
             for i in range(BLOCK):
                 if TAUB[i] > 0.0:
-                    f1, f2, f3, f4, f_new = _lag_stages(F[i], applied[i], TAUB[i], h)
+                    f1, f2, f3, f4, f_new = _lag_stages(F[i], U_APP[i], TAUB[i], h)
                     U2[i] = (f1 * f1 + 2.0 * (f2 * f2 + f3 * f3) + f4 * f4) / 6.0  # mean f^2
                 else:
-                    f1 = f2 = f3 = f4 = f_new = applied[i]
+                    f1 = f2 = f3 = f4 = f_new = U_APP[i]
                     U2[i] = f_new * f_new
                 FS[0, i], FS[1, i], FS[2, i], FS[3, i], FN[i] = f1, f2, f3, f4, f_new
         else:
             for i in range(BLOCK):
-                u = applied[i]
+                u = U_APP[i]
                 FS[0, i] = FS[1, i] = FS[2, i] = FS[3, i] = FN[i] = u
                 U2[i] = u * u
         _derivatives(PB, Z, FS, 0, D1)
@@ -473,7 +476,7 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
             for i in range(BLOCK):
                 ZN[r, i] = Z[r, i] + h / 6.0 * (D1[r, i] + 2.0 * (D2[r, i] + D3[r, i]) + D4[r, i])
         t_mid, t_new = t0 + 0.5 * h, t_final if step == n_steps - 1 else t0 + h
-        for i in range(BLOCK):
+        for i in range(BLOCK):  # the step's integrals; branch-free, so that it vectorises
             d_ise = h / 6.0 * (t0 * _weighted_square(Z, i, XRB, WB)
                                + 2.0 * t_mid * (_weighted_square(Z2, i, XRB, WB)
                                                 + _weighted_square(Z3, i, XRB, WB))
@@ -484,42 +487,37 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
                 d_quad += h / 6.0 * (_weighted_square(Z, i, XRB, QB) + 2.0 * (
                     _weighted_square(Z2, i, XRB, QB) + _weighted_square(Z3, i, XRB, QB))
                     + _weighted_square(Z4, i, XRB, QB))
+            D_ISE[i], D_EFF[i], D_QUAD[i] = d_ise, d_eff, d_quad
             finite = np.isfinite(ZN[0, i] + ZN[1, i] + ZN[2, i] + ZN[3, i] + ZN[4, i] + ZN[5, i]
                                  + d_ise + d_quad + d_eff + FN[i])
-            if not ACTIVE[i]:
-                continue
-            if not finite:  # the step is not taken
-                CODE[i] = DIVERGED
-                ACTIVE[i] = False
-                n_active -= 1
-                continue
-            if track_band:
-                for j in range(6):
-                    LO[j, i] = _last_outside(LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i],
-                                             band[j], t0, h, t_new)
+            CODE[i] = DIVERGED if ACTIVE[i] & (not finite) else CODE[i]  # the step is not taken
+            TAKE[i] = ACTIVE[i] & finite
+        if track_band:
             for j in range(6):
-                Z[j, i] = ZN[j, i]
-            F[i] = FN[i]
-            T_END[i] = t_new
-            PEAK[i] = max(PEAK[i], abs(FN[i]))
-            EFF[i] += d_eff
-            ISE[i] += d_ise
-            QUAD[i] += d_quad
-            if abs(Z[2, i]) > fall_angle or abs(Z[4, i]) > fall_angle:
-                CODE[i] = FELL
-            elif abs(Z[0, i]) > x_max:
-                CODE[i] = LEFT_TRACK
-            if CODE[i] != COMPLETED:
-                ACTIVE[i] = False
-                n_active -= 1
-            elif settle_tol > 0.0:
-                settled = (abs(Z[1, i]) < settle_tol and abs(Z[3, i]) < settle_tol
-                           and abs(Z[5, i]) < settle_tol)
-                for j in range(6):
-                    settled = settled and abs(Z[j, i] - XRB[j, i]) < settle_tol
-                if settled:
-                    ACTIVE[i] = False
-                    n_active -= 1
+                for i in range(BLOCK):
+                    last = _last_outside(LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i],
+                                         band[j], t0, h, t_new)
+                    LO[j, i] = last if TAKE[i] else LO[j, i]
+        n_active = 0
+        for i in range(BLOCK):  # take the step where it is taken, then the stop rules
+            take = TAKE[i]
+            for j in range(6):
+                Z[j, i] = ZN[j, i] if take else Z[j, i]
+            F[i] = FN[i] if take else F[i]
+            T_END[i] = t_new if take else T_END[i]
+            PEAK[i] = max(PEAK[i], abs(FN[i])) if take else PEAK[i]
+            EFF[i] += D_EFF[i] if take else 0.0
+            ISE[i] += D_ISE[i] if take else 0.0
+            QUAD[i] += D_QUAD[i] if take else 0.0
+            fell = (abs(Z[2, i]) > fall_angle) | (abs(Z[4, i]) > fall_angle)
+            left = abs(Z[0, i]) > x_max
+            CODE[i] = (FELL if fell else LEFT_TRACK if left else CODE[i]) if take else CODE[i]
+            settled = ((abs(Z[1, i]) < settle_tol) & (abs(Z[3, i]) < settle_tol)
+                       & (abs(Z[5, i]) < settle_tol))
+            for j in range(6):
+                settled = settled & (abs(Z[j, i] - XRB[j, i]) < settle_tol)
+            ACTIVE[i] = take & (not (fell | left | settled))
+            n_active += ACTIVE[i]
         step += 1
     for i in range(rows):
         row = first + i
