@@ -118,7 +118,9 @@ import numpy as np
 from numba.extending import overload
 
 from dipcontrol import _generated as gen
-from dipcontrol.errors import DipcontrolError, ParameterError
+from dipcontrol.controllers import TimeVaryingFeedback
+from dipcontrol._validation import check_memory, check_steps, floats, positive
+from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model import solve_symmetric3
 from dipcontrol.params import Params
 
@@ -557,24 +559,16 @@ _kernel = _make_kernel(hashlib.sha256("".join(
 
 
 # ------------------------------------------------------------------ validation
-def _floats(name: str, value) -> np.ndarray:
-    try:
-        return np.array(value, dtype=float, order="C")
-    except (TypeError, ValueError):
-        raise DipcontrolError(f"{name} must be a number or an array of numbers, got {value!r}"
-                              ) from None
-
-
 def _rows(name: str, value, width: int | None, form: str, allow_3d: bool = False) -> np.ndarray:
     """``value`` as a finite float array (m, width), or (m,) when width is None."""
-    arr = _floats(name, value)
+    arr = floats(name, value)
     if allow_3d and arr.ndim == 3 and arr.shape[1] == 1:
         arr = arr[:, 0, :]
     ok = arr.ndim <= 1 if width is None else arr.ndim in (1, 2) and arr.shape[-1] == width
     if not ok:
-        raise DipcontrolError(f"{name} must have shape {form}, got {np.shape(value)}")
+        raise ConfigError(f"{name} must have shape {form}, got {np.shape(value)}")
     if not np.all(np.isfinite(arr)):
-        raise DipcontrolError(f"{name} contains NaN or inf; give finite values")
+        raise ConfigError(f"{name} contains NaN or inf; give finite values")
     return arr.reshape(-1) if width is None else arr.reshape(-1, width)
 
 
@@ -582,7 +576,7 @@ def _require(name: str, arr: np.ndarray, ok: np.ndarray, rule: str) -> np.ndarra
     """``arr``, or a one-line error naming its first entry that breaks ``rule``."""
     bad = arr[~ok]
     if bad.size:
-        raise DipcontrolError(f"{name} must be {rule}, got {bad.flat[0]:g}")
+        raise ConfigError(f"{name} must be {rule}, got {bad.flat[0]:g}")
     return arr
 
 
@@ -604,22 +598,22 @@ def _seed_rows(seeds) -> np.ndarray:
     arr = np.asarray(seeds)
     rule = "whole numbers >= 0, one shared or one per row"
     if arr.ndim > 1 or arr.dtype.kind not in "iu":
-        raise DipcontrolError(f"seeds must be {rule}, got {arr.dtype} values of shape {arr.shape}")
+        raise ConfigError(f"seeds must be {rule}, got {arr.dtype} values of shape {arr.shape}")
     return _require("seeds", arr.reshape(-1), arr.reshape(-1) >= 0, rule)
 
 
 def _noise_rows(noise, noise_std, seeds) -> dict[str, np.ndarray]:
     """The noise inputs that take part in the row count: the array, or its std and seeds."""
     if noise is not None and (noise_std is not None or seeds is not None):
-        raise DipcontrolError("give either noise (pre-drawn) or noise_std and seeds, not both")
+        raise ConfigError("give either noise (pre-drawn) or noise_std and seeds, not both")
     if noise is not None:
-        arr = _floats("noise", noise)
+        arr = floats("noise", noise)
         if arr.ndim != 3 or arr.shape[2] != 3 or not np.all(np.isfinite(arr)):
-            raise DipcontrolError(f"noise must be a finite array (n, n_samples, 3) of noise on "
+            raise ConfigError(f"noise must be a finite array (n, n_samples, 3) of noise on "
                                   f"[x, theta1, theta2], got shape {arr.shape}")
         return {"noise": arr}
     if (noise_std is None) != (seeds is None):
-        raise DipcontrolError("noise_std and seeds go together: give both (or pass noise)")
+        raise ConfigError("noise_std and seeds go together: give both (or pass noise)")
     if noise_std is None:
         return {}
     std = _rows("noise_std", noise_std, 3, "(3,) or (n, 3) (m, rad, rad)")
@@ -636,7 +630,7 @@ def _noise(drawn: dict[str, np.ndarray], n_samples: int) -> np.ndarray:
     if "noise" in drawn:
         arr = drawn["noise"]
         if arr.shape[1] != n_samples:
-            raise DipcontrolError(f"noise must have shape (n, {n_samples}, 3): one row per "
+            raise ConfigError(f"noise must have shape (n, {n_samples}, 3): one row per "
                                   f"controller sample, got {arr.shape}")
         return np.ascontiguousarray(arr)
     if not drawn:
@@ -662,43 +656,47 @@ def _param_rows(params: Params | np.ndarray) -> np.ndarray:
 
 
 def _vector6(name: str, value, allow_inf: bool, meaning: str) -> np.ndarray:
-    arr = _floats(name, value)
+    arr = floats(name, value)
     if (arr.shape != (6,) or np.any(np.isnan(arr)) or np.any(arr < 0)
             or (not allow_inf and np.any(np.isinf(arr)))):
-        raise DipcontrolError(f"{name} must be 6 numbers >= 0 ({meaning}), got {value!r}")
+        raise ConfigError(f"{name} must be 6 numbers >= 0 ({meaning}), got {value!r}")
     return arr
 
 
-def _positive(name: str, value: float | None, allow_inf: bool = True) -> float:
-    """A number > 0; None and inf mean "no limit" where allowed, else they are errors."""
-    if value is None and allow_inf:
-        return math.inf
-    v = float(_floats(name, value)) if value is not None and np.ndim(value) == 0 else math.nan
-    if not v > 0 or (math.isinf(v) and not allow_inf):
-        limit = "" if allow_inf else " and finite"
-        raise DipcontrolError(f"{name} must be a number > 0{limit}, got {value!r}")
-    return v
+def _limit(name: str, value, unit: str) -> float:
+    """A limit > 0; None and inf mean none (inf)."""
+    v = positive(name, value, allow_none=True, allow_inf=True, unit=unit)
+    return math.inf if v is None else v
 
 
-def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t_final: float,
-                   dt: float = 1e-3, x_ref: np.ndarray | None = None,
+def _table(feedback: TimeVaryingFeedback) -> tuple[np.ndarray, ...]:
+    """The knot tables (t, K (m, 6), u_ff, x_plan) of a time-varying law, C-ordered copies."""
+    return (np.array(feedback.t, dtype=float), np.array(feedback.K[:, 0, :], dtype=float),
+            np.array(feedback.u_ff, dtype=float), np.array(feedback.x_plan, dtype=float))
+
+
+def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.ndarray,
+                   t_final: float, dt: float = 1e-3, x_ref: np.ndarray | None = None,
                    u_max: float | None = None, x_max: float | None = None,
                    fall_angle: float = np.pi / 2,
                    error_weight: np.ndarray | tuple = (1, 0, 1, 0, 1, 0),
                    q_diag: np.ndarray | None = None, r: np.ndarray | float | None = None,
                    band: np.ndarray | None = None,
-                   settle_tol: float | None = None, *, sample_time: float | None = None,
+                   settle_tol: float | None = None, *, u_eq: np.ndarray | float | None = None,
+                   feedback: TimeVaryingFeedback | None = None,
+                   sample_time: float | None = None,
                    delay: np.ndarray | float = 0.0, actuator_tau: np.ndarray | float = 0.0,
                    noise: np.ndarray | None = None, noise_std: np.ndarray | None = None,
                    seeds: np.ndarray | int | None = None,
                    counts_per_rev: np.ndarray | int | None = None,
                    cart_resolution: np.ndarray | float | None = None) -> BatchResult:
-    """Simulate n closed loops ``u = sat(-K (x - x_ref))`` on the nonlinear plant at once.
+    """Simulate n closed loops ``u = sat(u_eq - K (x - x_ref))`` on the nonlinear plant at once.
 
     Parameters
     ----------
     params : one :class:`Params`, or (n, 13) rows of ``Params.as_tuple()`` values
-    K : (6,) shared gain or (n, 6) per row (also (n, 1, 6), as from a batched CARE)
+    K : (6,) shared gain or (n, 6) per row (also (n, 1, 6), as from a batched CARE); None
+        with ``feedback``
     x0 : (6,) or (n, 6) initial states
     t_final : end time, s, > 0
     dt : RK4 step and zero-order-hold period, s, > 0 (the largest step with ``sample_time``)
@@ -710,6 +708,15 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     q_diag, r : (6,) or (n, 6), and scalar or (n,): weights >= 0 of ``quadratic``
     band : (6,) bands >= 0 on ``|e_i|`` for ``last_outside`` (inf: component not tracked)
     settle_tol : stop a row once ``max |e_i|`` and ``max |velocity|`` are below it (None: never)
+
+    The law (keyword only):
+
+    u_eq : scalar or (n,) feed-forward force of the constant law, N (default 0)
+    feedback : a :class:`~dipcontrol.controllers.TimeVaryingFeedback` shared by every row,
+        ``u = u_ff(t) - K(t) (x - x_ref(t))`` evaluated at each controller sample as its
+        ``__call__`` does, instead of ``K``, ``x_ref`` and ``u_eq`` (which must then be None).
+        The errors of ``itse``, ``quadratic``, ``band`` and ``settle_tol`` are measured from
+        its end set-point ``feedback.x_ref``; its ``sample_time`` is the default period.
 
     Rig effects (keyword only; the module docstring's "Rig effects" gives the conventions):
 
@@ -723,15 +730,34 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     counts_per_rev : scalar or (n,) angle encoder counts per revolution (0 or None: exact)
     cart_resolution : scalar or (n,) cart encoder resolution, m (0 or None: exact)
 
-    The batch size n is the common row count of params, K, x0, x_ref, q_diag, r and the rig
-    effects (an input with one row is shared). The module docstring gives the integration and
-    stopping rules.
+    The batch size n is the common row count of params, K, x0, x_ref, u_eq, q_diag, r and the
+    rig effects (an input with one row is shared). The module docstring gives the integration
+    and stopping rules and the bounds on memory and work; inputs beyond them raise
+    :class:`~dipcontrol.errors.ConfigError` before anything large is allocated.
     """
+    if feedback is not None:
+        if not isinstance(feedback, TimeVaryingFeedback):
+            raise ConfigError(f"feedback must be a TimeVaryingFeedback, got {type(feedback).__name__}")
+        if K is not None or x_ref is not None or u_eq is not None:
+            raise ConfigError("give either feedback or K (with x_ref, u_eq), not both")
+        table = _table(feedback)
+        K, x_ref, u_eq = np.zeros(6), feedback.x_ref, 0.0
+        if feedback.sample_time is not None:
+            if sample_time is not None and abs(sample_time - feedback.sample_time) > \
+                    1e-12 * feedback.sample_time:
+                raise ConfigError(f"the feedback was made for a {feedback.sample_time} s period; "
+                                  f"sample_time {sample_time} s differs")
+            sample_time = feedback.sample_time
+    else:
+        if K is None:
+            raise ConfigError("give K (a gain per row or one shared) or feedback")
+        table = (np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
     per_row = {
         "params": _param_rows(params),
         "K": _rows("K", K, 6, "(6,), (n, 6) or (n, 1, 6)", allow_3d=True),
         "x0": _rows("x0", x0, 6, "(6,) or (n, 6)"),
         "x_ref": _rows("x_ref", np.zeros(6) if x_ref is None else x_ref, 6, "(6,) or (n, 6)"),
+        "u_eq": _rows("u_eq", 0.0 if u_eq is None else u_eq, None, "scalar or (n,) (N)"),
         "q_diag": _weight_rows("q_diag", np.zeros(6) if q_diag is None else q_diag, 6,
                                "(6,) or (n, 6)"),
         "r": _weight_rows("r", 0.0 if r is None else r, None, "scalar or (n,)"),
@@ -748,47 +774,54 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     counts = {name: len(a) for name, a in {**per_row, **drawn}.items() if len(a) != 1}
     if len(set(counts.values())) > 1:
         given = ", ".join(f"{name} has {m}" for name, m in counts.items())
-        raise DipcontrolError(f"row counts differ ({given}); give each either one row or n rows")
+        raise ConfigError(f"row counts differ ({given}); give each either one row or n rows")
     n = next(iter(counts.values()), 1)
-    # Fresh C-ordered writable copies: one Numba signature whatever the caller passed.
-    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C")
-            for name, a in per_row.items()}
-    t_final = _positive("t_final", t_final, allow_inf=False)
-    dt = _positive("dt", dt, allow_inf=False)
-    Ts = dt if sample_time is None else _positive("sample_time", sample_time, allow_inf=False)
+    t_final = positive("t_final", t_final, unit="s")
+    dt = positive("dt", dt, unit="s")
+    Ts = dt if sample_time is None else positive("sample_time", sample_time, unit="s")
     n_sub = max(1, math.ceil(Ts / dt - _STEP_SLACK))
     h = Ts / n_sub
     n_steps = max(1, math.ceil(t_final / h - _STEP_SLACK))
     if n_steps > _MAX_STEPS:
-        raise DipcontrolError(f"t_final / dt = {t_final / h:.3g} steps is more than "
-                              f"{_MAX_STEPS:.0e}; increase dt or shorten t_final")
+        raise ConfigError(f"t_final / dt = {t_final / h:.3g} steps per row is more than "
+                          f"{_MAX_STEPS:.0e}; increase dt or shorten t_final")
+    check_steps(float(n) * n_steps, f"simulate_batch of {n} rows x {n_steps} steps",
+                "simulate fewer rows per call (chunks), a larger dt or a shorter t_final")
+    n_samples = (n_steps + n_sub - 1) // n_sub
+    noise_rows = n if drawn and ("noise" not in drawn or len(drawn["noise"]) > 1) else 1
+    # noise (and its draw) 2 x 24 bytes per row and sample; inputs, lanes and outputs per row
+    planned = (48.0 * noise_rows * n_samples if drawn else 0.0) + 8.0 * n * (_N_PARAMS + 64)
+    check_memory(planned, f"simulate_batch of {n} rows x {n_samples} controller samples",
+                 "simulate fewer rows per call (chunks), or a longer sample_time")
+    # Fresh C-ordered writable copies: one Numba signature whatever the caller passed.
+    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C")
+            for name, a in per_row.items()}
     late = rows["delay"][rows["delay"] >= t_final]
     if late.size:
-        raise DipcontrolError(f"delay {late[0]:g} s is not shorter than t_final {t_final:g} s; "
-                              "shorten the delay or simulate longer")
-    noise_rows = _noise(drawn, (n_steps + n_sub - 1) // n_sub)
+        raise ConfigError(f"delay {late[0]:g} s is not shorter than t_final {t_final:g} s; "
+                          "shorten the delay or simulate longer")
+    noise_arr = _noise(drawn, n_samples)
     quantum = np.zeros((n, 2))  # cart (m) and angle (rad) quanta, 0: exact
     quantum[:, 0] = rows["cart_resolution"]
     np.divide(2 * np.pi, rows["counts_per_rev"], out=quantum[:, 1],
               where=rows["counts_per_rev"] > 0)
-    noisy = np.broadcast_to(np.any(noise_rows != 0, axis=(1, 2)), (n,)) if len(noise_rows) \
+    noisy = np.broadcast_to(np.any(noise_arr != 0, axis=(1, 2)), (n,)) if len(noise_arr) \
         else np.zeros(n, dtype=bool)
     sensor = noisy | np.any(quantum > 0, axis=1)  # without sensor effects: the true state
-    scalars = (_positive("u_max", u_max), _positive("x_max", x_max),
-               _positive("fall_angle", fall_angle),
-               0.0 if settle_tol is None else _positive("settle_tol", settle_tol, allow_inf=False))
+    scalars = (_limit("u_max", u_max, "N"), _limit("x_max", x_max, "m"),
+               positive("fall_angle", fall_angle, allow_inf=True, unit="rad"),
+               0.0 if settle_tol is None else positive("settle_tol", settle_tol))
     w = _vector6("error_weight", error_weight, False, "the diagonal of W")
     bands = np.full(6, np.inf) if band is None else _vector6("band", band, True,
                                                             "inf: not tracked")
     out = BatchResult(status=np.zeros(n, dtype=np.int8), t_end=np.zeros(n),
                       x_final=np.zeros((n, 6)), max_abs_u=np.zeros(n), effort=np.zeros(n),
                       itse=np.zeros(n), quadratic=np.zeros(n), last_outside=np.zeros((n, 6)))
-    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], np.zeros(n), rows["q_diag"],
-            rows["r"], w, bands, np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)),
-            h, n_steps, t_final, *scalars, n_sub, Ts,
+    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"], rows["q_diag"],
+            rows["r"], w, bands, *table, h, n_steps, t_final, *scalars, n_sub, Ts,
             np.rint(rows["delay"] / h).astype(np.int64), rows["actuator_tau"], quantum, sensor,
-            noise_rows, min(numba.get_num_threads(), n), out.status, out.t_end, out.x_final,
-            out.max_abs_u, out.effort, out.itse, out.quadratic, out.last_outside)
+            noise_arr, min(numba.get_num_threads(), -(-n // BLOCK)), out.status, out.t_end,
+            out.x_final, out.max_abs_u, out.effort, out.itse, out.quadratic, out.last_outside)
     if q_diag is None and r is None:
         out.quadratic[:] = np.nan
     if band is None:
