@@ -9,11 +9,11 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
-from dipcontrol.controllers import StateFeedback
-from dipcontrol.errors import ParameterError
+from dipcontrol import DoublePendulumCart, Params, simulate
+from dipcontrol.controllers import StateFeedback, TimeVaryingFeedback
+from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.rig import RigEffects, simulate_rig
+from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
 
 W_DEFAULT = np.array([1.0, 0, 1, 0, 1, 0])
 X0 = np.array([0.1, 0.0, 0.12, 0.0, -0.08, 0.1])
@@ -447,3 +447,114 @@ def test_effects_switched_off_are_the_ideal_loop(K_lqr):
                          noise_std=np.zeros(3), seeds=[1, 2])
     for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse"):
         np.testing.assert_array_equal(getattr(off, name), getattr(ideal, name))
+
+
+# ------------------------------------------------------------------ the law: u_eq, feedback
+TV_T = 2.5  # a swing-like schedule: the knots follow a recovery from a large tilt
+
+
+@pytest.fixture(scope="module")
+def swing_plan(plant, K_lqr):
+    """TimeVaryingFeedback whose x_ref, u_ff follow a nonlinear recovery from 0.2 rad and
+    whose gain varies by +-40 % over the plan; knots every 50 ms (DOP853, independent)."""
+    x_start = np.array([0.0, 0.0, 0.2, 0.0, -0.12, 0.0])
+    t = np.linspace(0.0, 2.0, 41)
+    sol = solve_ivp(lambda s, x: plant.dynamics(x, -K_lqr @ x), (0, 2.0), x_start,
+                    method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
+    x_plan = sol.y.T
+    u_ff = -x_plan @ K_lqr
+    K = K_lqr[None, :] * (1.0 + 0.4 * np.sin(3.0 * t))[:, None]
+    return x_start, TimeVaryingFeedback(t, K, u_ff, x_plan)
+
+
+def perturbed_rows(x_start, n=4):
+    rng = np.random.default_rng(11)
+    x0 = x_start + rng.normal(0.0, 0.02, (n, 6))
+    params = np.array(Params().as_tuple()) * rng.uniform(0.95, 1.05, (n, 13))
+    return x0, params
+
+
+def test_time_varying_feedback_matches_simulate(swing_plan):
+    x_start, tvf = swing_plan
+    x0, params = perturbed_rows(x_start)
+    assert np.ptp(tvf.K[:, 0, 2]) > 0.5 * abs(tvf.K[0, 0, 2]) and np.ptp(tvf.u_ff) > 10
+    res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=tvf)
+    for i in range(len(x0)):
+        traj = simulate(DoublePendulumCart(Params(*params[i])), tvf, x0[i], TV_T, method="rk4",
+                        dt=1e-3, dt_out=1e-3)
+        assert res.status[i] == COMPLETED and traj.status in ("stabilized", "not_settled")
+        np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-9)
+        assert res.effort[i] == pytest.approx(traj.integrals["effort"], rel=1e-9)
+        assert res.itse[i] == pytest.approx(traj.integrals["itse"], rel=1e-9)
+        assert res.max_abs_u[i] == pytest.approx(np.abs(traj.u).max(), rel=1e-9)
+
+
+def test_time_varying_feedback_with_sampling_and_delay_matches_the_rig(swing_plan):
+    x_start, tvf = swing_plan
+    sampled = TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, sample_time=TS)
+    x0, params = perturbed_rows(x_start, 3)
+    res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=sampled, delay=2e-3,
+                         u_max=60.0)
+    for i in range(len(x0)):
+        traj = simulate(DoublePendulumCart(Params(*params[i])), sampled, x0[i], TV_T,
+                        effects=RigEffects(sample_time=TS, delay=2e-3), u_max=60.0, dt=1e-3,
+                        dt_out=1e-3)
+        np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-9)
+        assert res.itse[i] == pytest.approx(traj.integrals["itse"], rel=1e-9)
+        assert res.effort[i] == pytest.approx(traj.integrals["effort"], rel=1e-9)
+
+
+def test_constant_table_is_the_constant_law(K_lqr):
+    ref = np.array([0.1, 0, 0, 0, 0, 0])
+    tvf = TimeVaryingFeedback.from_state_feedback(StateFeedback(K=K_lqr[None, :], x_ref=ref))
+    x0 = np.stack([X0, -X0, 0.5 * X0])
+    kw = dict(t_final=2.0, band=np.full(6, 0.01), settle_tol=1e-4)
+    table = simulate_batch(Params(), None, x0, feedback=tvf, **kw)
+    gain = simulate_batch(Params(), K_lqr, x0, x_ref=ref, **kw)
+    for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "last_outside"):
+        np.testing.assert_array_equal(getattr(table, name), getattr(gain, name))
+
+
+def test_u_eq_is_applied(plant, K_lqr):
+    """A constant feed-forward force against simulate of a StateFeedback with the same u_eq."""
+    u_eq = np.array([0.0, 1.5, -3.0])
+    res = simulate_batch(Params(), K_lqr, X0, 1.5, u_eq=u_eq)
+    for i, u in enumerate(u_eq):
+        traj = simulate(plant, StateFeedback(K=K_lqr[None, :], u_eq=float(u)), X0, 1.5,
+                        method="rk4", dt=1e-3)
+        np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-11)
+    assert np.abs(res.x_final[1] - res.x_final[0]).max() > 1e-3  # it matters
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(K=np.zeros(6), feedback="lqr"), "feedback must be a TimeVaryingFeedback"),
+    (dict(K=None), "give K"),
+    (dict(u_eq=np.ones((2, 2))), "u_eq must have shape"),
+])
+def test_bad_law_raises(kwargs, match):
+    call = dict(params=Params(), K=np.zeros(6), x0=np.zeros(6), t_final=1.0)
+    call.update(kwargs)
+    with pytest.raises(ConfigError, match=match):
+        simulate_batch(**call)
+
+
+def test_feedback_excludes_the_constant_law(swing_plan):
+    _, tvf = swing_plan
+    with pytest.raises(ConfigError, match="either feedback or K"):
+        simulate_batch(Params(), np.zeros(6), np.zeros(6), 1.0, feedback=tvf)
+    with pytest.raises(ConfigError, match="sample_time 0.002 s differs"):
+        simulate_batch(Params(), None, np.zeros(6), 1.0, sample_time=2e-3,
+                       feedback=TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, 5e-3))
+
+
+# ------------------------------------------------------------------ bounds
+def test_too_much_work_is_refused_before_running():
+    with pytest.raises(ConfigError, match=r"10000 rows x 1e\+08 steps|integration steps.*chunks"):
+        simulate_batch(Params(), np.zeros(6), np.zeros((10_000, 6)), 1e5, dt=1e-3)
+
+
+def test_too_much_noise_memory_is_refused_before_drawing():
+    n = 10_000
+    with pytest.raises(ConfigError, match=r"memory.*fewer rows per call"):
+        simulate_batch(Params(), np.zeros(6), np.zeros((n, 6)), 1e3, dt=1e-3,
+                       noise_std=(1e-4, 1e-3, 1e-3), seeds=np.arange(n))

@@ -118,8 +118,8 @@ import numpy as np
 from numba.extending import overload
 
 from dipcontrol import _generated as gen
-from dipcontrol.controllers import TimeVaryingFeedback
 from dipcontrol._validation import check_memory, check_steps, floats, positive
+from dipcontrol.controllers import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model import solve_symmetric3
 from dipcontrol.params import Params
