@@ -2,11 +2,16 @@
 
 GA/PSO tuning simulates a whole population per generation and a region-of-attraction (ROA)
 grid simulates thousands of initial states; every row is the nonlinear plant of
-:mod:`dipcontrol._generated` under the saturated state feedback ``u = -K (x - x_ref)``.
-A NumPy time loop over the batch pays interpreter overhead on every step and SciPy's
-integrators take one system at a time, so the time loop is a Numba kernel (``cache=True``,
-``fastmath=False``, ``parallel=True``: rows are dealt round-robin to the threads, which
-balances rows that stop early).
+:mod:`dipcontrol._generated` under the saturated affine feedback ``u = u_eq - K (x - x_ref)``,
+or under one :class:`~dipcontrol.controllers.TimeVaryingFeedback` shared by all rows (the
+Monte Carlo and ROA runs of a tracked plan). A NumPy time loop over the batch pays interpreter
+overhead on every step and SciPy's integrators take one system at a time, so the time loop is
+a Numba kernel (``cache=True``, ``parallel=True``). It steps ``BLOCK = 32`` rows at once as
+structure-of-arrays lanes (state ``(6, 32)``, each RK4 stage one loop over the lanes that
+LLVM vectorises); blocks are dealt round-robin to the threads. Rows stop independently: a
+stopped lane is masked (still computed, never taken) and a block ends when all its rows have
+stopped. ``fastmath`` is limited to ``contract, nsz, arcp, afn``: no ``nnan``/``ninf`` (the
+kernel tests for non-finite states) and no ``reassoc`` (it would undo the Cody-Waite reduction).
 
 Hand-written here, and why
 --------------------------
@@ -14,7 +19,11 @@ Hand-written here, and why
   :func:`dipcontrol.model.solve_symmetric3`, compiled unchanged by Numba, but with their
   ``sin``/``cos`` bound to readers of an ``_Angle(sin, cos)`` pair, and ``theta1 - theta2`` of
   two pairs given by ``sin(a - b) = sa cb - ca sb``, ``cos(a - b) = ca cb + sa sb``. That is one
-  ``sincos`` per angle per evaluation instead of six trig calls (25 % off the step time).
+  ``sincos`` per angle per evaluation instead of six trig calls.
+- The ``sincos`` itself (:func:`_sincos`): a libm call would stop LLVM from vectorising the
+  lane loop, so it is a branch-free Cody-Waite reduction to ``|r| <= pi / 4`` and Taylor
+  polynomials, within about an ulp of libm for ``|theta| < 1.6e6`` rad (bounded, not exact,
+  beyond: a row that far has long fallen unless ``fall_angle = inf``).
   A regenerated model that uses the angles any other way fails to compile (a Numba typing
   error); it cannot silently run wrong.
 - Numba's cache checks only this file's time stamp, so the kernel is a closure over a hash of
@@ -78,29 +87,25 @@ with ``t_end < t_final``. Its integrals then lack the tail: for ``itse`` at most
 else the last entry into the band, interpolated linearly between step ends (the band is
 closed, as in :mod:`dipcontrol.metrics`); 0 if never outside.
 
-Speed
------
-Measured on this 2-core KVM Xeon (Numba 0.68, NumPy 2.4, Python 3.11), best of 5 wall
-times, rows near upright under the LQR gain of Q = I, R = 1, ``u_max = 50``:
+The law
+-------
+At every controller sample the kernel evaluates ``u = u_eq - K (x_seen - x_ref)`` (products
+summed in state order) per row, or, with ``feedback``, the table at the sample time ``t = k h``
+exactly as :meth:`TimeVaryingFeedback.at` and ``__call__`` do: interval ``i`` with
+``t[i] <= t < t[i + 1]`` (first values before ``t[0]``, ``i = m - 2, w = 1`` from ``t[-1]`` on)
+and ``(1 - w) a[i] + w a[i + 1]`` for K, u_ff and x_ref. A one-knot table is the constant law
+and gives the same numbers as passing its ``K``, ``x_ref`` and ``u_eq``. With ``feedback`` the
+errors of the integrals, bands and ``settle_tol`` are measured from its end set-point.
 
-===================================================  ==========  ==========
-work                                                 2 threads   1 thread
-===================================================  ==========  ==========
-100 rows x 10 s at 1 ms (a PSO generation)           0.063 s     0.122 s
-10,000 rows x 5 s at 1 ms, none stopping early       3.1 s       6.1 s
-10,000 rows x 5 s at 1 ms, +-0.6 rad angle grid      1.6 s       3.1 s
-1000 rows x 5 s at 1 ms, Ts 5 ms, noise, 2 ms delay  0.37 s      0.65 s
-===================================================  ==========  ==========
-
-That is about 120 ns per row and RK4 step on one core, and the two threads scale by 1.95;
-the +-0.6 rad grid has 58 % of its rows fall or leave the 2 m track early. The last row is the
-Monte Carlo case (``noise_std = (1e-4, 1e-3, 1e-3)``, one seed per row): 0.05 s of it draws
-the noise, and a step costs about 4 % more than without effects. With the effects off the
-kernel runs as fast as before they existed (within 1 %, interleaved single-thread runs).
-Other jobs on the machine slow the parallel case first (the median is up to 2x the best).
-The first call compiles the kernel in about 5 s; later processes load it from the cache in
-about 0.3 s (plus 0.5 s to import Numba and the package). Validating an ``(n, 13)`` parameter array
-builds one :class:`Params` per distinct row: 0.2 s for 10,000 distinct rows.
+Bounds
+------
+Before allocating, the call refuses (one-line :class:`~dipcontrol.errors.ConfigError`, saying
+how to get past it) more than 1e8 steps per row, more than
+:data:`dipcontrol._validation.MAX_WORK_STEPS` row-steps in all, and a planned allocation (the
+noise, 24 bytes per row and sample, twice while it is drawn; inputs, lanes and outputs about
+600 bytes per row) beyond :data:`dipcontrol._validation.MEMORY_FRACTION` of the machine's memory:
+simulate fewer rows per call (chunks), a larger ``dt`` or a longer ``sample_time``. Timings are
+printed by ``benchmarks/bench_batch.py``, measured in the same run as a plain baseline.
 """
 
 from __future__ import annotations

@@ -1,0 +1,131 @@
+"""Batch kernel speed: one PSO generation (100 rows x 10 s at 1 ms) against a plain baseline.
+
+Run: ``python benchmarks/bench_batch.py`` (under a minute on 2 cores). Everything printed is
+measured in this run, best of several interleaved repeats:
+
+1. the plain baseline: a NumPy RK4 loop stepping all 100 rows at once as arrays (the
+   generated ``mass_matrix``/``forcing`` on (100,) arrays, zero-order hold, the J_optim
+   integrals), over 1 s and scaled to 10 s;
+2. ``simulate_batch`` on the same rows for 10 s, as the tuning objective calls it
+   (``settle_tol = 1e-6``), and the ratio;
+3. if ``/work/shared/bench-reference`` exists, its Numba SIMD kernel and ``simulate_batch`` on
+   100 rows that run the whole 10 s (Q = I, R = 1 on each one's plant; the reference
+   computes J only), and the ratio.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from dipcontrol import _generated as gen
+from dipcontrol.model import DoublePendulumCart, solve_symmetric3
+from dipcontrol.params import Params
+from dipcontrol.presets import PAPER_X0
+from dipcontrol.sim.batch import simulate_batch
+from dipcontrol.simulation import PAPER_ERROR_WEIGHT
+from dipcontrol.tuning.linear_batch import care_batch
+from dipcontrol.tuning.objectives import SETTLE_TOL, paper_setpoint
+from dipcontrol.tuning.search import SearchSpace
+
+REFERENCE = "/work/shared/bench-reference"
+ROWS, T_FINAL, DT, REPEATS = 100, 10.0, 1e-3, 5
+
+
+def population() -> np.ndarray:
+    """LQR gains (100, 6) of random weights in the search space (a first PSO generation)."""
+    space = SearchSpace()
+    lo, hi = space.bounds()
+    Q, R = space.weights(lo + (hi - lo) * np.random.default_rng(1).random((ROWS, 4)))
+    lin = DoublePendulumCart(Params()).linearize()
+    return care_batch(lin.A, lin.B, Q, R).K[:, 0, :]
+
+
+def numpy_rk4(K: np.ndarray, t_final: float) -> np.ndarray:
+    """All rows at once as NumPy arrays: RK4 with u held, itse and effort as extra states."""
+    p, ref = Params().as_tuple(), paper_setpoint()
+    x = np.tile(PAPER_X0, (len(K), 1))
+    effort, itse = np.zeros(len(K)), np.zeros(len(K))
+
+    def rhs(z, u):
+        m = gen.mass_matrix(p, z[:, 2], z[:, 4])
+        f = gen.forcing(p, z[:, 0], z[:, 1], z[:, 2], z[:, 3], z[:, 4], z[:, 5], u)
+        a = solve_symmetric3(*m, *f)
+        return np.stack([z[:, 1], a[0], z[:, 3], a[1], z[:, 5], a[2]], axis=1)
+
+    def ws(z):
+        return ((z - ref) ** 2 * PAPER_ERROR_WEIGHT).sum(axis=1)
+
+    for k in range(round(t_final / DT)):  # no stops: rows that fall overflow (ignored)
+        t = k * DT
+        u = -((x - ref) * K).sum(axis=1)
+        k1 = rhs(x, u)
+        z2 = x + DT / 2 * k1
+        k2 = rhs(z2, u)
+        z3 = x + DT / 2 * k2
+        k3 = rhs(z3, u)
+        z4 = x + DT * k3
+        k4 = rhs(z4, u)
+        itse += DT / 6 * (t * ws(x) + (2 * t + DT) * (ws(z2) + ws(z3)) + (t + DT) * ws(z4))
+        effort += DT * u * u
+        x = x + DT / 6 * (k1 + 2 * (k2 + k3) + k4)
+    return x
+
+
+def reference_kernel():
+    """The reference's nonlinear J for 100 candidates, or None when it is not installed."""
+    if not os.path.isdir(REFERENCE):
+        return None
+    sys.path.insert(0, REFERENCE)
+    try:
+        import batched
+        import nbkernels
+    except ImportError:
+        return None
+    X = np.tile([1.0, 1.0, 1.0, 1.0], (ROWS, 1))  # Q = I, R = 1: no row stops early
+    K_ref = batched.care_eig(X)[0]
+    return lambda: nbkernels.nl_cost_rk4_numba_simd(K_ref, X[:, 3], DT, round(T_FINAL / DT))
+
+
+def main() -> None:
+    K = population()
+    kw = dict(x_ref=paper_setpoint(), error_weight=PAPER_ERROR_WEIGHT, settle_tol=SETTLE_TOL)
+    reference = reference_kernel()
+    lin = DoublePendulumCart(Params()).linearize()
+    K_one = np.tile(care_batch(lin.A, lin.B, np.ones((1, 6)), np.ones(1)).K[0, 0], (ROWS, 1))
+    runs = {"numpy": lambda: numpy_rk4(K, 1.0),
+            "batch": lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw),
+            "batch_full": lambda: simulate_batch(Params(), K_one, PAPER_X0, T_FINAL, dt=DT, **kw)}
+    if reference is not None:
+        runs["reference"] = reference
+    with np.errstate(all="ignore"):
+        for run in runs.values():  # compile / load the kernels
+            run()
+    best = dict.fromkeys(runs, np.inf)
+    for _ in range(REPEATS):
+        for name, run in runs.items():
+            t0 = time.perf_counter()
+            with np.errstate(all="ignore"):
+                run()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    base = best["numpy"] * T_FINAL  # 1 s measured, scaled to 10 s
+    batch = best["batch"]
+    print(f"one PSO generation, {ROWS} rows x {T_FINAL:g} s at {DT * 1e3:g} ms (best of {REPEATS})")
+    print(f"  plain NumPy RK4 over the rows, 1 s scaled to {T_FINAL:g} s: {base:.2f} s")
+    print(f"  simulate_batch (settle_tol {SETTLE_TOL:g}): {batch * 1e3:.1f} ms "
+          f"-> speed-up x{base / batch:.0f}")
+    if reference is None:
+        print(f"  reference kernel: {REFERENCE} not found, skipped")
+    else:
+        ref = best["reference"]
+        full = best["batch_full"]
+        print(f"  full-length rows (Q = I, R = 1 x {ROWS}): simulate_batch {full * 1e3:.1f} ms, "
+              f"reference SIMD kernel (its plant, J only) {ref * 1e3:.1f} ms "
+              f"-> simulate_batch / reference = {full / ref:.2f}")
+
+
+if __name__ == "__main__":
+    main()
