@@ -2,11 +2,16 @@
 
 GA/PSO tuning simulates a whole population per generation and a region-of-attraction (ROA)
 grid simulates thousands of initial states; every row is the nonlinear plant of
-:mod:`dipcontrol._generated` under the saturated state feedback ``u = -K (x - x_ref)``.
-A NumPy time loop over the batch pays interpreter overhead on every step and SciPy's
-integrators take one system at a time, so the time loop is a Numba kernel (``cache=True``,
-``fastmath=False``, ``parallel=True``: rows are dealt round-robin to the threads, which
-balances rows that stop early).
+:mod:`dipcontrol._generated` under the saturated affine feedback ``u = u_eq - K (x - x_ref)``,
+or under one :class:`~dipcontrol.controllers.TimeVaryingFeedback` shared by all rows (the
+Monte Carlo and ROA runs of a tracked plan). A NumPy time loop over the batch pays interpreter
+overhead on every step and SciPy's integrators take one system at a time, so the time loop is
+a Numba kernel (``cache=True``, ``parallel=True``). It steps ``BLOCK = 32`` rows at once as
+structure-of-arrays lanes (state ``(6, 32)``, each RK4 stage one loop over the lanes that
+LLVM vectorises); blocks are dealt round-robin to the threads. Rows stop independently: a
+stopped lane is masked (still computed, never taken) and a block ends when all its rows have
+stopped. ``fastmath`` is limited to ``contract, nsz, arcp, afn``: no ``nnan``/``ninf`` (the
+kernel tests for non-finite states) and no ``reassoc`` (it would undo the Cody-Waite reduction).
 
 Hand-written here, and why
 --------------------------
@@ -14,7 +19,11 @@ Hand-written here, and why
   :func:`dipcontrol.model.solve_symmetric3`, compiled unchanged by Numba, but with their
   ``sin``/``cos`` bound to readers of an ``_Angle(sin, cos)`` pair, and ``theta1 - theta2`` of
   two pairs given by ``sin(a - b) = sa cb - ca sb``, ``cos(a - b) = ca cb + sa sb``. That is one
-  ``sincos`` per angle per evaluation instead of six trig calls (25 % off the step time).
+  ``sincos`` per angle per evaluation instead of six trig calls.
+- The ``sincos`` itself (:func:`_sincos`): a libm call would stop LLVM from vectorising the
+  lane loop, so it is a branch-free Cody-Waite reduction to ``|r| <= pi / 4`` and Taylor
+  polynomials, within about an ulp of libm for ``|theta| < 1.6e6`` rad (bounded, not exact,
+  beyond: a row that far has long fallen unless ``fall_angle = inf``).
   A regenerated model that uses the angles any other way fails to compile (a Numba typing
   error); it cannot silently run wrong.
 - Numba's cache checks only this file's time stamp, so the kernel is a closure over a hash of
@@ -78,29 +87,25 @@ with ``t_end < t_final``. Its integrals then lack the tail: for ``itse`` at most
 else the last entry into the band, interpolated linearly between step ends (the band is
 closed, as in :mod:`dipcontrol.metrics`); 0 if never outside.
 
-Speed
------
-Measured on this 2-core KVM Xeon (Numba 0.68, NumPy 2.4, Python 3.11), best of 5 wall
-times, rows near upright under the LQR gain of Q = I, R = 1, ``u_max = 50``:
+The law
+-------
+At every controller sample the kernel evaluates ``u = u_eq - K (x_seen - x_ref)`` (products
+summed in state order) per row, or, with ``feedback``, the table at the sample time ``t = k h``
+exactly as :meth:`TimeVaryingFeedback.at` and ``__call__`` do: interval ``i`` with
+``t[i] <= t < t[i + 1]`` (first values before ``t[0]``, ``i = m - 2, w = 1`` from ``t[-1]`` on)
+and ``(1 - w) a[i] + w a[i + 1]`` for K, u_ff and x_ref. A one-knot table is the constant law
+and gives the same numbers as passing its ``K``, ``x_ref`` and ``u_eq``. With ``feedback`` the
+errors of the integrals, bands and ``settle_tol`` are measured from its end set-point.
 
-===================================================  ==========  ==========
-work                                                 2 threads   1 thread
-===================================================  ==========  ==========
-100 rows x 10 s at 1 ms (a PSO generation)           0.063 s     0.122 s
-10,000 rows x 5 s at 1 ms, none stopping early       3.1 s       6.1 s
-10,000 rows x 5 s at 1 ms, +-0.6 rad angle grid      1.6 s       3.1 s
-1000 rows x 5 s at 1 ms, Ts 5 ms, noise, 2 ms delay  0.37 s      0.65 s
-===================================================  ==========  ==========
-
-That is about 120 ns per row and RK4 step on one core, and the two threads scale by 1.95;
-the +-0.6 rad grid has 58 % of its rows fall or leave the 2 m track early. The last row is the
-Monte Carlo case (``noise_std = (1e-4, 1e-3, 1e-3)``, one seed per row): 0.05 s of it draws
-the noise, and a step costs about 4 % more than without effects. With the effects off the
-kernel runs as fast as before they existed (within 1 %, interleaved single-thread runs).
-Other jobs on the machine slow the parallel case first (the median is up to 2x the best).
-The first call compiles the kernel in about 5 s; later processes load it from the cache in
-about 0.3 s (plus 0.5 s to import Numba and the package). Validating an ``(n, 13)`` parameter array
-builds one :class:`Params` per distinct row: 0.2 s for 10,000 distinct rows.
+Bounds
+------
+Before allocating, the call refuses (one-line :class:`~dipcontrol.errors.ConfigError`, saying
+how to get past it) more than 1e8 steps per row, more than
+:data:`dipcontrol._validation.MAX_WORK_STEPS` row-steps in all, and a planned allocation (the
+noise, 24 bytes per row and sample, twice while it is drawn; inputs, lanes and outputs about
+600 bytes per row) beyond :data:`dipcontrol._validation.MEMORY_FRACTION` of the machine's memory:
+simulate fewer rows per call (chunks), a larger ``dt`` or a longer ``sample_time``. Timings are
+printed by ``benchmarks/bench_batch.py``, measured in the same run as a plain baseline.
 """
 
 from __future__ import annotations
@@ -118,7 +123,9 @@ import numpy as np
 from numba.extending import overload
 
 from dipcontrol import _generated as gen
-from dipcontrol.errors import DipcontrolError, ParameterError
+from dipcontrol._validation import check_memory, check_steps, floats, positive
+from dipcontrol.controllers import TimeVaryingFeedback
+from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model import solve_symmetric3
 from dipcontrol.params import Params
 
@@ -132,6 +139,11 @@ COMPLETED, FELL, LEFT_TRACK, DIVERGED = range(4)
 _N_PARAMS = len(Params().as_tuple())
 _MAX_STEPS = 100_000_000  # bound on the time loop (about 10 s of kernel time per row)
 _STEP_SLACK = 1e-9  # fraction of dt below which a remainder of t_final / dt is not a step
+BLOCK = 32  # rows stepped together, one SIMD lane each
+#: LLVM fast-math flags of the kernel: fused multiply-add, no signed zeros, reciprocals. Not
+#: ``nnan``/``ninf`` (the kernel tests for non-finite states) nor ``reassoc`` (it would undo
+#: the Cody-Waite reduction of :func:`_sincos`).
+_FASTMATH = {"contract", "nsz", "arcp", "afn"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,50 +213,70 @@ _mass_matrix = _compile_on_angles(gen.mass_matrix)
 _forcing = _compile_on_angles(gen.forcing)
 _solve3 = numba.njit(inline="always")(solve_symmetric3)
 
-
-@numba.njit(inline="always")
-def _derivative(p, z, u):
-    """dz/dt (6-tuple) of state z (6-tuple) under force u."""
-    th1 = _Angle(np.sin(z[2]), np.cos(z[2]))
-    th2 = _Angle(np.sin(z[4]), np.cos(z[4]))
-    m = _mass_matrix(p, th1, th2)
-    f = _forcing(p, z[0], z[1], th1, z[3], th2, z[5], u)
-    a = _solve3(m[0], m[1], m[2], m[3], m[4], m[5], f[0], f[1], f[2])
-    return (z[1], a[0], z[3], a[1], z[5], a[2])
-
-
-@numba.njit(inline="always")
-def _axpy(z, a, k):
-    """z + a k for 6-tuples."""
-    return (z[0] + a * k[0], z[1] + a * k[1], z[2] + a * k[2],
-            z[3] + a * k[3], z[4] + a * k[4], z[5] + a * k[5])
+# Cody-Waite split of pi/2 (33 + 33 + 53 bits): k * _PIO2_1 and k * _PIO2_2 are exact for
+# |k| < 2^20, so the reduced angle is exact to rounding for |theta| < 1.6e6 rad.
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+_TWO_OVER_PI = 2.0 / math.pi
+# Taylor coefficients (-1)^j / n! of sin (n = 3, 5, ..., 15) and cos (n = 4, 6, ..., 16): on
+# |r| <= pi / 4 the first term left out is below 5e-17 (sin) and 2e-18 (cos).
+_S3, _S5, _S7, _S9, _S11, _S13, _S15 = ((-1) ** j / math.factorial(2 * j + 1) for j in range(1, 8))
+_C4, _C6, _C8, _C10, _C12, _C14, _C16 = ((-1) ** j / math.factorial(2 * j) for j in range(2, 9))
 
 
 @numba.njit(inline="always")
-def _rk4_sum(k1, k2, k3, k4):
-    """k1 + 2 k2 + 2 k3 + k4 for 6-tuples."""
-    return (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0], k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1],
-            k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2], k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3],
-            k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4], k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+def _sincos(a):
+    """``(sin a, cos a)`` within about an ulp, without branches or calls (so it vectorises)."""
+    k = np.rint(a * _TWO_OVER_PI)
+    r = ((a - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    r = min(max(r, -0.8), 0.8)  # bounded (not exact) beyond |a| ~ 1.6e6 rad
+    r2 = r * r
+    s = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (
+        _S13 + r2 * _S15))))))
+    c = 1.0 - 0.5 * r2 + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (
+        _C12 + r2 * (_C14 + r2 * _C16))))))
+    q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0..3 of a
+    odd = (q == 1.0) | (q == 3.0)
+    sa = c if odd else s
+    ca = s if odd else c
+    return (-sa if q >= 2.0 else sa), (-ca if (q == 1.0) | (q == 2.0) else ca)
 
 
 @numba.njit(inline="always")
-def _weighted_square(z, ref, w):
-    """sum_i w_i (z_i - ref_i)^2 for 6-tuples."""
+def _derivatives(PB, Z, F, s, D):
+    """D[:, i] = dz/dt of lane i's state Z[:, i] under the force F[s, i] (one vectorised loop)."""
+    for i in range(BLOCK):
+        p = (PB[0, i], PB[1, i], PB[2, i], PB[3, i], PB[4, i], PB[5, i], PB[6, i], PB[7, i],
+             PB[8, i], PB[9, i], PB[10, i], PB[11, i], PB[12, i])
+        th1 = _Angle(*_sincos(Z[2, i]))
+        th2 = _Angle(*_sincos(Z[4, i]))
+        m = _mass_matrix(p, th1, th2)
+        f = _forcing(p, Z[0, i], Z[1, i], th1, Z[3, i], th2, Z[5, i], F[s, i])
+        a = _solve3(m[0], m[1], m[2], m[3], m[4], m[5], f[0], f[1], f[2])
+        D[0, i] = Z[1, i]
+        D[1, i] = a[0]
+        D[2, i] = Z[3, i]
+        D[3, i] = a[1]
+        D[4, i] = Z[5, i]
+        D[5, i] = a[2]
+
+
+@numba.njit(inline="always")
+def _axpy(out, Z, a, D):
+    """out = Z + a D over the block."""
+    for r in range(6):
+        for i in range(BLOCK):
+            out[r, i] = Z[r, i] + a * D[r, i]
+
+
+@numba.njit(inline="always")
+def _weighted_square(Z, i, ref, w):
+    """sum_j w_j (Z[j, i] - ref[j, i])^2 for one lane."""
     total = 0.0
-    for i in range(6):
-        total += w[i] * (z[i] - ref[i]) ** 2
+    for j in range(6):
+        total += w[j, i] * (Z[j, i] - ref[j, i]) ** 2
     return total
-
-
-@numba.njit(inline="always")
-def _row6(a, i):
-    return (a[i, 0], a[i, 1], a[i, 2], a[i, 3], a[i, 4], a[i, 5])
-
-
-@numba.njit(inline="always")
-def _vec6(a):
-    return (a[0], a[1], a[2], a[3], a[4], a[5])
 
 
 @numba.njit(inline="always")
@@ -257,23 +289,6 @@ def _last_outside(last, e_old, e_new, band, t_old, h, t_new):
     if out_old > 0.0:
         return t_old + h * out_old / (out_old - out_new)  # band entry, interpolated
     return last
-
-
-@numba.njit(inline="always")
-def _stop_code(z, fall_angle, x_max):
-    if abs(z[2]) > fall_angle or abs(z[4]) > fall_angle:
-        return FELL
-    if abs(z[0]) > x_max:
-        return LEFT_TRACK
-    return COMPLETED
-
-
-@numba.njit(inline="always")
-def _settled(z, ref, tol):
-    for i in range(6):
-        if abs(z[i] - ref[i]) >= tol:
-            return False
-    return abs(z[1]) < tol and abs(z[3]) < tol and abs(z[5]) < tol
 
 
 @numba.njit(inline="always")
@@ -295,127 +310,252 @@ def _lag_stages(f, u, tau, h):
     return f, f2, f3, f4, f + h / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
 
 
-@numba.njit(error_model="numpy")
-def _simulate_row(i, P, K, X0, XR, QD, R, w, band, dt, n_steps, t_final, u_max, x_max,
-                  fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise,
-                  status, t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside):
-    """Run row i and write its outputs (see the module docstring for the conventions)."""
-    p = (P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5], P[i, 6], P[i, 7], P[i, 8],
-         P[i, 9], P[i, 10], P[i, 11], P[i, 12])
-    k, ref, q, r = _row6(K, i), _row6(XR, i), _row6(QD, i), R[i]
-    wt, bd = _vec6(w), _vec6(band)
-    with_q = q[0] + q[1] + q[2] + q[3] + q[4] + q[5] > 0.0
-    tau, sensor, cart_q, angle_q = TAU[i], SENSOR[i], QUANTUM[i, 0], QUANTUM[i, 1]
-    noisy, i_noise = noise.shape[0] > 0, i if noise.shape[0] > 1 else 0
-    fifo = np.zeros(DELAY[i])  # commands in flight, one per step (a ring buffer)
-    head = 0
-    z = _row6(X0, i)
-    t, u_peak, eff, ise, quad = 0.0, 0.0, 0.0, 0.0, 0.0
-    lo = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # last_outside, kept in registers until the end
-    f, u_cmd, y_old = 0.0, 0.0, (0.0, 0.0, 0.0)  # lagged force, held command, last y
+@numba.njit(inline="always")
+def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
+    """The tabulated law at time t into every lane, as ``TimeVaryingFeedback.at``; -> knot.
+
+    ``knot`` is the interval of the previous sample (times only grow): it moves forward to the
+    last ``i`` with ``TT[i] <= t``, which is ``searchsorted(TT, t, 'right') - 1``.
+    """
+    m = TT.shape[0]
+    if m == 1:
+        for i in range(BLOCK):
+            for j in range(6):
+                LK[j, i], LR[j, i] = TK[0, j], TX[0, j]
+            LU[i] = TU[0]
+        return knot
+    if t <= TT[0]:
+        k, w = 0, 0.0
+    elif t >= TT[m - 1]:
+        k, w = m - 2, 1.0
+    else:
+        while TT[knot + 1] <= t:
+            knot += 1
+        k, w = knot, (t - TT[knot]) / (TT[knot + 1] - TT[knot])
+    gain = ((1.0 - w) * TK[k, 0] + w * TK[k + 1, 0], (1.0 - w) * TK[k, 1] + w * TK[k + 1, 1],
+            (1.0 - w) * TK[k, 2] + w * TK[k + 1, 2], (1.0 - w) * TK[k, 3] + w * TK[k + 1, 3],
+            (1.0 - w) * TK[k, 4] + w * TK[k + 1, 4], (1.0 - w) * TK[k, 5] + w * TK[k + 1, 5])
+    ref = ((1.0 - w) * TX[k, 0] + w * TX[k + 1, 0], (1.0 - w) * TX[k, 1] + w * TX[k + 1, 1],
+           (1.0 - w) * TX[k, 2] + w * TX[k + 1, 2], (1.0 - w) * TX[k, 3] + w * TX[k + 1, 3],
+           (1.0 - w) * TX[k, 4] + w * TX[k + 1, 4], (1.0 - w) * TX[k, 5] + w * TX[k + 1, 5])
+    u_ff = (1.0 - w) * TU[k] + w * TU[k + 1]
+    for i in range(BLOCK):
+        for j in range(6):
+            LK[j, i], LR[j, i] = gain[j], ref[j]
+        LU[i] = u_ff
+    return knot
+
+
+@numba.njit(fastmath=_FASTMATH, error_model="numpy")
+def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_steps, t_final,
+                    u_max, x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR,
+                    noise, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
+                    last_outside):
+    """Run rows ``b BLOCK ...`` together, one lane each, and write their outputs.
+
+    Lanes past the last row repeat it and are inactive from the start. A stopped lane keeps
+    being computed with the others (a masked lane costs what an active one does) but nothing
+    of it is taken; the block ends when no lane is active.
+    """
+    n = P.shape[0]
+    first = b * BLOCK
+    rows = min(BLOCK, n - first)
+    PB = np.empty((13, BLOCK))
+    lanes6 = np.empty((15, 6, BLOCK))  # states, stages, derivatives, law and weights by lane
+    Z, ZN, Z2, Z3, Z4 = lanes6[0], lanes6[1], lanes6[2], lanes6[3], lanes6[4]
+    D1, D2, D3, D4 = lanes6[5], lanes6[6], lanes6[7], lanes6[8]
+    LK, LR, XRB, QB, WB = lanes6[9], lanes6[10], lanes6[11], lanes6[12], lanes6[13]
+    XS = lanes6[14]  # the state the controller sees
+    YOLD = np.zeros((3, BLOCK))  # last measured positions
+    lanes = np.zeros((18, BLOCK))  # scalars by lane
+    D_ISE, D_EFF, D_QUAD = lanes[15], lanes[16], lanes[17]  # the step's integrals
+    LU, RB, TAUB, CQ, AQ = lanes[0], lanes[1], lanes[2], lanes[3], lanes[4]
+    FS = np.empty((4, BLOCK))  # applied force at the four RK4 stages
+    FN, F, U_CMD, U_APP, U2 = lanes[5], lanes[6], lanes[7], lanes[8], lanes[9]
+    T_END, PEAK, EFF, ISE, QUAD = lanes[10], lanes[11], lanes[12], lanes[13], lanes[14]
+    LO = np.zeros((6, BLOCK))
+    DEL = np.zeros(BLOCK, dtype=np.int64)
+    HEAD = np.zeros(BLOCK, dtype=np.int64)
+    NOISE_ROW = np.zeros(BLOCK, dtype=np.int64)
+    SENS = np.zeros(BLOCK, dtype=np.bool_)
+    ACTIVE = np.zeros(BLOCK, dtype=np.bool_)
+    TAKE = np.zeros(BLOCK, dtype=np.bool_)  # lanes whose step is taken
+    CODE = np.zeros(BLOCK, dtype=np.int8)
+    for i in range(BLOCK):
+        row = first + min(i, rows - 1)
+        for j in range(13):
+            PB[j, i] = P[row, j]
+        for j in range(6):
+            Z[j, i], LK[j, i], LR[j, i] = X0[row, j], K[row, j], XR[row, j]
+            XRB[j, i], QB[j, i], WB[j, i] = XR[row, j], QD[row, j], w[j]
+        LU[i], RB[i], TAUB[i] = UEQ[row], R[row], TAU[row]
+        CQ[i], AQ[i], SENS[i], DEL[i] = QUANTUM[row, 0], QUANTUM[row, 1], SENSOR[row], DELAY[row]
+        NOISE_ROW[i] = row if noise.shape[0] > 1 else 0
+        if abs(Z[2, i]) > fall_angle or abs(Z[4, i]) > fall_angle:
+            CODE[i] = FELL
+        elif abs(Z[0, i]) > x_max:
+            CODE[i] = LEFT_TRACK
+        ACTIVE[i] = i < rows and CODE[i] == COMPLETED
+    any_sensor, any_lag, with_q = SENS.any(), (TAUB > 0.0).any(), (QB > 0.0).any()
+    any_delay = DEL.max() > 0
+    track_band = (band < np.inf).any()
+    noisy = noise.shape[0] > 0
+    fifo = np.zeros((max(1, DEL.max()), BLOCK))  # commands in flight, one per step and lane
+    table = TT.shape[0] > 0
+    knot = 0
     sample, sub = 0, 0  # controller samples taken, steps since the last one
-    code = _stop_code(z, fall_angle, x_max)
+    n_active = ACTIVE.sum()
     step = 0
-    while code == COMPLETED and step < n_steps:
+    while n_active > 0 and step < n_steps:
         t0 = step * dt
         h = dt if step < n_steps - 1 else t_final - t0
         if sub == 0:  # a controller sample
-            x_seen = z
-            if sensor:
-                y = (z[0], z[2], z[4])
-                if noisy:
-                    y = (y[0] + noise[i_noise, sample, 0], y[1] + noise[i_noise, sample, 1],
-                         y[2] + noise[i_noise, sample, 2])
-                y = (_quantised(y[0], cart_q), _quantised(y[1], angle_q),
-                     _quantised(y[2], angle_q))
-                v = (0.0, 0.0, 0.0) if sample == 0 else (
-                    (y[0] - y_old[0]) / Ts, (y[1] - y_old[1]) / Ts, (y[2] - y_old[2]) / Ts)
-                x_seen, y_old = (y[0], v[0], y[1], v[1], y[2], v[2]), y
-            u_cmd = -(k[0] * (x_seen[0] - ref[0]) + k[1] * (x_seen[1] - ref[1])
-                      + k[2] * (x_seen[2] - ref[2]) + k[3] * (x_seen[3] - ref[3])
-                      + k[4] * (x_seen[4] - ref[4]) + k[5] * (x_seen[5] - ref[5]))
-            if not np.isfinite(u_cmd):
-                code = DIVERGED
-                break
-            u_cmd = min(max(u_cmd, -u_max), u_max)
+            if table:
+                knot = _law_from_table(TT, TK, TU, TX, t0, knot, LK, LR, LU)
+            if not any_sensor:  # the controller sees the true state
+                for j in range(6):
+                    for i in range(BLOCK):
+                        XS[j, i] = Z[j, i]
+            else:
+                for i in range(BLOCK):
+                    if not SENS[i]:  # without sensor effects the controller sees the state
+                        for j in range(6):
+                            XS[j, i] = Z[j, i]
+                        continue
+                    y0, y1, y2 = Z[0, i], Z[2, i], Z[4, i]
+                    if noisy:
+                        y0 += noise[NOISE_ROW[i], sample, 0]
+                        y1 += noise[NOISE_ROW[i], sample, 1]
+                        y2 += noise[NOISE_ROW[i], sample, 2]
+                    y0, y1, y2 = _quantised(y0, CQ[i]), _quantised(y1, AQ[i]), _quantised(y2, AQ[i])
+                    if sample == 0:
+                        v0, v1, v2 = 0.0, 0.0, 0.0
+                    else:
+                        v0, v1, v2 = (y0 - YOLD[0, i]) / Ts, (y1 - YOLD[1, i]) / Ts, (y2 - YOLD[2, i]) / Ts
+                    XS[0, i], XS[1, i], XS[2, i], XS[3, i], XS[4, i], XS[5, i] = y0, v0, y1, v1, y2, v2
+                    YOLD[0, i], YOLD[1, i], YOLD[2, i] = y0, y1, y2
+            n_active = 0
+            for i in range(BLOCK):  # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
+                u = LU[i] - ((XS[0, i] - LR[0, i]) * LK[0, i] + (XS[1, i] - LR[1, i]) * LK[1, i]
+                             + (XS[2, i] - LR[2, i]) * LK[2, i] + (XS[3, i] - LR[3, i]) * LK[3, i]
+                             + (XS[4, i] - LR[4, i]) * LK[4, i] + (XS[5, i] - LR[5, i]) * LK[5, i])
+                bad = ACTIVE[i] and not np.isfinite(u)  # no step is taken on it
+                CODE[i] = DIVERGED if bad else CODE[i]
+                ACTIVE[i] = ACTIVE[i] and not bad
+                n_active += ACTIVE[i]
+                U_CMD[i] = min(max(u, -u_max), u_max)
             sample += 1
+            if n_active == 0:
+                break
         sub = sub + 1 if sub < n_sub - 1 else 0
-        u = u_cmd
-        if fifo.size > 0:  # the command computed DELAY steps ago arrives now
-            u, fifo[head] = fifo[head], u_cmd
-            head = head + 1 if head < fifo.size - 1 else 0
-        if tau > 0.0:
-            f1, f2, f3, f4, f_new = _lag_stages(f, u, tau, h)
-            u2 = (f1 * f1 + 2.0 * (f2 * f2 + f3 * f3) + f4 * f4) / 6.0  # mean of f^2 (RK4)
+        if not any_delay:
+            for i in range(BLOCK):
+                U_APP[i] = U_CMD[i]
+        else:  # the command computed DELAY steps ago arrives now
+            for i in range(BLOCK):
+                if DEL[i] > 0:
+                    U_APP[i], fifo[HEAD[i], i] = fifo[HEAD[i], i], U_CMD[i]
+                    HEAD[i] = HEAD[i] + 1 if HEAD[i] < DEL[i] - 1 else 0
+                else:
+                    U_APP[i] = U_CMD[i]
+        if any_lag:
+            for i in range(BLOCK):
+                if TAUB[i] > 0.0:
+                    f1, f2, f3, f4, f_new = _lag_stages(F[i], U_APP[i], TAUB[i], h)
+                    U2[i] = (f1 * f1 + 2.0 * (f2 * f2 + f3 * f3) + f4 * f4) / 6.0  # mean f^2
+                else:
+                    f1 = f2 = f3 = f4 = f_new = U_APP[i]
+                    U2[i] = f_new * f_new
+                FS[0, i], FS[1, i], FS[2, i], FS[3, i], FN[i] = f1, f2, f3, f4, f_new
         else:
-            f1, f2, f3, f4, f_new = u, u, u, u, u
-            u2 = u * u
-        k1 = _derivative(p, z, f1)
-        z2 = _axpy(z, 0.5 * h, k1)
-        k2 = _derivative(p, z2, f2)
-        z3 = _axpy(z, 0.5 * h, k2)
-        k3 = _derivative(p, z3, f3)
-        z4 = _axpy(z, h, k3)
-        k4 = _derivative(p, z4, f4)
-        z_new = _axpy(z, h / 6.0, _rk4_sum(k1, k2, k3, k4))
-        t_mid = t0 + 0.5 * h
-        d_ise = h / 6.0 * (t0 * _weighted_square(z, ref, wt)
-                           + 2.0 * t_mid * (_weighted_square(z2, ref, wt)
-                                            + _weighted_square(z3, ref, wt))
-                           + (t0 + h) * _weighted_square(z4, ref, wt))
-        d_eff = h * u2
-        d_quad = r * d_eff
-        if with_q:  # skipped for zero state weights (5 % of the step time)
-            d_quad += h / 6.0 * (_weighted_square(z, ref, q) + 2.0 * (
-                _weighted_square(z2, ref, q) + _weighted_square(z3, ref, q))
-                + _weighted_square(z4, ref, q))
-        if not np.isfinite(z_new[0] + z_new[1] + z_new[2] + z_new[3] + z_new[4] + z_new[5]
-                           + d_ise + d_quad + d_eff + f_new):
-            code = DIVERGED
-            break
-        t_new = t_final if step == n_steps - 1 else t0 + h
-        lo = (_last_outside(lo[0], z[0] - ref[0], z_new[0] - ref[0], bd[0], t0, h, t_new),
-              _last_outside(lo[1], z[1] - ref[1], z_new[1] - ref[1], bd[1], t0, h, t_new),
-              _last_outside(lo[2], z[2] - ref[2], z_new[2] - ref[2], bd[2], t0, h, t_new),
-              _last_outside(lo[3], z[3] - ref[3], z_new[3] - ref[3], bd[3], t0, h, t_new),
-              _last_outside(lo[4], z[4] - ref[4], z_new[4] - ref[4], bd[4], t0, h, t_new),
-              _last_outside(lo[5], z[5] - ref[5], z_new[5] - ref[5], bd[5], t0, h, t_new))
-        z, t, f = z_new, t_new, f_new
-        u_peak = max(u_peak, abs(f_new if tau > 0.0 else u))
-        eff += d_eff
-        ise += d_ise
-        quad += d_quad
+            for i in range(BLOCK):
+                u = U_APP[i]
+                FS[0, i] = FS[1, i] = FS[2, i] = FS[3, i] = FN[i] = u
+                U2[i] = u * u
+        _derivatives(PB, Z, FS, 0, D1)
+        _axpy(Z2, Z, 0.5 * h, D1)
+        _derivatives(PB, Z2, FS, 1, D2)
+        _axpy(Z3, Z, 0.5 * h, D2)
+        _derivatives(PB, Z3, FS, 2, D3)
+        _axpy(Z4, Z, h, D3)
+        _derivatives(PB, Z4, FS, 3, D4)
+        for r in range(6):
+            for i in range(BLOCK):
+                ZN[r, i] = Z[r, i] + h / 6.0 * (D1[r, i] + 2.0 * (D2[r, i] + D3[r, i]) + D4[r, i])
+        t_mid, t_new = t0 + 0.5 * h, t_final if step == n_steps - 1 else t0 + h
+        for i in range(BLOCK):  # the step's integrals; branch-free, so that it vectorises
+            d_ise = h / 6.0 * (t0 * _weighted_square(Z, i, XRB, WB)
+                               + 2.0 * t_mid * (_weighted_square(Z2, i, XRB, WB)
+                                                + _weighted_square(Z3, i, XRB, WB))
+                               + (t0 + h) * _weighted_square(Z4, i, XRB, WB))
+            d_eff = h * U2[i]
+            d_quad = RB[i] * d_eff
+            if with_q:
+                d_quad += h / 6.0 * (_weighted_square(Z, i, XRB, QB) + 2.0 * (
+                    _weighted_square(Z2, i, XRB, QB) + _weighted_square(Z3, i, XRB, QB))
+                    + _weighted_square(Z4, i, XRB, QB))
+            D_ISE[i], D_EFF[i], D_QUAD[i] = d_ise, d_eff, d_quad
+            finite = np.isfinite(ZN[0, i] + ZN[1, i] + ZN[2, i] + ZN[3, i] + ZN[4, i] + ZN[5, i]
+                                 + d_ise + d_quad + d_eff + FN[i])
+            CODE[i] = DIVERGED if ACTIVE[i] & (not finite) else CODE[i]  # the step is not taken
+            TAKE[i] = ACTIVE[i] & finite
+        if track_band:
+            for j in range(6):
+                for i in range(BLOCK):
+                    last = _last_outside(LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i],
+                                         band[j], t0, h, t_new)
+                    LO[j, i] = last if TAKE[i] else LO[j, i]
+        n_active = 0
+        for i in range(BLOCK):  # take the step where it is taken, then the stop rules
+            take = TAKE[i]
+            for j in range(6):
+                Z[j, i] = ZN[j, i] if take else Z[j, i]
+            F[i] = FN[i] if take else F[i]
+            T_END[i] = t_new if take else T_END[i]
+            PEAK[i] = max(PEAK[i], abs(FN[i])) if take else PEAK[i]
+            EFF[i] += D_EFF[i] if take else 0.0
+            ISE[i] += D_ISE[i] if take else 0.0
+            QUAD[i] += D_QUAD[i] if take else 0.0
+            fell = (abs(Z[2, i]) > fall_angle) | (abs(Z[4, i]) > fall_angle)
+            left = abs(Z[0, i]) > x_max
+            CODE[i] = (FELL if fell else LEFT_TRACK if left else CODE[i]) if take else CODE[i]
+            settled = ((abs(Z[1, i]) < settle_tol) & (abs(Z[3, i]) < settle_tol)
+                       & (abs(Z[5, i]) < settle_tol))
+            for j in range(6):
+                settled = settled & (abs(Z[j, i] - XRB[j, i]) < settle_tol)
+            ACTIVE[i] = take & (not (fell | left | settled))
+            n_active += ACTIVE[i]
         step += 1
-        code = _stop_code(z, fall_angle, x_max)
-        if code == COMPLETED and settle_tol > 0.0 and _settled(z, ref, settle_tol):
-            break
-    status[i] = code
-    t_end[i] = t
-    for j in range(6):
-        x_final[i, j] = z[j]
-        last_outside[i, j] = lo[j]
-    max_abs_u[i] = u_peak
-    effort[i] = eff
-    itse[i] = ise
-    quadratic[i] = quad
+    for i in range(rows):
+        row = first + i
+        status[row] = CODE[i]
+        t_end[row] = T_END[i]
+        for j in range(6):
+            x_final[row, j] = Z[j, i]
+            last_outside[row, j] = LO[j, i]
+        max_abs_u[row] = PEAK[i]
+        effort[row] = EFF[i]
+        itse[row] = ISE[i]
+        quadratic[row] = QUAD[i]
 
 
 def _make_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
     """The parallel kernel; ``physics_key`` enters Numba's cache key (see module docstring)."""
 
-    def kernel(P, K, X0, XR, QD, R, w, band, dt, n_steps, t_final, u_max, x_max, fall_angle,
-               settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise, n_chunks, status,
-               t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside):
+    def kernel(P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_steps, t_final, u_max,
+               x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise,
+               n_chunks, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
+               last_outside):
         physics_key  # noqa: B018 - referenced so that it is a closure cell (the cache key)
-        n = P.shape[0]
+        n_blocks = (P.shape[0] + BLOCK - 1) // BLOCK
         for chunk in numba.prange(n_chunks):
-            for i in range(chunk, n, n_chunks):
-                _simulate_row(i, P, K, X0, XR, QD, R, w, band, dt, n_steps, t_final, u_max,
-                              x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM,
-                              SENSOR, noise, status, t_end, x_final, max_abs_u, effort, itse,
-                              quadratic, last_outside)
+            for b in range(chunk, n_blocks, n_chunks):
+                _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt,
+                                n_steps, t_final, u_max, x_max, fall_angle, settle_tol, n_sub,
+                                Ts, DELAY, TAU, QUANTUM, SENSOR, noise, status, t_end, x_final,
+                                max_abs_u, effort, itse, quadratic, last_outside)
 
-    return numba.njit(cache=True, parallel=True, fastmath=False, error_model="numpy")(kernel)
+    return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(kernel)
 
 
 _kernel = _make_kernel(hashlib.sha256("".join(
@@ -424,24 +564,16 @@ _kernel = _make_kernel(hashlib.sha256("".join(
 
 
 # ------------------------------------------------------------------ validation
-def _floats(name: str, value) -> np.ndarray:
-    try:
-        return np.array(value, dtype=float, order="C")
-    except (TypeError, ValueError):
-        raise DipcontrolError(f"{name} must be a number or an array of numbers, got {value!r}"
-                              ) from None
-
-
 def _rows(name: str, value, width: int | None, form: str, allow_3d: bool = False) -> np.ndarray:
     """``value`` as a finite float array (m, width), or (m,) when width is None."""
-    arr = _floats(name, value)
+    arr = floats(name, value)
     if allow_3d and arr.ndim == 3 and arr.shape[1] == 1:
         arr = arr[:, 0, :]
     ok = arr.ndim <= 1 if width is None else arr.ndim in (1, 2) and arr.shape[-1] == width
     if not ok:
-        raise DipcontrolError(f"{name} must have shape {form}, got {np.shape(value)}")
+        raise ConfigError(f"{name} must have shape {form}, got {np.shape(value)}")
     if not np.all(np.isfinite(arr)):
-        raise DipcontrolError(f"{name} contains NaN or inf; give finite values")
+        raise ConfigError(f"{name} contains NaN or inf; give finite values")
     return arr.reshape(-1) if width is None else arr.reshape(-1, width)
 
 
@@ -449,7 +581,7 @@ def _require(name: str, arr: np.ndarray, ok: np.ndarray, rule: str) -> np.ndarra
     """``arr``, or a one-line error naming its first entry that breaks ``rule``."""
     bad = arr[~ok]
     if bad.size:
-        raise DipcontrolError(f"{name} must be {rule}, got {bad.flat[0]:g}")
+        raise ConfigError(f"{name} must be {rule}, got {bad.flat[0]:g}")
     return arr
 
 
@@ -471,22 +603,22 @@ def _seed_rows(seeds) -> np.ndarray:
     arr = np.asarray(seeds)
     rule = "whole numbers >= 0, one shared or one per row"
     if arr.ndim > 1 or arr.dtype.kind not in "iu":
-        raise DipcontrolError(f"seeds must be {rule}, got {arr.dtype} values of shape {arr.shape}")
+        raise ConfigError(f"seeds must be {rule}, got {arr.dtype} values of shape {arr.shape}")
     return _require("seeds", arr.reshape(-1), arr.reshape(-1) >= 0, rule)
 
 
 def _noise_rows(noise, noise_std, seeds) -> dict[str, np.ndarray]:
     """The noise inputs that take part in the row count: the array, or its std and seeds."""
     if noise is not None and (noise_std is not None or seeds is not None):
-        raise DipcontrolError("give either noise (pre-drawn) or noise_std and seeds, not both")
+        raise ConfigError("give either noise (pre-drawn) or noise_std and seeds, not both")
     if noise is not None:
-        arr = _floats("noise", noise)
+        arr = floats("noise", noise)
         if arr.ndim != 3 or arr.shape[2] != 3 or not np.all(np.isfinite(arr)):
-            raise DipcontrolError(f"noise must be a finite array (n, n_samples, 3) of noise on "
+            raise ConfigError(f"noise must be a finite array (n, n_samples, 3) of noise on "
                                   f"[x, theta1, theta2], got shape {arr.shape}")
         return {"noise": arr}
     if (noise_std is None) != (seeds is None):
-        raise DipcontrolError("noise_std and seeds go together: give both (or pass noise)")
+        raise ConfigError("noise_std and seeds go together: give both (or pass noise)")
     if noise_std is None:
         return {}
     std = _rows("noise_std", noise_std, 3, "(3,) or (n, 3) (m, rad, rad)")
@@ -503,7 +635,7 @@ def _noise(drawn: dict[str, np.ndarray], n_samples: int) -> np.ndarray:
     if "noise" in drawn:
         arr = drawn["noise"]
         if arr.shape[1] != n_samples:
-            raise DipcontrolError(f"noise must have shape (n, {n_samples}, 3): one row per "
+            raise ConfigError(f"noise must have shape (n, {n_samples}, 3): one row per "
                                   f"controller sample, got {arr.shape}")
         return np.ascontiguousarray(arr)
     if not drawn:
@@ -529,43 +661,47 @@ def _param_rows(params: Params | np.ndarray) -> np.ndarray:
 
 
 def _vector6(name: str, value, allow_inf: bool, meaning: str) -> np.ndarray:
-    arr = _floats(name, value)
+    arr = floats(name, value)
     if (arr.shape != (6,) or np.any(np.isnan(arr)) or np.any(arr < 0)
             or (not allow_inf and np.any(np.isinf(arr)))):
-        raise DipcontrolError(f"{name} must be 6 numbers >= 0 ({meaning}), got {value!r}")
+        raise ConfigError(f"{name} must be 6 numbers >= 0 ({meaning}), got {value!r}")
     return arr
 
 
-def _positive(name: str, value: float | None, allow_inf: bool = True) -> float:
-    """A number > 0; None and inf mean "no limit" where allowed, else they are errors."""
-    if value is None and allow_inf:
-        return math.inf
-    v = float(_floats(name, value)) if value is not None and np.ndim(value) == 0 else math.nan
-    if not v > 0 or (math.isinf(v) and not allow_inf):
-        limit = "" if allow_inf else " and finite"
-        raise DipcontrolError(f"{name} must be a number > 0{limit}, got {value!r}")
-    return v
+def _limit(name: str, value, unit: str) -> float:
+    """A limit > 0; None and inf mean none (inf)."""
+    v = positive(name, value, allow_none=True, allow_inf=True, unit=unit)
+    return math.inf if v is None else v
 
 
-def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t_final: float,
-                   dt: float = 1e-3, x_ref: np.ndarray | None = None,
+def _table(feedback: TimeVaryingFeedback) -> tuple[np.ndarray, ...]:
+    """The knot tables (t, K (m, 6), u_ff, x_plan) of a time-varying law, C-ordered copies."""
+    return (np.array(feedback.t, dtype=float), np.array(feedback.K[:, 0, :], dtype=float),
+            np.array(feedback.u_ff, dtype=float), np.array(feedback.x_plan, dtype=float))
+
+
+def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.ndarray,
+                   t_final: float, dt: float = 1e-3, x_ref: np.ndarray | None = None,
                    u_max: float | None = None, x_max: float | None = None,
                    fall_angle: float = np.pi / 2,
                    error_weight: np.ndarray | tuple = (1, 0, 1, 0, 1, 0),
                    q_diag: np.ndarray | None = None, r: np.ndarray | float | None = None,
                    band: np.ndarray | None = None,
-                   settle_tol: float | None = None, *, sample_time: float | None = None,
+                   settle_tol: float | None = None, *, u_eq: np.ndarray | float | None = None,
+                   feedback: TimeVaryingFeedback | None = None,
+                   sample_time: float | None = None,
                    delay: np.ndarray | float = 0.0, actuator_tau: np.ndarray | float = 0.0,
                    noise: np.ndarray | None = None, noise_std: np.ndarray | None = None,
                    seeds: np.ndarray | int | None = None,
                    counts_per_rev: np.ndarray | int | None = None,
                    cart_resolution: np.ndarray | float | None = None) -> BatchResult:
-    """Simulate n closed loops ``u = sat(-K (x - x_ref))`` on the nonlinear plant at once.
+    """Simulate n closed loops ``u = sat(u_eq - K (x - x_ref))`` on the nonlinear plant at once.
 
     Parameters
     ----------
     params : one :class:`Params`, or (n, 13) rows of ``Params.as_tuple()`` values
-    K : (6,) shared gain or (n, 6) per row (also (n, 1, 6), as from a batched CARE)
+    K : (6,) shared gain or (n, 6) per row (also (n, 1, 6), as from a batched CARE); None
+        with ``feedback``
     x0 : (6,) or (n, 6) initial states
     t_final : end time, s, > 0
     dt : RK4 step and zero-order-hold period, s, > 0 (the largest step with ``sample_time``)
@@ -577,6 +713,15 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     q_diag, r : (6,) or (n, 6), and scalar or (n,): weights >= 0 of ``quadratic``
     band : (6,) bands >= 0 on ``|e_i|`` for ``last_outside`` (inf: component not tracked)
     settle_tol : stop a row once ``max |e_i|`` and ``max |velocity|`` are below it (None: never)
+
+    The law (keyword only):
+
+    u_eq : scalar or (n,) feed-forward force of the constant law, N (default 0)
+    feedback : a :class:`~dipcontrol.controllers.TimeVaryingFeedback` shared by every row,
+        ``u = u_ff(t) - K(t) (x - x_ref(t))`` evaluated at each controller sample as its
+        ``__call__`` does, instead of ``K``, ``x_ref`` and ``u_eq`` (which must then be None).
+        The errors of ``itse``, ``quadratic``, ``band`` and ``settle_tol`` are measured from
+        its end set-point ``feedback.x_ref``; its ``sample_time`` is the default period.
 
     Rig effects (keyword only; the module docstring's "Rig effects" gives the conventions):
 
@@ -590,15 +735,34 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     counts_per_rev : scalar or (n,) angle encoder counts per revolution (0 or None: exact)
     cart_resolution : scalar or (n,) cart encoder resolution, m (0 or None: exact)
 
-    The batch size n is the common row count of params, K, x0, x_ref, q_diag, r and the rig
-    effects (an input with one row is shared). The module docstring gives the integration and
-    stopping rules.
+    The batch size n is the common row count of params, K, x0, x_ref, u_eq, q_diag, r and the
+    rig effects (an input with one row is shared). The module docstring gives the integration
+    and stopping rules and the bounds on memory and work; inputs beyond them raise
+    :class:`~dipcontrol.errors.ConfigError` before anything large is allocated.
     """
+    if feedback is not None:
+        if not isinstance(feedback, TimeVaryingFeedback):
+            raise ConfigError(f"feedback must be a TimeVaryingFeedback, got {type(feedback).__name__}")
+        if K is not None or x_ref is not None or u_eq is not None:
+            raise ConfigError("give either feedback or K (with x_ref, u_eq), not both")
+        table = _table(feedback)
+        K, x_ref, u_eq = np.zeros(6), feedback.x_ref, 0.0
+        if feedback.sample_time is not None:
+            if sample_time is not None and abs(sample_time - feedback.sample_time) > \
+                    1e-12 * feedback.sample_time:
+                raise ConfigError(f"the feedback was made for a {feedback.sample_time} s period; "
+                                  f"sample_time {sample_time} s differs")
+            sample_time = feedback.sample_time
+    else:
+        if K is None:
+            raise ConfigError("give K (a gain per row or one shared) or feedback")
+        table = (np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
     per_row = {
         "params": _param_rows(params),
         "K": _rows("K", K, 6, "(6,), (n, 6) or (n, 1, 6)", allow_3d=True),
         "x0": _rows("x0", x0, 6, "(6,) or (n, 6)"),
         "x_ref": _rows("x_ref", np.zeros(6) if x_ref is None else x_ref, 6, "(6,) or (n, 6)"),
+        "u_eq": _rows("u_eq", 0.0 if u_eq is None else u_eq, None, "scalar or (n,) (N)"),
         "q_diag": _weight_rows("q_diag", np.zeros(6) if q_diag is None else q_diag, 6,
                                "(6,) or (n, 6)"),
         "r": _weight_rows("r", 0.0 if r is None else r, None, "scalar or (n,)"),
@@ -615,46 +779,54 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray, x0: np.ndarray, t
     counts = {name: len(a) for name, a in {**per_row, **drawn}.items() if len(a) != 1}
     if len(set(counts.values())) > 1:
         given = ", ".join(f"{name} has {m}" for name, m in counts.items())
-        raise DipcontrolError(f"row counts differ ({given}); give each either one row or n rows")
+        raise ConfigError(f"row counts differ ({given}); give each either one row or n rows")
     n = next(iter(counts.values()), 1)
-    # Fresh C-ordered writable copies: one Numba signature whatever the caller passed.
-    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C")
-            for name, a in per_row.items()}
-    t_final = _positive("t_final", t_final, allow_inf=False)
-    dt = _positive("dt", dt, allow_inf=False)
-    Ts = dt if sample_time is None else _positive("sample_time", sample_time, allow_inf=False)
+    t_final = positive("t_final", t_final, unit="s")
+    dt = positive("dt", dt, unit="s")
+    Ts = dt if sample_time is None else positive("sample_time", sample_time, unit="s")
     n_sub = max(1, math.ceil(Ts / dt - _STEP_SLACK))
     h = Ts / n_sub
     n_steps = max(1, math.ceil(t_final / h - _STEP_SLACK))
     if n_steps > _MAX_STEPS:
-        raise DipcontrolError(f"t_final / dt = {t_final / h:.3g} steps is more than "
-                              f"{_MAX_STEPS:.0e}; increase dt or shorten t_final")
+        raise ConfigError(f"t_final / dt = {t_final / h:.3g} steps per row is more than "
+                          f"{_MAX_STEPS:.0e}; increase dt or shorten t_final")
+    check_steps(float(n) * n_steps, f"simulate_batch of {n} rows x {n_steps} steps",
+                "simulate fewer rows per call (chunks), a larger dt or a shorter t_final")
+    n_samples = (n_steps + n_sub - 1) // n_sub
+    noise_rows = n if drawn and ("noise" not in drawn or len(drawn["noise"]) > 1) else 1
+    # noise (and its draw) 2 x 24 bytes per row and sample; inputs, lanes and outputs per row
+    planned = (48.0 * noise_rows * n_samples if drawn else 0.0) + 8.0 * n * (_N_PARAMS + 64)
+    check_memory(planned, f"simulate_batch of {n} rows x {n_samples} controller samples",
+                 "simulate fewer rows per call (chunks), or a longer sample_time")
+    # Fresh C-ordered writable copies: one Numba signature whatever the caller passed.
+    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C")
+            for name, a in per_row.items()}
     late = rows["delay"][rows["delay"] >= t_final]
     if late.size:
-        raise DipcontrolError(f"delay {late[0]:g} s is not shorter than t_final {t_final:g} s; "
-                              "shorten the delay or simulate longer")
-    noise_rows = _noise(drawn, (n_steps + n_sub - 1) // n_sub)
+        raise ConfigError(f"delay {late[0]:g} s is not shorter than t_final {t_final:g} s; "
+                          "shorten the delay or simulate longer")
+    noise_arr = _noise(drawn, n_samples)
     quantum = np.zeros((n, 2))  # cart (m) and angle (rad) quanta, 0: exact
     quantum[:, 0] = rows["cart_resolution"]
     np.divide(2 * np.pi, rows["counts_per_rev"], out=quantum[:, 1],
               where=rows["counts_per_rev"] > 0)
-    noisy = np.broadcast_to(np.any(noise_rows != 0, axis=(1, 2)), (n,)) if len(noise_rows) \
+    noisy = np.broadcast_to(np.any(noise_arr != 0, axis=(1, 2)), (n,)) if len(noise_arr) \
         else np.zeros(n, dtype=bool)
     sensor = noisy | np.any(quantum > 0, axis=1)  # without sensor effects: the true state
-    scalars = (_positive("u_max", u_max), _positive("x_max", x_max),
-               _positive("fall_angle", fall_angle),
-               0.0 if settle_tol is None else _positive("settle_tol", settle_tol, allow_inf=False))
+    scalars = (_limit("u_max", u_max, "N"), _limit("x_max", x_max, "m"),
+               positive("fall_angle", fall_angle, allow_inf=True, unit="rad"),
+               0.0 if settle_tol is None else positive("settle_tol", settle_tol))
     w = _vector6("error_weight", error_weight, False, "the diagonal of W")
     bands = np.full(6, np.inf) if band is None else _vector6("band", band, True,
                                                             "inf: not tracked")
     out = BatchResult(status=np.zeros(n, dtype=np.int8), t_end=np.zeros(n),
                       x_final=np.zeros((n, 6)), max_abs_u=np.zeros(n), effort=np.zeros(n),
                       itse=np.zeros(n), quadratic=np.zeros(n), last_outside=np.zeros((n, 6)))
-    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["q_diag"], rows["r"],
-            w, bands, h, n_steps, t_final, *scalars, n_sub, Ts,
+    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"], rows["q_diag"],
+            rows["r"], w, bands, *table, h, n_steps, t_final, *scalars, n_sub, Ts,
             np.rint(rows["delay"] / h).astype(np.int64), rows["actuator_tau"], quantum, sensor,
-            noise_rows, min(numba.get_num_threads(), n), out.status, out.t_end, out.x_final,
-            out.max_abs_u, out.effort, out.itse, out.quadratic, out.last_outside)
+            noise_arr, min(numba.get_num_threads(), -(-n // BLOCK)), out.status, out.t_end,
+            out.x_final, out.max_abs_u, out.effort, out.itse, out.quadratic, out.last_outside)
     if q_diag is None and r is None:
         out.quadratic[:] = np.nan
     if band is None:
