@@ -24,14 +24,14 @@ import numpy as np
 from dipcontrol import _generated as gen
 from dipcontrol.model import DoublePendulumCart, solve_symmetric3
 from dipcontrol.params import Params
-from dipcontrol.presets import PAPER_X0
+from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
 from dipcontrol.sim.batch import simulate_batch
-from dipcontrol.simulation import PAPER_ERROR_WEIGHT
 from dipcontrol.tuning.linear_batch import care_batch
-from dipcontrol.tuning.objectives import SETTLE_TOL, paper_setpoint
+from dipcontrol.tuning.objectives import SETTLE_TOL
 from dipcontrol.tuning.search import SearchSpace
 
-REFERENCE = "/work/shared/bench-reference"
+REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
+                         "bench-reference")
 ROWS, T_FINAL, DT, REPEATS = 100, 10.0, 1e-3, 5
 
 
