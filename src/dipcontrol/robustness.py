@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from dipcontrol import _validation as check
-from dipcontrol.controllers import StateFeedback
+from dipcontrol.controllers import StateFeedback, TimeVaryingFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.metrics import recovered, settling_bands
 from dipcontrol.params import Params
@@ -30,6 +30,13 @@ from dipcontrol.recovery import max_equal_tilt
 
 #: Parameters perturbed by the Monte Carlo analysis (relative errors, uniform in +-spread).
 PERTURBED = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "b0", "b1", "b2")
+
+
+def batch_law(controller: StateFeedback | TimeVaryingFeedback) -> dict[str, Any]:
+    """The keyword arguments of ``simulate_batch`` that give it ``controller``'s law."""
+    if isinstance(controller, TimeVaryingFeedback):
+        return {"K": None, "feedback": controller}
+    return {"K": controller.K[0], "x_ref": controller.x_ref, "u_eq": controller.u_eq}
 
 
 def _check_rows(rows: int, t_final: float, dt: float, what: str, fix: str) -> None:
@@ -94,8 +101,8 @@ def region_of_attraction(params: Params, controller: StateFeedback, grid: int = 
     t1, t2 = np.meshgrid(angles, angles, indexing="ij")
     x0 = np.zeros((grid * grid, 6))
     x0[:, 2], x0[:, 4] = t1.ravel(), t2.ravel()
-    res = simulate_batch(params, ctrl.K[0], x0, t_final, dt=dt, x_ref=ref, u_max=u_max, x_max=x_max,
-                         sample_time=ctrl.sample_time)
+    res = simulate_batch(params, x0=x0, t_final=t_final, dt=dt, u_max=u_max, x_max=x_max,
+                         sample_time=ctrl.sample_time, **batch_law(ctrl))
     ok = recovered(res.x_final, res.status == COMPLETED, ref).reshape(grid, grid)
     pos = angles >= 0
     tilt = max_equal_tilt(params, ctrl, angles[pos], np.diagonal(ok)[pos], t_final=t_final,
@@ -181,8 +188,8 @@ def monte_carlo(params: Params, controller: StateFeedback, samples: int = 1000,
         # one seed per plant sample, drawn from the run's seed: same seed, same result
         rig["noise_std"] = noise_std
         rig["seeds"] = np.random.default_rng([seed, 1]).integers(0, 2**63 - 1, samples)
-    res = simulate_batch(rows, controller.K[0], x0, t_final, dt=dt, x_ref=ref, u_max=u_max,
-                         x_max=x_max, band=band, **rig)
+    res = simulate_batch(rows, x0=x0, t_final=t_final, dt=dt, u_max=u_max, x_max=x_max,
+                         band=band, **batch_law(controller), **rig)
     ok = recovered(res.x_final, res.status == COMPLETED, ref)
     settle = np.where(ok, res.last_outside[:, [0, 2, 4]].max(axis=1), np.nan)
     return MonteCarloResult(controller=controller.name, samples=samples, spread=spread,
