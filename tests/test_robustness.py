@@ -9,6 +9,7 @@ import pytest
 
 from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.cli import main
+from dipcontrol.controllers import StateFeedback, TimeVaryingFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.metrics import recovered
 from dipcontrol.presets import controller_preset
@@ -124,3 +125,17 @@ def test_monte_carlo_with_noise_and_delay(paper_linear_module):
     assert a.to_dict()["delay"] == 0.002
     with pytest.raises(ValueError, match="delay"):
         monte_carlo(Params(), ctrl, samples=2, t_final=1.0, delay=2.0)
+
+
+def test_monte_carlo_of_a_time_varying_law_and_its_equilibrium_force(paper_linear_module):
+    """The batch gets the controller's whole law: a one-knot time-varying table gives the
+    LQR's Monte Carlo, and a feed-forward force u_eq moves the cart's equilibrium
+    (a constant force on the frictionless cart is never balanced: the cart runs off)."""
+    lqr = controller_preset("paper-q2", paper_linear_module, x_ref=[0.1, 0, 0, 0, 0, 0])
+    a = monte_carlo(Params(), lqr, samples=20, seed=3)
+    b = monte_carlo(Params(), TimeVaryingFeedback.from_state_feedback(lqr), samples=20, seed=3)
+    np.testing.assert_array_equal(a.success, b.success)
+    np.testing.assert_array_equal(a.peak_force, b.peak_force)
+    pushed = StateFeedback(K=lqr.K, x_ref=lqr.x_ref, u_eq=2.0)
+    c = monte_carlo(Params(), pushed, samples=20, seed=3)
+    assert a.success.all() and not c.success.any()
