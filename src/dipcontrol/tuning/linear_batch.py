@@ -13,38 +13,34 @@ which would abort the generation. Here a bad candidate gets ``ok=False`` / NaN r
 Method
 ------
 CARE: one batched ``eig`` of the (n, 2nx, 2nx) Hamiltonians ``[[A, -B R^-1 B^T], [-Q, -A^T]]``;
-their stable eigenvectors give ``S = U2 U1^-1``. Newton-Kleinman steps in correction form,
-``Acl^T dS + dS Acl = -Res(S)``, then take each row to its rounding floor (over 5000 random
-DIP candidates: 71 % need one step, 5 % two, relative residual median 2e-15, max 8e-14).
-A row is accepted only on a certificate, relative CARE residual below 1e-10 and a Hurwitz
-closed loop, which catches every way to be ill-posed (NaN or inf, R not > 0, Hamiltonian
-eigenvalues on the axis, singular U1) without a tolerance per case. Lyapunov equations are
-solved for the nx(nx+1)/2 unknowns of the symmetric solution in one batched LU (21 x 21 for
-nx = 6): a linear solve without eigenvectors, so repeated and defective poles are no special
-case.
+their stable eigenvectors ``[U1; U2]`` give ``S = U2 U1^-1``, their eigenvalues the closed-loop
+poles. Newton-Kleinman steps in correction form, ``Acl^T dS + dS Acl = -Res(S)``, then take
+each row to its rounding floor (most DIP candidates need one step from the eigenvector start).
+U1 diagonalises the start's closed loop, so the corrections are solved in that basis, a few
+6 x 6 products (a chord method: the basis is not updated); a row that this does not bring to
+the target continues with exact Lyapunov solves. A row is accepted only on a certificate:
+relative CARE residual below 1e-10, poles left of the axis, and a Hurwitz closed loop ``A - B K``
+(Lyapunov's theorem on S, which holds for Q > 0; the other rows by their eigenvalues), which
+catches every way to be ill-posed (NaN or inf, R not > 0, Hamiltonian eigenvalues on the axis,
+singular U1) without a tolerance per case.
 
-Measured on the shared 2-core development machine (NumPy 2.4, OpenBLAS 0.3.31, DIP nx = 6,
-nu = 1, weights log-uniform over the paper's bounds; min of 20 runs, other jobs running):
+Lyapunov equations are solved for the nx(nx+1)/2 unknowns of the symmetric solution in one
+batched LU (21 x 21 for nx = 6): a linear solve without eigenvectors, so repeated and defective
+poles are no special case. :func:`j_optim_terms` given ``CareBatch.eigenvectors`` solves them in
+that basis instead and refines them to the rounding level of an LU solve (checked per row; the
+rows that miss it take the LU): same accuracy, fewer and smaller products.
 
-=====================================================  =========  ==========
-work                                                   batch 100  batch 1000
-=====================================================  =========  ==========
-``care_batch``                                         5.2 ms     48 ms
-``care_batch`` then ``j_optim_terms``                  7.7 ms     68 ms
-loop of ``scipy.linalg.solve_continuous_are``          57 ms      550 ms
-=====================================================  =========  ==========
-
-The batched ``eig`` is 3.2 of the 5.2 ms. The public functions run with BLAS limited to one
-thread (threadpoolctl, ~10 us a call): with OpenBLAS's two threads the minima were the same
-but medians and maxima rose up to 2-3x (thread wake-up stalls while other jobs ran), and
-the SciPy loop of 2016 CAREs took 32 s instead of 2.1 s.
+The public functions run with BLAS limited to one thread (threadpoolctl): the stacked matrices
+are tiny, and with OpenBLAS's threads the medians and maxima rose 2-3x (thread wake-up stalls
+while other jobs ran) for the same minima. ``benchmarks/bench_tuning.py`` prints the timings
+of these functions beside a loop of ``scipy.linalg.solve_continuous_are``.
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
@@ -60,6 +56,10 @@ _AXIS_MARGIN = np.sqrt(_EPS)
 _NEWTON_TARGET = 64 * _EPS  # relative CARE residual at which refinement stops
 _NEWTON_MAX_STEPS = 4  # quadratic convergence needs 1-2 from the eigenvector start
 _CARE_TOL = 1e-10  # relative CARE residual an accepted candidate must reach
+_REFINE_STEPS = 2  # refinements of a Lyapunov solution in an approximate eigenbasis
+# Relative Lyapunov residual ``|res| / (2 |Acl| |X| + |P|)`` at which a refined solution is
+# accepted: the rounding level (LU on the operator reached at most 0.14 eps on DIP candidates).
+_REFINE_TARGET = _EPS
 
 _Result = TypeVar("_Result")
 
@@ -83,14 +83,20 @@ class CareBatch:
     ----------
     S : (n, nx, nx) solution of ``A^T S + S A - S B R^-1 B^T S + Q = 0``
     K : (n, nu, nx) optimal gain ``R^-1 B^T S`` (u = -K x, u in N for the DIP)
-    poles : (n, nx) complex closed-loop poles of ``A - B K`` (1/s), sorted by real part
+    poles : (n, nx) complex closed-loop poles of ``A - B K`` (1/s), sorted by real part: the
+        stable eigenvalues of the Hamiltonian
     ok : (n,) True where the candidate is well posed and solved; other rows are NaN
+    eigenvectors : (n, nx, nx) complex, column j for ``poles[:, j]``: the top half U1 of the
+        Hamiltonian's stable eigenvectors, which diagonalises the closed loop before the
+        Newton correction. :func:`j_optim_terms` solves its Lyapunov equations in this basis
+        (then refines and checks them), so they are close, not exact, eigenvectors of A - B K.
     """
 
     S: NDArray[np.float64]
     K: NDArray[np.float64]
     poles: NDArray[np.complex128]
     ok: NDArray[np.bool_]
+    eigenvectors: NDArray[np.complex128] = field(repr=False)
 
 
 class QuadraticIntegrals(NamedTuple):
@@ -174,18 +180,29 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     H = _where_rows(ok, H, np.diag(np.r_[-np.ones(nx), np.ones(nx)]))
     w, V = np.linalg.eig(H)
     stable = np.argsort(w.real, axis=1)[:, :nx]
-    U = np.take_along_axis(V, stable[:, None, :], axis=2)
-    U1, U2 = U[:, :nx], U[:, nx:]
-    S = _sym(_solve_rows(U1.swapaxes(1, 2), U2.swapaxes(1, 2)).real)  # U2 U1^-1
+    poles = np.take_along_axis(w, stable, axis=1).astype(complex)  # of A - B K, the solution's
+    order = np.argsort(poles, axis=1)  # real part, then imaginary: the order of np.sort
+    poles = np.take_along_axis(poles, order, axis=1)
+    U = np.take_along_axis(V, np.take_along_axis(stable, order, axis=1)[:, None, :], axis=2)
+    U1, U2 = U[:, :nx].copy(), U[:, nx:]
+    U1_inv = _solve_rows(U1, np.eye(nx))
+    S = _sym((U2 @ U1_inv).real)  # U2 U1^-1
 
-    S, K, rel_residual = _newton_refine(A, B, Q, R, S, ok)
-    ok &= rel_residual < _CARE_TOL
-    poles = _poles(A - B @ K)
-    ok &= _is_hurwitz(poles)
-    S[~ok] = np.nan
-    K[~ok] = np.nan
-    poles[~ok] = np.nan
-    return CareBatch(S=S, K=K, poles=np.sort(poles, axis=1), ok=ok)
+    def modal_correction(rows: NDArray, K: NDArray, residual: NDArray) -> NDArray:
+        return _modal_lyapunov(U1[rows], U1_inv[rows], poles[rows], residual)
+
+    def exact_correction(rows: NDArray, K: NDArray, residual: NDArray) -> NDArray:
+        return _solve_lyapunov(A - B @ K, residual[:, None])[:, 0]
+
+    S, K, rel_residual = _newton_refine(A, B, Q, R, S, ok, (modal_correction, exact_correction))
+    ok &= (rel_residual < _CARE_TOL) & _is_hurwitz(poles)
+    Acl = A - B @ K
+    checked = np.flatnonzero(ok)
+    doubtful = checked[~_lyapunov_certificate(Acl[checked], S[checked])]
+    ok[doubtful] = _is_hurwitz(_poles(Acl[doubtful]))
+    for M in (S, K, poles, U1):
+        M[~ok] = np.nan
+    return CareBatch(S=S, K=K, poles=poles, ok=ok, eigenvectors=U1)
 
 
 @_batch_kernel
@@ -248,6 +265,8 @@ def j_optim_terms(
     R: ArrayLike,
     z0: ArrayLike,
     error_weight: ArrayLike,
+    poles: ArrayLike | None = None,
+    eigenvectors: ArrayLike | None = None,
 ) -> JOptimTerms:
     """The terms of paper eq. (30) for ``u = -K z``: ``J_optim = effort + itse``.
 
@@ -259,6 +278,12 @@ def j_optim_terms(
     z0 : (nx,) or (n, nx) initial error state (SI units, rad)
     error_weight : (nx, nx) or (n, nx, nx) E with ``e^2 = z'Ez``; the paper's is
         ``diag(1, 0, 1, 0, 1, 0)`` (cart error, theta1, theta2)
+    poles : (n, nx) poles of ``A - B K`` when known (``CareBatch.poles``), else computed
+        here; they decide only which rows converge (+inf otherwise)
+    eigenvectors : (n, nx, nx) approximate eigenvectors of ``A - B K`` for ``poles``
+        (``CareBatch.eigenvectors``; needs ``poles``). The Lyapunov equations are then solved
+        in that basis and refined; rows whose residual does not reach the rounding level, as
+        for a poor basis, are solved as without it. Same result, a third of the time.
 
     Returns
     -------
@@ -269,9 +294,15 @@ def j_optim_terms(
     n, nx = Acl.shape[:2]
     z0 = _states(z0, n, nx)
     E = _shared_or_batch(error_weight, n, nx, "error_weight")
-    poles = _poles(Acl)
-    X = _solve_lyapunov(Acl, np.stack((K.swapaxes(1, 2) @ R @ K, E), axis=1))
-    Y = _solve_lyapunov(Acl, X[:, 1:])
+    if eigenvectors is not None and poles is None:
+        raise DipcontrolError("eigenvectors need their poles (pass CareBatch.poles too)")
+    poles = _poles(Acl) if poles is None else _given_poles(poles, n, nx)
+    if eigenvectors is None:
+        solve = functools.partial(_solve_lyapunov, Acl)
+    else:
+        solve = _ModalLyapunov(Acl, _given_basis(eigenvectors, n, nx), poles)
+    X = solve(np.stack((K.swapaxes(1, 2) @ R @ K, E), axis=1))
+    Y = solve(X[:, 1:])
     effort2, itse = _integral_values(poles, z0, np.concatenate((X[:, :1], Y), axis=1)).T
     return JOptimTerms(effort=0.5 * effort2, itse=itse)
 
@@ -299,29 +330,119 @@ def lqr_cost(
 
 
 def _newton_refine(
-    A: NDArray, B: NDArray, Q: NDArray, R: NDArray, S: NDArray, ok: NDArray
+    A: NDArray,
+    B: NDArray,
+    Q: NDArray,
+    R: NDArray,
+    S: NDArray,
+    ok: NDArray,
+    corrections: tuple[Callable[[NDArray, NDArray, NDArray], NDArray], ...],
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Newton-Kleinman steps ``Acl^T dS + dS Acl = -Res(S)`` on the rows that need them.
 
-    A row stops at the target residual or when a step no longer halves it (its rounding
-    floor, set by the conditioning of the candidate); a step that does not help is dropped.
-    Returns S, its gain K and the relative CARE residual (n,).
+    Each solver of ``corrections`` (called with the rows, their K and residual) takes the rows
+    still above the target in turn. A row stops at the target residual or when a step no
+    longer halves it (its rounding floor, set by the conditioning of the candidate); a step
+    that does not help is dropped. Returns S, its gain K and the relative CARE residual (n,).
     """
     residual, rel, K = _care_residual(A, B, Q, R, S)
-    active = ok & (rel > _NEWTON_TARGET)
-    for _ in range(_NEWTON_MAX_STEPS):
-        todo = np.flatnonzero(active)
-        if todo.size == 0:
-            break
-        dS = _solve_lyapunov(A - B @ K[todo], residual[todo][:, None])[:, 0]
-        S_new = _sym(S[todo] + dS)
-        residual_new, rel_new, K_new = _care_residual(A, B, Q[todo], R[todo], S_new)
-        better = rel_new < rel[todo]  # NaN compares False: the previous iterate stays
-        active[todo] = better & (rel_new < 0.5 * rel[todo]) & (rel_new > _NEWTON_TARGET)
-        keep = todo[better]
-        S[keep], K[keep] = S_new[better], K_new[better]
-        residual[keep], rel[keep] = residual_new[better], rel_new[better]
+    for correction in corrections:
+        active = ok & (rel > _NEWTON_TARGET)
+        for _ in range(_NEWTON_MAX_STEPS):
+            todo = np.flatnonzero(active)
+            if todo.size == 0:
+                break
+            S_new = _sym(S[todo] + correction(todo, K[todo], residual[todo]))
+            residual_new, rel_new, K_new = _care_residual(A, B, Q[todo], R[todo], S_new)
+            better = rel_new < rel[todo]  # NaN compares False: the previous iterate stays
+            active[todo] = better & (rel_new < 0.5 * rel[todo]) & (rel_new > _NEWTON_TARGET)
+            keep = todo[better]
+            S[keep], K[keep] = S_new[better], K_new[better]
+            residual[keep], rel[keep] = residual_new[better], rel_new[better]
     return S, K, rel
+
+
+def _modal_lyapunov(U1: NDArray, U1_inv: NDArray, poles: NDArray, P: NDArray) -> NDArray:
+    """Approximate X (n, nx, nx) with ``Acl0^T X + X Acl0 + P = 0`` in the eigenbasis of Acl0.
+
+    ``Acl0 = U1 diag(poles) U1^-1`` is the closed loop of the eigenvector start: the stable
+    eigenvectors of the Hamiltonian diagonalise it. With ``X = U1^-T M U1^-1`` the equation
+    is diagonal, ``M_ij = -(U1^T P U1)_ij / (p_i + p_j)``. Its error grows with the condition
+    of U1, but it only corrects a Newton iterate: its residual is measured afterwards.
+    """
+    M = -(U1.swapaxes(-1, -2) @ P @ U1) / (poles[..., :, None] + poles[..., None, :])
+    return _sym((U1_inv.swapaxes(-1, -2) @ M @ U1_inv).real)
+
+
+class _ModalLyapunov:
+    """Solver of ``Acl^T X + X Acl + P = 0`` preconditioned by approximate eigenvectors V.
+
+    ``V^-1 Acl V`` is nearly ``diag(poles)``, so :func:`_modal_lyapunov` nearly inverts the
+    Lyapunov operator: iterative refinement with it converges in a step or two. A row is
+    accepted when its residual reaches the rounding level of its terms (what a backward
+    stable solve achieves); the other rows, and all of them if poles or V are not finite,
+    go to :func:`_solve_lyapunov`.
+    """
+
+    def __init__(self, Acl: NDArray, V: NDArray, poles: NDArray) -> None:
+        self.Acl = Acl
+        self.good = _finite_rows(V) & _finite_rows(poles) & _finite_rows(Acl)
+        self.V = _where_rows(self.good, V, np.eye(V.shape[-1]))
+        self.poles = _where_rows(self.good, poles, -1.0)
+        self.V_inv = _solve_rows(self.V, np.eye(V.shape[-1]))
+        self.good &= _finite_rows(self.V_inv)
+
+    def __call__(self, P: NDArray) -> NDArray:
+        """X (n, m, nx, nx) for m symmetric P (n, m, nx, nx)."""
+        Acl = self.Acl[:, None]
+        V, V_inv, poles = self.V[:, None], self.V_inv[:, None], self.poles[:, None]
+
+        def residual(X: NDArray) -> NDArray:
+            AtX = Acl.swapaxes(-1, -2) @ X
+            return AtX + AtX.swapaxes(-1, -2) + P
+
+        X = _modal_lyapunov(V, V_inv, poles, P)
+        res = residual(X)
+        for _ in range(_REFINE_STEPS):
+            X = X + _modal_lyapunov(V, V_inv, poles, res)
+            res = residual(X)
+            converged = _fro(res) <= _REFINE_TARGET * (2 * _fro(Acl) * _fro(X) + _fro(P))
+            if converged.all():
+                break
+        converged &= self.good[:, None]
+        redo = np.flatnonzero(~converged.all(axis=1))
+        if redo.size:
+            X[redo] = _solve_lyapunov(self.Acl[redo], P[redo])
+        return X
+
+
+def _lyapunov_certificate(Acl: NDArray, S: NDArray) -> NDArray:
+    """(n,) True where ``S > 0`` and ``Acl^T S + S Acl < 0`` beyond rounding: Acl is Hurwitz.
+
+    Lyapunov's theorem. For a CARE solution ``Acl^T S + S Acl = -(Q + K^T R K)`` up to the
+    residual, so this holds whenever Q > 0 and S > 0; an eigenvalue check decides the rest.
+    The shifts bound the rounding of the products (a few ulps of the norms).
+    """
+    nx = S.shape[-1]
+    AtS = Acl.swapaxes(1, 2) @ S
+    s_norm = _fro(S)[:, None, None]
+    eye = np.eye(nx)
+    return (_positive_definite(S - nx * _EPS * s_norm * eye)
+            & _positive_definite(-(AtS + AtS.swapaxes(1, 2))
+                                 - 4 * nx * _EPS * _fro(Acl)[:, None, None] * s_norm * eye))
+
+
+def _positive_definite(M: NDArray) -> NDArray:
+    """(n,) True where the symmetric M is positive definite: one batched Cholesky.
+
+    LAPACK stops the whole batch at the first failure, so the rows are screened by their
+    eigenvalues only then.
+    """
+    try:
+        np.linalg.cholesky(M)
+        return np.ones(len(M), dtype=bool)
+    except np.linalg.LinAlgError:
+        return np.linalg.eigvalsh(M)[:, 0] > 0
 
 
 def _care_residual(
@@ -507,6 +628,20 @@ def _shared_or_batch(M: ArrayLike, n: int, size: int, name: str) -> NDArray:
         )
     M = np.broadcast_to(M, (n, size, size))
     return _sym(M)
+
+
+def _given_basis(V: ArrayLike, n: int, nx: int) -> NDArray:
+    V = np.asarray(V, dtype=complex)
+    if V.shape != (n, nx, nx):
+        raise DipcontrolError(f"eigenvectors must have shape ({n}, {nx}, {nx}), got {V.shape}")
+    return V
+
+
+def _given_poles(poles: ArrayLike, n: int, nx: int) -> NDArray:
+    poles = np.asarray(poles, dtype=complex)
+    if poles.shape != (n, nx):
+        raise DipcontrolError(f"poles must have shape ({n}, {nx}), got {poles.shape}")
+    return poles
 
 
 def _states(z0: ArrayLike, n: int, nx: int) -> NDArray:
