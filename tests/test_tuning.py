@@ -170,6 +170,27 @@ def test_nonlinear_tuning_stabilises_the_nonlinear_plant():
     assert res.metrics["signals"]["theta1"]["requirements"]["|angle| <= 20 deg"]
 
 
+def test_seconds_is_the_search_and_check_seconds_the_checks(monkeypatch):
+    import time
+
+    import dipcontrol.tuning.search as search
+
+    real_check = search.nonlinear_check
+
+    def slow_check(*args, **kwargs):
+        time.sleep(0.5)
+        return real_check(*args, **kwargs)
+
+    monkeypatch.setattr(search, "nonlinear_check", slow_check)
+    t0 = time.perf_counter()
+    res = tune("pso", population=4, generations=2, seed=0)
+    total = time.perf_counter() - t0
+    assert res.check_seconds >= 0.5 > res.seconds > 0
+    assert res.seconds + res.check_seconds <= total
+    d = res.to_dict()
+    assert (d["seconds"], d["check_seconds"]) == (res.seconds, res.check_seconds)
+
+
 def test_stopping_rules_and_progress():
     seen = []
     res = tune("pso", population=30, generations=500, tol=1e-9, progress=seen.append)

@@ -202,7 +202,9 @@ class TuneResult:
     value : its objective value;  terms : the objective's terms and the measured quantities
         (``effort``, ``itse``, ``settling_time`` ...) of the best candidate
     feasible : whether it meets the constraints (Table II / force limit, if requested)
-    evaluations : candidates scored;  generations : generations run;  seconds : search time
+    evaluations : candidates scored;  generations : generations run
+    seconds : wall time of the search alone, s;  check_seconds : wall time of the checks of
+        the winner that follow it (its re-scoring, :func:`nonlinear_check`, :func:`roa_check`)
     stop_reason : "generations", "tolerance" or "time_limit"
     history : (generations, 2) [generation, best score so far] (the objective, or
         ``INFEASIBLE + violation`` / ``FAILED`` while nothing better was found)
@@ -229,6 +231,7 @@ class TuneResult:
     evaluations: int
     generations: int
     seconds: float
+    check_seconds: float
     stop_reason: str
     history: NDArray[np.float64]
     nonlinear_status: str
@@ -250,7 +253,8 @@ class TuneResult:
             "objective": {"name": self.objective, "value": self.value, "terms": self.terms,
                           "feasible": self.feasible},
             "evaluations": self.evaluations, "generations": self.generations,
-            "seconds": self.seconds, "stop_reason": self.stop_reason,
+            "seconds": self.seconds, "check_seconds": self.check_seconds,
+            "stop_reason": self.stop_reason,
             "history": self.history.tolist(), "u_max": self.u_max,
             "nonlinear_status": self.nonlinear_status, "metrics": self.metrics,
             "roa": self.roa,
@@ -436,6 +440,7 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
             stop_reason = "tolerance"
             break
     seconds = time.perf_counter() - start
+    check_start = time.perf_counter()
     Q, R = search_space.weights(best_y[None])
     winner = score(Q, R)
     terms = {k: float(v[0]) for k, v in winner.terms.items()}
@@ -450,12 +455,13 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
         roa = {"search_tilt_deg": terms["max_equal_tilt_deg"],
                **roa_check(Q[0], float(R[0]), u_max, params=params, t_final=t_final,
                            tilts=score.tilts, dt=dt)}
+    check_seconds = time.perf_counter() - check_start
     return TuneResult(
         method=method, seed=seed, plant=score.plant, objective=objective, space=space,
         scaling=scaling, Q=Q[0], R=float(R[0]), K=winner.K[0], value=float(winner.objective[0]),
         terms=terms, feasible=bool(not winner.failed[0] and winner.violation[0] == 0),
         evaluations=evaluations, generations=len(history), seconds=seconds,
-        stop_reason=stop_reason, history=np.array(history, dtype=float),
+        check_seconds=check_seconds, stop_reason=stop_reason, history=np.array(history, dtype=float),
         nonlinear_status=traj_status, metrics=metrics,
         u_max=None if u_max is None else float(u_max), roa=roa)
 
