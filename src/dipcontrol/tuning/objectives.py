@@ -283,10 +283,9 @@ class Objective:
     def __call__(self, Q: ArrayLike, R: ArrayLike) -> Scores:
         """Score candidates: Q (n, 6) diagonals, R (n,) input weights.
 
-        BLAS runs on one thread meanwhile (threadpoolctl). The stacked products of the
-        sampled response (100 candidates, 10 s at 1 ms) took 20 ms either way on a quiet
-        machine, but 80 ms to 1.2 s on OpenBLAS's two threads while another job held the
-        second core (20 ms on one); ``benchmarks/bench_tuning.py`` prints both.
+        BLAS runs on one thread meanwhile (threadpoolctl): the stacked products of the
+        sampled response are tiny, and on OpenBLAS's threads they stalled many times over
+        while another job held the other core; ``benchmarks/bench_tuning.py`` prints both.
         """
         with _blas().limit(limits=1, user_api="blas"):
             return self._score(Q, R)

@@ -22,16 +22,14 @@ Optimisers
 
 Both are seeded (``seed``): the same call gives the same result.
 
-Why PSO is hand-written (``benchmarks/bench_tuning.py``, this 2-core machine, wall time):
-pymoo's ``PSO`` keeps every particle as an ``Individual`` object, and its bookkeeping alone
-(an objective that costs nothing) took 0.25-0.40 s for 100 particles x 50 generations,
-5-8 ms per generation, against 0.38 s for scoring those 5000 candidates exactly on the
-linear plant: half of the run. Ours costs 0.02 ms per generation; end to end on the linear
-plant it ran 0.37 s against 0.78 s for pymoo's PSO on the same objective, with the same
-optimum. (pymoo's PSO also reaches a bound: it re-draws escaped particles between their old
-position and the bound, and clamps its perturbed best.) pymoo's GA bookkeeping costs
-0.19-0.27 s for 100 x 50 (4-5 ms per generation); it stays, because its operators are the
-standard ones. On the nonlinear plant scoring dominates (2.9 s for 5000 candidates).
+Why PSO is hand-written: pymoo's ``PSO`` keeps every particle as an ``Individual`` object,
+and on the linear plant its bookkeeping alone (with an objective that costs nothing) is of the
+order of scoring the whole population exactly, so about half of the run; ours is whole-array
+NumPy, a negligible part of a generation, and reaches the same optimum. (pymoo's PSO also
+reaches a bound: it re-draws escaped particles between their old position and the bound, and
+clamps its perturbed best.) pymoo's GA bookkeeping costs about as much; it stays, because its
+operators are the standard ones. On the nonlinear plant scoring dominates.
+``benchmarks/bench_tuning.py`` measures all of these in one run.
 
 BLAS runs on one thread while an :class:`~.objectives.Objective` scores (threadpoolctl), which
 matters for the sampled linear response (see there); the optimisers' own arrays are tiny.
@@ -42,25 +40,24 @@ Maximises the equal-tilt region of attraction under ``u_max`` subject to settlin
 the paper's start (:mod:`.objectives`); the winner is then checked exactly by
 :func:`roa_check`: :func:`dipcontrol.analysis.max_equal_tilt` (bisection on DOP853) and a
 DOP853 run from ``PAPER_X0``. Paper's plant, ``u_max = 20`` N, tilts 1 ... 40 deg, seed 0
-(search tilt / exact tilt, exact settling time, search wall time on this 2-core machine):
+(search tilt / exact tilt, exact settling time):
 
-===============================================  ===================  =========  ========
-run                                              tilt (deg)           settling   time
-===============================================  ===================  =========  ========
-PSO 40 x 30, paper space                         19.05 / 19.11        2.989 s    6 s
-PSO 40 x 60, paper space, Q33, Q55 >= 0.01       19.22 / 19.27        2.992 s    14 s
-PSO 40 x 30, diagonal space                      19.61 / 19.67        2.983 s    5 s
-PSO 100 x 80, diagonal space                     20.05 / 20.10        2.990 s    36 s
-GA 100 x 80, diagonal space                      20.08 / 20.13        2.991 s    94 s *
-===============================================  ===================  =========  ========
+===============================================  ===================  =========
+run                                              tilt (deg)           settling
+===============================================  ===================  =========
+PSO 40 x 30, paper space                         19.05 / 19.11        2.989 s
+PSO 40 x 60, paper space, Q33, Q55 >= 0.01       19.22 / 19.27        2.992 s
+PSO 40 x 30, diagonal space                      19.61 / 19.67        2.983 s
+PSO 100 x 80, diagonal space                     20.05 / 20.10        2.990 s
+GA 100 x 80, diagonal space                      20.08 / 20.13        2.991 s
+===============================================  ===================  =========
 
-(* while other jobs shared the machine: times vary up to 2x.) The paper space tops out
-near 19.2 deg: its winners sit on the lower bounds of Q33 and Q55 with Q22 = Q44 = Q66 = 1
-fixed; the diagonal space, which weights the velocities too, reaches 20 deg. Seeds differ:
-PSO 60 x 100 gave 20.07 exact with seed 0 and 19.41 with seed 1 (the swarm settles early);
-GA 60 x 100 19.99 (seed 0), and 20.09 with Q >= 0.01 (seed 1). The optimum seems to be about
-20.1 deg: Nelder-Mead from the PSO 60 x 100 winner gained 0.004 deg, and every winner
-settles at the 2.99 s limit (the constraint is active).
+The paper space tops out near 19.2 deg: its winners sit on the lower bounds of Q33 and Q55
+with Q22 = Q44 = Q66 = 1 fixed; the diagonal space, which weights the velocities too, reaches
+20 deg. Seeds differ: PSO 60 x 100 gave 20.07 exact with seed 0 and 19.41 with seed 1 (the
+swarm settles early); GA 60 x 100 19.99 (seed 0), and 20.09 with Q >= 0.01 (seed 1). The
+optimum seems to be about 20.1 deg: Nelder-Mead from the PSO 60 x 100 winner gained 0.004 deg,
+and every winner settles at the 2.99 s limit (the constraint is active).
 
 Stopping rules, checked after every generation: ``generations``; ``time_limit`` (s of wall
 time, so the last generation may overrun it); ``tol``: stop when the best value improved by
