@@ -334,28 +334,16 @@ def test_indefinite_but_well_posed_q_is_solved():
     assert _rel(care.K, K_ref[None]).max() < 1e-8
 
 
-def test_eigenbasis_solves_match_the_lyapunov_lu(population):
-    """j_optim_terms in CareBatch's eigenbasis gives the values of the plain LU solves."""
+def test_given_poles_give_the_same_terms(population):
+    """j_optim_terms with CareBatch's poles gives the values it computes without them."""
     _, R, _, _, care = population
     plain = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER)
-    modal = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER, poles=care.poles,
-                          eigenvectors=care.eigenvectors)
-    for got, ref in zip(modal, plain):
-        np.testing.assert_allclose(got, ref, rtol=1e-9)
-
-
-def test_poor_eigenbasis_falls_back_to_the_lu(population):
-    """A basis that does not diagonalise A - B K (or is singular, NaN) changes nothing."""
-    _, R, _, _, care = population
-    K, R, poles = care.K[:50], R[:50], care.poles[:50]
-    plain = j_optim_terms(A_DIP, B_DIP, K, R, Z0, E_PAPER)
-    rng = np.random.default_rng(5)
-    basis = rng.normal(size=(50, 6, 6)) + 1j * rng.normal(size=(50, 6, 6))
-    basis[0] = 0.0
-    basis[1] = np.nan
-    got = j_optim_terms(A_DIP, B_DIP, K, R, Z0, E_PAPER, poles=poles, eigenvectors=basis)
-    for g, ref in zip(got, plain):
-        np.testing.assert_allclose(g, ref, rtol=1e-12)
+    given = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER, poles=care.poles)
+    for got, ref in zip(given, plain):
+        np.testing.assert_array_equal(got, ref)
+    unstable = j_optim_terms(A_DIP, B_DIP, care.K[:3], R[:3], Z0, E_PAPER,
+                             poles=-care.poles[:3])
+    assert np.isinf(unstable.effort).all() and np.isinf(unstable.itse).all()
 
 
 def test_closed_loop_poles_are_the_hamiltonian_ones_and_hurwitz(population):
@@ -385,8 +373,6 @@ GOOD_Q, GOOD_R = np.ones((2, 6)), np.ones(2)
         lambda: quadratic_integrals(-np.eye(6)[None], np.zeros(5), np.eye(6)),
         lambda: quadratic_integrals(-np.eye(6)[None], Z0, np.eye(5)),
         lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 6)), GOOD_R, Z0, E_PAPER),
-        lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 1, 6)), GOOD_R, Z0, E_PAPER,
-                              eigenvectors=np.ones((2, 6, 6))),
         lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 1, 6)), GOOD_R, Z0, E_PAPER,
                               poles=np.ones(6)),
         lambda: lqr_cost(A_DIP, B_DIP, np.zeros((2, 1, 6)), np.ones((3, 6)), GOOD_R, Z0),

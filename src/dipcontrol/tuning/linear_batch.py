@@ -26,9 +26,8 @@ singular U1) without a tolerance per case.
 
 Lyapunov equations are solved for the nx(nx+1)/2 unknowns of the symmetric solution in one
 batched LU (21 x 21 for nx = 6): a linear solve without eigenvectors, so repeated and defective
-poles are no special case. :func:`j_optim_terms` given ``CareBatch.eigenvectors`` solves them in
-that basis instead and refines them to the rounding level of an LU solve (checked per row; the
-rows that miss it take the LU): same accuracy, fewer and smaller products.
+poles are no special case. The two equations of :func:`j_optim_terms` share one operator, and
+it takes the poles of ``CareBatch`` instead of computing them again.
 
 The public functions run with BLAS limited to one thread (threadpoolctl): the stacked matrices
 are tiny, and with OpenBLAS's threads the medians and maxima rose 2-3x (thread wake-up stalls
@@ -40,7 +39,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
@@ -56,10 +55,6 @@ _AXIS_MARGIN = np.sqrt(_EPS)
 _NEWTON_TARGET = 64 * _EPS  # relative CARE residual at which refinement stops
 _NEWTON_MAX_STEPS = 4  # quadratic convergence needs 1-2 from the eigenvector start
 _CARE_TOL = 1e-10  # relative CARE residual an accepted candidate must reach
-_REFINE_STEPS = 2  # refinements of a Lyapunov solution in an approximate eigenbasis
-# Relative Lyapunov residual ``|res| / (2 |Acl| |X| + |P|)`` at which a refined solution is
-# accepted: the rounding level (LU on the operator reached at most 0.14 eps on DIP candidates).
-_REFINE_TARGET = _EPS
 
 _Result = TypeVar("_Result")
 
@@ -86,17 +81,12 @@ class CareBatch:
     poles : (n, nx) complex closed-loop poles of ``A - B K`` (1/s), sorted by real part: the
         stable eigenvalues of the Hamiltonian
     ok : (n,) True where the candidate is well posed and solved; other rows are NaN
-    eigenvectors : (n, nx, nx) complex, column j for ``poles[:, j]``: the top half U1 of the
-        Hamiltonian's stable eigenvectors, which diagonalises the closed loop before the
-        Newton correction. :func:`j_optim_terms` solves its Lyapunov equations in this basis
-        (then refines and checks them), so they are close, not exact, eigenvectors of A - B K.
     """
 
     S: NDArray[np.float64]
     K: NDArray[np.float64]
     poles: NDArray[np.complex128]
     ok: NDArray[np.bool_]
-    eigenvectors: NDArray[np.complex128] = field(repr=False)
 
 
 class QuadraticIntegrals(NamedTuple):
@@ -184,7 +174,7 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     order = np.argsort(poles, axis=1)  # real part, then imaginary: the order of np.sort
     poles = np.take_along_axis(poles, order, axis=1)
     U = np.take_along_axis(V, np.take_along_axis(stable, order, axis=1)[:, None, :], axis=2)
-    U1, U2 = U[:, :nx].copy(), U[:, nx:]
+    U1, U2 = U[:, :nx], U[:, nx:]
     U1_inv = _solve_rows(U1, np.eye(nx))
     S = _sym((U2 @ U1_inv).real)  # U2 U1^-1
 
@@ -200,9 +190,9 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     checked = np.flatnonzero(ok)
     doubtful = checked[~_lyapunov_certificate(Acl[checked], S[checked])]
     ok[doubtful] = _is_hurwitz(_poles(Acl[doubtful]))
-    for M in (S, K, poles, U1):
+    for M in (S, K, poles):
         M[~ok] = np.nan
-    return CareBatch(S=S, K=K, poles=poles, ok=ok, eigenvectors=U1)
+    return CareBatch(S=S, K=K, poles=poles, ok=ok)
 
 
 @_batch_kernel
@@ -251,8 +241,9 @@ def quadratic_integrals(Acl: ArrayLike, z0: ArrayLike, P: ArrayLike) -> Quadrati
     z0 = _states(z0, n, nx)
     P = _shared_or_batch(P, n, nx, "P")
     poles = _poles(Acl)
-    X = _solve_lyapunov(Acl, P[:, None])
-    Y = _solve_lyapunov(Acl, X)
+    solve = _LyapunovOperator(Acl)
+    X = solve(P[:, None])
+    Y = solve(X)
     i0, i1 = _integral_values(poles, z0, np.concatenate((X, Y), axis=1)).T
     return QuadraticIntegrals(i0=i0, i1=i1)
 
@@ -266,7 +257,6 @@ def j_optim_terms(
     z0: ArrayLike,
     error_weight: ArrayLike,
     poles: ArrayLike | None = None,
-    eigenvectors: ArrayLike | None = None,
 ) -> JOptimTerms:
     """The terms of paper eq. (30) for ``u = -K z``: ``J_optim = effort + itse``.
 
@@ -280,11 +270,6 @@ def j_optim_terms(
         ``diag(1, 0, 1, 0, 1, 0)`` (cart error, theta1, theta2)
     poles : (n, nx) poles of ``A - B K`` when known (``CareBatch.poles``), else computed
         here; they decide only which rows converge (+inf otherwise)
-    eigenvectors : (n, nx, nx) approximate eigenvectors of ``A - B K`` for ``poles``
-        (``CareBatch.eigenvectors``; needs ``poles``). The Lyapunov equations are then solved
-        in that basis and refined; rows whose residual does not reach the rounding level, as
-        for a poor basis, are solved as without it. Same result, a third of the time.
-
     Returns
     -------
     JOptimTerms with effort ``1/2 ∫ u'Ru dt`` and itse ``∫ t e^2 dt``, each (n,);
@@ -294,13 +279,8 @@ def j_optim_terms(
     n, nx = Acl.shape[:2]
     z0 = _states(z0, n, nx)
     E = _shared_or_batch(error_weight, n, nx, "error_weight")
-    if eigenvectors is not None and poles is None:
-        raise DipcontrolError("eigenvectors need their poles (pass CareBatch.poles too)")
     poles = _poles(Acl) if poles is None else _given_poles(poles, n, nx)
-    if eigenvectors is None:
-        solve = functools.partial(_solve_lyapunov, Acl)
-    else:
-        solve = _ModalLyapunov(Acl, _given_basis(eigenvectors, n, nx), poles)
+    solve = _LyapunovOperator(Acl)
     X = solve(np.stack((K.swapaxes(1, 2) @ R @ K, E), axis=1))
     Y = solve(X[:, 1:])
     effort2, itse = _integral_values(poles, z0, np.concatenate((X[:, :1], Y), axis=1)).T
@@ -374,48 +354,6 @@ def _modal_lyapunov(U1: NDArray, U1_inv: NDArray, poles: NDArray, P: NDArray) ->
     return _sym((U1_inv.swapaxes(-1, -2) @ M @ U1_inv).real)
 
 
-class _ModalLyapunov:
-    """Solver of ``Acl^T X + X Acl + P = 0`` preconditioned by approximate eigenvectors V.
-
-    ``V^-1 Acl V`` is nearly ``diag(poles)``, so :func:`_modal_lyapunov` nearly inverts the
-    Lyapunov operator: iterative refinement with it converges in a step or two. A row is
-    accepted when its residual reaches the rounding level of its terms (what a backward
-    stable solve achieves); the other rows, and all of them if poles or V are not finite,
-    go to :func:`_solve_lyapunov`.
-    """
-
-    def __init__(self, Acl: NDArray, V: NDArray, poles: NDArray) -> None:
-        self.Acl = Acl
-        self.good = _finite_rows(V) & _finite_rows(poles) & _finite_rows(Acl)
-        self.V = _where_rows(self.good, V, np.eye(V.shape[-1]))
-        self.poles = _where_rows(self.good, poles, -1.0)
-        self.V_inv = _solve_rows(self.V, np.eye(V.shape[-1]))
-        self.good &= _finite_rows(self.V_inv)
-
-    def __call__(self, P: NDArray) -> NDArray:
-        """X (n, m, nx, nx) for m symmetric P (n, m, nx, nx)."""
-        Acl = self.Acl[:, None]
-        V, V_inv, poles = self.V[:, None], self.V_inv[:, None], self.poles[:, None]
-
-        def residual(X: NDArray) -> NDArray:
-            AtX = Acl.swapaxes(-1, -2) @ X
-            return AtX + AtX.swapaxes(-1, -2) + P
-
-        X = _modal_lyapunov(V, V_inv, poles, P)
-        res = residual(X)
-        for _ in range(_REFINE_STEPS):
-            X = X + _modal_lyapunov(V, V_inv, poles, res)
-            res = residual(X)
-            converged = _fro(res) <= _REFINE_TARGET * (2 * _fro(Acl) * _fro(X) + _fro(P))
-            if converged.all():
-                break
-        converged &= self.good[:, None]
-        redo = np.flatnonzero(~converged.all(axis=1))
-        if redo.size:
-            X[redo] = _solve_lyapunov(self.Acl[redo], P[redo])
-        return X
-
-
 def _lyapunov_certificate(Acl: NDArray, S: NDArray) -> NDArray:
     """(n,) True where ``S > 0`` and ``Acl^T S + S Acl < 0`` beyond rounding: Acl is Hurwitz.
 
@@ -465,22 +403,39 @@ def _care_residual(
 def _solve_lyapunov(Acl: NDArray, P: NDArray) -> NDArray:
     """X (n, m, nx, nx) with ``Acl^T X + X Acl + P = 0`` for m symmetric P (n, m, nx, nx).
 
+    Rows with non-finite input or a singular equation come back NaN (see
+    :class:`_LyapunovOperator`).
+    """
+    return _LyapunovOperator(Acl)(P)
+
+
+class _LyapunovOperator:
+    """The operator ``X -> Acl^T X + X Acl`` on symmetric X, built once for several solves.
+
     The unknowns are the nx(nx+1)/2 entries of the symmetric X on and above the diagonal:
     one batched LU of (n, 21, 21) for nx = 6, a fifth of the full Kronecker (36, 36) cost.
-    Rows with non-finite input or a singular equation come back NaN.
+    Calling it with P (n, m, nx, nx) returns X (n, m, nx, nx); rows with non-finite Acl or P
+    or a singular equation come back NaN.
     """
-    n, nx = Acl.shape[:2]
-    rows, cols, operator_map = _lyapunov_map(nx)
-    good = _finite_rows(Acl) & _finite_rows(P)
-    At = _where_rows(good, Acl, -np.eye(nx)).swapaxes(1, 2)
-    L = (At.reshape(n, nx * nx) @ operator_map).reshape(n, rows.size, rows.size)
-    rhs = -_where_rows(good, P, 0.0)[:, :, rows, cols].swapaxes(1, 2)
-    x = _solve_rows(L, rhs).swapaxes(1, 2)
-    X = np.empty(P.shape)
-    X[:, :, rows, cols] = x
-    X[:, :, cols, rows] = x
-    X[~good] = np.nan
-    return X
+
+    def __init__(self, Acl: NDArray) -> None:
+        n, nx = Acl.shape[:2]
+        self.rows, self.cols, operator_map = _lyapunov_map(nx)
+        self.good = _finite_rows(Acl)
+        At = _where_rows(self.good, Acl, -np.eye(nx)).swapaxes(1, 2)
+        m = self.rows.size
+        self.L = (At.reshape(n, nx * nx) @ operator_map).reshape(n, m, m)
+
+    def __call__(self, P: NDArray) -> NDArray:
+        rows, cols = self.rows, self.cols
+        good = self.good & _finite_rows(P)
+        rhs = -_where_rows(good, P, 0.0)[:, :, rows, cols].swapaxes(1, 2)
+        x = _solve_rows(self.L, rhs).swapaxes(1, 2)
+        X = np.empty(P.shape)
+        X[:, :, rows, cols] = x
+        X[:, :, cols, rows] = x
+        X[~good] = np.nan
+        return X
 
 
 @functools.lru_cache(maxsize=8)
@@ -628,13 +583,6 @@ def _shared_or_batch(M: ArrayLike, n: int, size: int, name: str) -> NDArray:
         )
     M = np.broadcast_to(M, (n, size, size))
     return _sym(M)
-
-
-def _given_basis(V: ArrayLike, n: int, nx: int) -> NDArray:
-    V = np.asarray(V, dtype=complex)
-    if V.shape != (n, nx, nx):
-        raise DipcontrolError(f"eigenvectors must have shape ({n}, {nx}, {nx}), got {V.shape}")
-    return V
 
 
 def _given_poles(poles: ArrayLike, n: int, nx: int) -> NDArray:

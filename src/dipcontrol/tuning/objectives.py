@@ -301,8 +301,7 @@ class Objective:
         args = (Q[good], R[good], care.K[good], care.S[good])
         part, part_failed, part_violation = {}, np.zeros(0, dtype=bool), np.zeros(0)
         if good.size and self.plant == "linear":
-            part, part_failed, part_violation = self._linear(
-                *args, care.poles[good], care.eigenvectors[good])
+            part, part_failed, part_violation = self._linear(*args, care.poles[good])
         elif good.size:
             part, part_failed, part_violation = self._nonlinear(*args)
         terms = {}
@@ -319,14 +318,13 @@ class Objective:
         return Scores(value=value, objective=objective, terms=terms, K=care.K, failed=failed,
                       violation=np.where(failed, np.nan, violation))
 
-    def _linear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray, poles: NDArray,
-                eigenvectors: NDArray) -> tuple[dict[str, NDArray], NDArray, NDArray]:
+    def _linear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray, poles: NDArray
+                ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
         A, B = self.linear.A, self.linear.B
         z0 = self.x0 - self.x_ref
         terms: dict[str, NDArray] = {}
         if self.name in ("j_optim", "itse"):
-            jt = j_optim_terms(A, B, K, R, z0, np.diag(PAPER_ERROR_WEIGHT), poles=poles,
-                               eigenvectors=eigenvectors)
+            jt = j_optim_terms(A, B, K, R, z0, np.diag(PAPER_ERROR_WEIGHT), poles=poles)
             terms.update(effort=jt.effort, itse=jt.itse, j_optim=jt.effort + jt.itse)
         if self.name == "quadratic":
             terms["quadratic"] = np.einsum("i,nij,j->n", z0, S, z0)
