@@ -320,14 +320,16 @@ def _newton_refine(
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Newton-Kleinman steps ``Acl^T dS + dS Acl = -Res(S)`` on the rows that need them.
 
-    Each solver of ``corrections`` (called with the rows, their K and residual) takes the rows
-    still above the target in turn. A row stops at the target residual or when a step no
-    longer halves it (its rounding floor, set by the conditioning of the candidate); a step
-    that does not help is dropped. Returns S, its gain K and the relative CARE residual (n,).
+    Each solver of ``corrections`` (called with the rows, their K and residual) takes in turn
+    the rows above the target that the previous ones could not improve. A row stops at the
+    target residual or when a step no longer halves it (its rounding floor, set by the
+    conditioning of the candidate, if an earlier step of the same solver did halve it); a
+    step that does not help is dropped. Returns S, its gain K and the relative CARE residual.
     """
     residual, rel, K = _care_residual(A, B, Q, R, S)
+    todo_next = ok & (rel > _NEWTON_TARGET)
     for correction in corrections:
-        active = ok & (rel > _NEWTON_TARGET)
+        active, improved = todo_next.copy(), np.zeros_like(ok)
         for _ in range(_NEWTON_MAX_STEPS):
             todo = np.flatnonzero(active)
             if todo.size == 0:
@@ -335,10 +337,13 @@ def _newton_refine(
             S_new = _sym(S[todo] + correction(todo, K[todo], residual[todo]))
             residual_new, rel_new, K_new = _care_residual(A, B, Q[todo], R[todo], S_new)
             better = rel_new < rel[todo]  # NaN compares False: the previous iterate stays
-            active[todo] = better & (rel_new < 0.5 * rel[todo]) & (rel_new > _NEWTON_TARGET)
+            halved = rel_new < 0.5 * rel[todo]
+            improved[todo] |= halved
+            active[todo] = halved & (rel_new > _NEWTON_TARGET)
             keep = todo[better]
             S[keep], K[keep] = S_new[better], K_new[better]
             residual[keep], rel[keep] = residual_new[better], rel_new[better]
+        todo_next = todo_next & ~improved & (rel > _NEWTON_TARGET)
     return S, K, rel
 
 
@@ -506,6 +511,9 @@ def _finite_rows(M: NDArray) -> NDArray:
 
 
 def _where_rows(good: NDArray, M: NDArray, fill: ArrayLike) -> NDArray:
+    """M with the rows that are not good replaced by fill (M itself, not a copy, if all are)."""
+    if good.all():
+        return M
     return np.where(good.reshape((-1,) + (1,) * (M.ndim - 1)), M, fill)
 
 
