@@ -249,9 +249,9 @@ def end_to_end(scored: dict[str, tuple[float, float]]) -> dict[tuple[str, str], 
     row("PSO linear vs pymoo's PSO on the same objective", best["pso", "linear"], seconds,
         "pymoo PSO")
     print(f"  {'':<4}pymoo: J = {value:.10g}, R / lower bound - 1 = {r_best / 1e-3 - 1:.1e}")
-    for plant in ("linear", "nonlinear"):
-        row(f"scoring alone, 50 batches of {POP} random candidates, {plant}",
-            POP * GENS * scored[plant][1], best["pso", plant], "the PSO run")
+    print(f"  scoring 50 batches of {POP} random candidates alone (section 1): "
+          f"{POP * GENS * scored['linear'][1]:.2f} s linear, "
+          f"{POP * GENS * scored['nonlinear'][1]:.2f} s nonlinear")
     return best
 
 

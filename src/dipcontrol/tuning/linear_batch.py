@@ -169,11 +169,10 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     # Placeholder for bad rows: a Hamiltonian whose stable subspace is [I; 0] (S = 0).
     H = _where_rows(ok, H, np.diag(np.r_[-np.ones(nx), np.ones(nx)]))
     w, V = np.linalg.eig(H)
-    stable = np.argsort(w.real, axis=1)[:, :nx]
+    # Sorted by real part, then imaginary (np.sort's order): the first nx are the stable ones.
+    stable = np.argsort(w, axis=1)[:, :nx]
     poles = np.take_along_axis(w, stable, axis=1).astype(complex)  # of A - B K, the solution's
-    order = np.argsort(poles, axis=1)  # real part, then imaginary: the order of np.sort
-    poles = np.take_along_axis(poles, order, axis=1)
-    U = np.take_along_axis(V, np.take_along_axis(stable, order, axis=1)[:, None, :], axis=2)
+    U = np.take_along_axis(V, stable[:, None, :], axis=2)
     U1, U2 = U[:, :nx], U[:, nx:]
     U1_inv = _solve_rows(U1, np.eye(nx))
     S = _sym((U2 @ U1_inv).real)  # U2 U1^-1
@@ -189,7 +188,8 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     Acl = A - B @ K
     checked = np.flatnonzero(ok)
     doubtful = checked[~_lyapunov_certificate(Acl[checked], S[checked])]
-    ok[doubtful] = _is_hurwitz(_poles(Acl[doubtful]))
+    if doubtful.size:
+        ok[doubtful] = _is_hurwitz(_poles(Acl[doubtful]))
     for M in (S, K, poles):
         M[~ok] = np.nan
     return CareBatch(S=S, K=K, poles=poles, ok=ok)
