@@ -1,7 +1,7 @@
 """Benchmark of the LQR weight search: every figure beside a plain baseline of the same run.
 
-Run: ``python benchmarks/bench_tuning.py`` (about a minute on 2 cores, plus about 20 s for the
-reference). Everything printed is measured in this run (wall time, best of several repeats
+Run: ``python benchmarks/bench_tuning.py`` (30-60 s on 2 cores, the reference included).
+Everything printed is measured in this run (wall time, best of several repeats
 where it is cheap); ``ratio`` is baseline time / dipcontrol time, so above 1 is faster.
 
 1. scoring J_optim per candidate: the plain loop (python-control ``lqr`` + SciPy ``solve_ivp``
