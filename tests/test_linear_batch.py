@@ -335,6 +335,27 @@ def test_indefinite_but_well_posed_q_is_solved():
     assert _rel(care.K, K_ref[None]).max() < 1e-8
 
 
+def test_given_poles_give_the_same_terms(population):
+    """j_optim_terms with CareBatch's poles gives the values it computes without them."""
+    _, R, _, _, care = population
+    plain = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER)
+    given = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER, poles=care.poles)
+    for got, ref in zip(given, plain):
+        np.testing.assert_array_equal(got, ref)
+    unstable = j_optim_terms(A_DIP, B_DIP, care.K[:3], R[:3], Z0, E_PAPER,
+                             poles=-care.poles[:3])
+    assert np.isinf(unstable.effort).all() and np.isinf(unstable.itse).all()
+
+
+def test_closed_loop_poles_are_the_hamiltonian_ones_and_hurwitz(population):
+    """The reported poles are those of the final A - B K to rounding, all certified stable."""
+    _, _, _, _, care = population
+    own = np.sort(np.linalg.eigvals(A_DIP - B_DIP @ care.K), axis=1)
+    scale = np.abs(own).max(axis=1, keepdims=True)
+    assert (np.abs(care.poles - own) <= 1e-8 * scale).all()
+    assert (own.real < 0).all()
+
+
 GOOD_Q, GOOD_R = np.ones((2, 6)), np.ones(2)
 
 
@@ -353,6 +374,8 @@ GOOD_Q, GOOD_R = np.ones((2, 6)), np.ones(2)
         lambda: quadratic_integrals(-np.eye(6)[None], np.zeros(5), np.eye(6)),
         lambda: quadratic_integrals(-np.eye(6)[None], Z0, np.eye(5)),
         lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 6)), GOOD_R, Z0, E_PAPER),
+        lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 1, 6)), GOOD_R, Z0, E_PAPER,
+                              poles=np.ones(6)),
         lambda: lqr_cost(A_DIP, B_DIP, np.zeros((2, 1, 6)), np.ones((3, 6)), GOOD_R, Z0),
     ],
 )

@@ -13,31 +13,26 @@ which would abort the generation. Here a bad candidate gets ``ok=False`` / NaN r
 Method
 ------
 CARE: one batched ``eig`` of the (n, 2nx, 2nx) Hamiltonians ``[[A, -B R^-1 B^T], [-Q, -A^T]]``;
-their stable eigenvectors give ``S = U2 U1^-1``. Newton-Kleinman steps in correction form,
-``Acl^T dS + dS Acl = -Res(S)``, then take each row to its rounding floor (over 5000 random
-DIP candidates: 71 % need one step, 5 % two, relative residual median 2e-15, max 8e-14).
-A row is accepted only on a certificate, relative CARE residual below 1e-10 and a Hurwitz
-closed loop, which catches every way to be ill-posed (NaN or inf, R not > 0, Hamiltonian
-eigenvalues on the axis, singular U1) without a tolerance per case. Lyapunov equations are
-solved for the nx(nx+1)/2 unknowns of the symmetric solution in one batched LU (21 x 21 for
-nx = 6): a linear solve without eigenvectors, so repeated and defective poles are no special
-case.
+their stable eigenvectors ``[U1; U2]`` give ``S = U2 U1^-1``, their eigenvalues the closed-loop
+poles. Newton-Kleinman steps in correction form, ``Acl^T dS + dS Acl = -Res(S)``, then take
+each row to its rounding floor (most DIP candidates need one step from the eigenvector start).
+U1 diagonalises the start's closed loop, so the corrections are solved in that basis, a few
+6 x 6 products (a chord method: the basis is not updated); a row that this does not bring to
+the target continues with exact Lyapunov solves. A row is accepted only on a certificate:
+relative CARE residual below 1e-10, poles left of the axis, and a Hurwitz closed loop ``A - B K``
+(Lyapunov's theorem on S, which holds for Q > 0; the other rows by their eigenvalues), which
+catches every way to be ill-posed (NaN or inf, R not > 0, Hamiltonian eigenvalues on the axis,
+singular U1) without a tolerance per case.
 
-Measured on the shared 2-core development machine (NumPy 2.4, OpenBLAS 0.3.31, DIP nx = 6,
-nu = 1, weights log-uniform over the paper's bounds; min of 20 runs, other jobs running):
+Lyapunov equations are solved for the nx(nx+1)/2 unknowns of the symmetric solution in one
+batched LU (21 x 21 for nx = 6): a linear solve without eigenvectors, so repeated and defective
+poles are no special case. The two equations of :func:`j_optim_terms` share one operator, and
+it takes the poles of ``CareBatch`` instead of computing them again.
 
-=====================================================  =========  ==========
-work                                                   batch 100  batch 1000
-=====================================================  =========  ==========
-``care_batch``                                         5.2 ms     48 ms
-``care_batch`` then ``j_optim_terms``                  7.7 ms     68 ms
-loop of ``scipy.linalg.solve_continuous_are``          57 ms      550 ms
-=====================================================  =========  ==========
-
-The batched ``eig`` is 3.2 of the 5.2 ms. The public functions run with BLAS limited to one
-thread (threadpoolctl, ~10 us a call): with OpenBLAS's two threads the minima were the same
-but medians and maxima rose up to 2-3x (thread wake-up stalls while other jobs ran), and
-the SciPy loop of 2016 CAREs took 32 s instead of 2.1 s.
+The public functions run with BLAS limited to one thread (threadpoolctl): the stacked matrices
+are tiny, and with OpenBLAS's threads the medians and maxima rose 2-3x (thread wake-up stalls
+while other jobs ran) for the same minima. ``benchmarks/bench_tuning.py`` prints the timings
+of these functions beside a loop of ``scipy.linalg.solve_continuous_are``.
 """
 
 from __future__ import annotations
@@ -83,7 +78,8 @@ class CareBatch:
     ----------
     S : (n, nx, nx) solution of ``A^T S + S A - S B R^-1 B^T S + Q = 0``
     K : (n, nu, nx) optimal gain ``R^-1 B^T S`` (u = -K x, u in N for the DIP)
-    poles : (n, nx) complex closed-loop poles of ``A - B K`` (1/s), sorted by real part
+    poles : (n, nx) complex closed-loop poles of ``A - B K`` (1/s), sorted by real part: the
+        stable eigenvalues of the Hamiltonian
     ok : (n,) True where the candidate is well posed and solved; other rows are NaN
     """
 
@@ -173,19 +169,30 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     # Placeholder for bad rows: a Hamiltonian whose stable subspace is [I; 0] (S = 0).
     H = _where_rows(ok, H, np.diag(np.r_[-np.ones(nx), np.ones(nx)]))
     w, V = np.linalg.eig(H)
-    stable = np.argsort(w.real, axis=1)[:, :nx]
+    # Sorted by real part, then imaginary (np.sort's order): the first nx are the stable ones.
+    stable = np.argsort(w, axis=1)[:, :nx]
+    poles = np.take_along_axis(w, stable, axis=1).astype(complex)  # of A - B K, the solution's
     U = np.take_along_axis(V, stable[:, None, :], axis=2)
     U1, U2 = U[:, :nx], U[:, nx:]
-    S = _sym(_solve_rows(U1.swapaxes(1, 2), U2.swapaxes(1, 2)).real)  # U2 U1^-1
+    U1_inv = _solve_rows(U1, np.eye(nx))
+    S = _sym((U2 @ U1_inv).real)  # U2 U1^-1
 
-    S, K, rel_residual = _newton_refine(A, B, Q, R, S, ok)
-    ok &= rel_residual < _CARE_TOL
-    poles = _poles(A - B @ K)
-    ok &= _is_hurwitz(poles)
-    S[~ok] = np.nan
-    K[~ok] = np.nan
-    poles[~ok] = np.nan
-    return CareBatch(S=S, K=K, poles=np.sort(poles, axis=1), ok=ok)
+    def modal_correction(rows: NDArray, K: NDArray, residual: NDArray) -> NDArray:
+        return _modal_lyapunov(U1[rows], U1_inv[rows], poles[rows], residual)
+
+    def exact_correction(rows: NDArray, K: NDArray, residual: NDArray) -> NDArray:
+        return _solve_lyapunov(A - B @ K, residual[:, None])[:, 0]
+
+    S, K, rel_residual = _newton_refine(A, B, Q, R, S, ok, (modal_correction, exact_correction))
+    ok &= (rel_residual < _CARE_TOL) & _is_hurwitz(poles)
+    Acl = A - B @ K
+    checked = np.flatnonzero(ok)
+    doubtful = checked[~_lyapunov_certificate(Acl[checked], S[checked])]
+    if doubtful.size:
+        ok[doubtful] = _is_hurwitz(_poles(Acl[doubtful]))
+    for M in (S, K, poles):
+        M[~ok] = np.nan
+    return CareBatch(S=S, K=K, poles=poles, ok=ok)
 
 
 @_batch_kernel
@@ -234,8 +241,9 @@ def quadratic_integrals(Acl: ArrayLike, z0: ArrayLike, P: ArrayLike) -> Quadrati
     z0 = _states(z0, n, nx)
     P = _shared_or_batch(P, n, nx, "P")
     poles = _poles(Acl)
-    X = _solve_lyapunov(Acl, P[:, None])
-    Y = _solve_lyapunov(Acl, X)
+    solve = _LyapunovOperator(Acl)
+    X = solve(P[:, None])
+    Y = solve(X)
     i0, i1 = _integral_values(poles, z0, np.concatenate((X, Y), axis=1)).T
     return QuadraticIntegrals(i0=i0, i1=i1)
 
@@ -248,6 +256,7 @@ def j_optim_terms(
     R: ArrayLike,
     z0: ArrayLike,
     error_weight: ArrayLike,
+    poles: ArrayLike | None = None,
 ) -> JOptimTerms:
     """The terms of paper eq. (30) for ``u = -K z``: ``J_optim = effort + itse``.
 
@@ -259,7 +268,8 @@ def j_optim_terms(
     z0 : (nx,) or (n, nx) initial error state (SI units, rad)
     error_weight : (nx, nx) or (n, nx, nx) E with ``e^2 = z'Ez``; the paper's is
         ``diag(1, 0, 1, 0, 1, 0)`` (cart error, theta1, theta2)
-
+    poles : (n, nx) poles of ``A - B K`` when known (``CareBatch.poles``), else computed
+        here; they decide only which rows converge (+inf otherwise)
     Returns
     -------
     JOptimTerms with effort ``1/2 ∫ u'Ru dt`` and itse ``∫ t e^2 dt``, each (n,);
@@ -269,9 +279,10 @@ def j_optim_terms(
     n, nx = Acl.shape[:2]
     z0 = _states(z0, n, nx)
     E = _shared_or_batch(error_weight, n, nx, "error_weight")
-    poles = _poles(Acl)
-    X = _solve_lyapunov(Acl, np.stack((K.swapaxes(1, 2) @ R @ K, E), axis=1))
-    Y = _solve_lyapunov(Acl, X[:, 1:])
+    poles = _poles(Acl) if poles is None else _given_poles(poles, n, nx)
+    solve = _LyapunovOperator(Acl)
+    X = solve(np.stack((K.swapaxes(1, 2) @ R @ K, E), axis=1))
+    Y = solve(X[:, 1:])
     effort2, itse = _integral_values(poles, z0, np.concatenate((X[:, :1], Y), axis=1)).T
     return JOptimTerms(effort=0.5 * effort2, itse=itse)
 
@@ -299,29 +310,82 @@ def lqr_cost(
 
 
 def _newton_refine(
-    A: NDArray, B: NDArray, Q: NDArray, R: NDArray, S: NDArray, ok: NDArray
+    A: NDArray,
+    B: NDArray,
+    Q: NDArray,
+    R: NDArray,
+    S: NDArray,
+    ok: NDArray,
+    corrections: tuple[Callable[[NDArray, NDArray, NDArray], NDArray], ...],
 ) -> tuple[NDArray, NDArray, NDArray]:
     """Newton-Kleinman steps ``Acl^T dS + dS Acl = -Res(S)`` on the rows that need them.
 
-    A row stops at the target residual or when a step no longer halves it (its rounding
-    floor, set by the conditioning of the candidate); a step that does not help is dropped.
-    Returns S, its gain K and the relative CARE residual (n,).
+    Each solver of ``corrections`` (called with the rows, their K and residual) takes in turn
+    the rows above the target that the previous ones could not improve. A row stops at the
+    target residual or when a step no longer halves it (its rounding floor, set by the
+    conditioning of the candidate, if an earlier step of the same solver did halve it); a
+    step that does not help is dropped. Returns S, its gain K and the relative CARE residual.
     """
     residual, rel, K = _care_residual(A, B, Q, R, S)
-    active = ok & (rel > _NEWTON_TARGET)
-    for _ in range(_NEWTON_MAX_STEPS):
-        todo = np.flatnonzero(active)
-        if todo.size == 0:
-            break
-        dS = _solve_lyapunov(A - B @ K[todo], residual[todo][:, None])[:, 0]
-        S_new = _sym(S[todo] + dS)
-        residual_new, rel_new, K_new = _care_residual(A, B, Q[todo], R[todo], S_new)
-        better = rel_new < rel[todo]  # NaN compares False: the previous iterate stays
-        active[todo] = better & (rel_new < 0.5 * rel[todo]) & (rel_new > _NEWTON_TARGET)
-        keep = todo[better]
-        S[keep], K[keep] = S_new[better], K_new[better]
-        residual[keep], rel[keep] = residual_new[better], rel_new[better]
+    todo_next = ok & (rel > _NEWTON_TARGET)
+    for correction in corrections:
+        active, improved = todo_next.copy(), np.zeros_like(ok)
+        for _ in range(_NEWTON_MAX_STEPS):
+            todo = np.flatnonzero(active)
+            if todo.size == 0:
+                break
+            S_new = _sym(S[todo] + correction(todo, K[todo], residual[todo]))
+            residual_new, rel_new, K_new = _care_residual(A, B, Q[todo], R[todo], S_new)
+            better = rel_new < rel[todo]  # NaN compares False: the previous iterate stays
+            halved = rel_new < 0.5 * rel[todo]
+            improved[todo] |= halved
+            active[todo] = halved & (rel_new > _NEWTON_TARGET)
+            keep = todo[better]
+            S[keep], K[keep] = S_new[better], K_new[better]
+            residual[keep], rel[keep] = residual_new[better], rel_new[better]
+        todo_next = todo_next & ~improved & (rel > _NEWTON_TARGET)
     return S, K, rel
+
+
+def _modal_lyapunov(U1: NDArray, U1_inv: NDArray, poles: NDArray, P: NDArray) -> NDArray:
+    """Approximate X (n, nx, nx) with ``Acl0^T X + X Acl0 + P = 0`` in the eigenbasis of Acl0.
+
+    ``Acl0 = U1 diag(poles) U1^-1`` is the closed loop of the eigenvector start: the stable
+    eigenvectors of the Hamiltonian diagonalise it. With ``X = U1^-T M U1^-1`` the equation
+    is diagonal, ``M_ij = -(U1^T P U1)_ij / (p_i + p_j)``. Its error grows with the condition
+    of U1, but it only corrects a Newton iterate: its residual is measured afterwards.
+    """
+    M = -(U1.swapaxes(-1, -2) @ P @ U1) / (poles[..., :, None] + poles[..., None, :])
+    return _sym((U1_inv.swapaxes(-1, -2) @ M @ U1_inv).real)
+
+
+def _lyapunov_certificate(Acl: NDArray, S: NDArray) -> NDArray:
+    """(n,) True where ``S > 0`` and ``Acl^T S + S Acl < 0`` beyond rounding: Acl is Hurwitz.
+
+    Lyapunov's theorem. For a CARE solution ``Acl^T S + S Acl = -(Q + K^T R K)`` up to the
+    residual, so this holds whenever Q > 0 and S > 0; an eigenvalue check decides the rest.
+    The shifts bound the rounding of the products (a few ulps of the norms).
+    """
+    nx = S.shape[-1]
+    AtS = Acl.swapaxes(1, 2) @ S
+    s_norm = _fro(S)[:, None, None]
+    eye = np.eye(nx)
+    return (_positive_definite(S - nx * _EPS * s_norm * eye)
+            & _positive_definite(-(AtS + AtS.swapaxes(1, 2))
+                                 - 4 * nx * _EPS * _fro(Acl)[:, None, None] * s_norm * eye))
+
+
+def _positive_definite(M: NDArray) -> NDArray:
+    """(n,) True where the symmetric M is positive definite: one batched Cholesky.
+
+    LAPACK stops the whole batch at the first failure, so the rows are screened by their
+    eigenvalues only then.
+    """
+    try:
+        np.linalg.cholesky(M)
+        return np.ones(len(M), dtype=bool)
+    except np.linalg.LinAlgError:
+        return np.linalg.eigvalsh(M)[:, 0] > 0
 
 
 def _care_residual(
@@ -344,22 +408,39 @@ def _care_residual(
 def _solve_lyapunov(Acl: NDArray, P: NDArray) -> NDArray:
     """X (n, m, nx, nx) with ``Acl^T X + X Acl + P = 0`` for m symmetric P (n, m, nx, nx).
 
+    Rows with non-finite input or a singular equation come back NaN (see
+    :class:`_LyapunovOperator`).
+    """
+    return _LyapunovOperator(Acl)(P)
+
+
+class _LyapunovOperator:
+    """The operator ``X -> Acl^T X + X Acl`` on symmetric X, built once for several solves.
+
     The unknowns are the nx(nx+1)/2 entries of the symmetric X on and above the diagonal:
     one batched LU of (n, 21, 21) for nx = 6, a fifth of the full Kronecker (36, 36) cost.
-    Rows with non-finite input or a singular equation come back NaN.
+    Calling it with P (n, m, nx, nx) returns X (n, m, nx, nx); rows with non-finite Acl or P
+    or a singular equation come back NaN.
     """
-    n, nx = Acl.shape[:2]
-    rows, cols, operator_map = _lyapunov_map(nx)
-    good = _finite_rows(Acl) & _finite_rows(P)
-    At = _where_rows(good, Acl, -np.eye(nx)).swapaxes(1, 2)
-    L = (At.reshape(n, nx * nx) @ operator_map).reshape(n, rows.size, rows.size)
-    rhs = -_where_rows(good, P, 0.0)[:, :, rows, cols].swapaxes(1, 2)
-    x = _solve_rows(L, rhs).swapaxes(1, 2)
-    X = np.empty(P.shape)
-    X[:, :, rows, cols] = x
-    X[:, :, cols, rows] = x
-    X[~good] = np.nan
-    return X
+
+    def __init__(self, Acl: NDArray) -> None:
+        n, nx = Acl.shape[:2]
+        self.rows, self.cols, operator_map = _lyapunov_map(nx)
+        self.good = _finite_rows(Acl)
+        At = _where_rows(self.good, Acl, -np.eye(nx)).swapaxes(1, 2)
+        m = self.rows.size
+        self.L = (At.reshape(n, nx * nx) @ operator_map).reshape(n, m, m)
+
+    def __call__(self, P: NDArray) -> NDArray:
+        rows, cols = self.rows, self.cols
+        good = self.good & _finite_rows(P)
+        rhs = -_where_rows(good, P, 0.0)[:, :, rows, cols].swapaxes(1, 2)
+        x = _solve_rows(self.L, rhs).swapaxes(1, 2)
+        X = np.empty(P.shape)
+        X[:, :, rows, cols] = x
+        X[:, :, cols, rows] = x
+        X[~good] = np.nan
+        return X
 
 
 @functools.lru_cache(maxsize=8)
@@ -430,6 +511,9 @@ def _finite_rows(M: NDArray) -> NDArray:
 
 
 def _where_rows(good: NDArray, M: NDArray, fill: ArrayLike) -> NDArray:
+    """M with the rows that are not good replaced by fill (M itself, not a copy, if all are)."""
+    if good.all():
+        return M
     return np.where(good.reshape((-1,) + (1,) * (M.ndim - 1)), M, fill)
 
 
@@ -507,6 +591,13 @@ def _shared_or_batch(M: ArrayLike, n: int, size: int, name: str) -> NDArray:
         )
     M = np.broadcast_to(M, (n, size, size))
     return _sym(M)
+
+
+def _given_poles(poles: ArrayLike, n: int, nx: int) -> NDArray:
+    poles = np.asarray(poles, dtype=complex)
+    if poles.shape != (n, nx):
+        raise DipcontrolError(f"poles must have shape ({n}, {nx}), got {poles.shape}")
+    return poles
 
 
 def _states(z0: ArrayLike, n: int, nx: int) -> NDArray:

@@ -252,10 +252,9 @@ class Objective:
     def __call__(self, Q: ArrayLike, R: ArrayLike) -> Scores:
         """Score candidates: Q (n, 6) diagonals, R (n,) input weights.
 
-        BLAS runs on one thread meanwhile (threadpoolctl). The stacked products of the
-        sampled response (100 candidates, 10 s at 1 ms) took 20 ms either way on a quiet
-        machine, but 80 ms to 1.2 s on OpenBLAS's two threads while another job held the
-        second core (20 ms on one); ``benchmarks/bench_tuning.py`` prints both.
+        BLAS runs on one thread meanwhile (threadpoolctl): the stacked products of the
+        sampled response are tiny, and on OpenBLAS's threads they stalled many times over
+        while another job held the other core; ``benchmarks/bench_tuning.py`` prints both.
         """
         with _blas().limit(limits=1, user_api="blas"):
             return self._score(Q, R)
@@ -268,10 +267,12 @@ class Objective:
         n = Q.shape[0]
         care = care_batch(self.linear.A, self.linear.B, Q, R)
         good = np.flatnonzero(care.ok)
-        measure = self._linear if self.plant == "linear" else self._nonlinear
-        part, part_failed, part_violation = (
-            measure(Q[good], R[good], care.K[good], care.S[good]) if good.size
-            else ({}, np.zeros(0, dtype=bool), np.zeros(0)))
+        args = (Q[good], R[good], care.K[good], care.S[good])
+        part, part_failed, part_violation = {}, np.zeros(0, dtype=bool), np.zeros(0)
+        if good.size and self.plant == "linear":
+            part, part_failed, part_violation = self._linear(*args, care.poles[good])
+        elif good.size:
+            part, part_failed, part_violation = self._nonlinear(*args)
         terms = {}
         for key, values in part.items():
             terms[key] = np.full(n, np.nan)
@@ -286,13 +287,13 @@ class Objective:
         return Scores(value=value, objective=objective, terms=terms, K=care.K, failed=failed,
                       violation=np.where(failed, np.nan, violation))
 
-    def _linear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray
+    def _linear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray, poles: NDArray
                 ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
         A, B = self.linear.A, self.linear.B
         z0 = self.x0 - self.x_ref
         terms: dict[str, NDArray] = {}
         if self.name in ("j_optim", "itse"):
-            jt = j_optim_terms(A, B, K, R, z0, np.diag(PAPER_ERROR_WEIGHT))
+            jt = j_optim_terms(A, B, K, R, z0, np.diag(PAPER_ERROR_WEIGHT), poles=poles)
             terms.update(effort=jt.effort, itse=jt.itse, j_optim=jt.effort + jt.itse)
         if self.name == "quadratic":
             terms["quadratic"] = np.einsum("i,nij,j->n", z0, S, z0)
