@@ -15,7 +15,7 @@ where it is cheap); ``ratio`` is baseline time / dipcontrol time, so above 1 is 
    pymoo's PSO, and pymoo's GA, 100 x 50;
 5. PSO 100 x 50 end to end (search time, the checks of the winner apart): linear plant vs
    pymoo's PSO on the same objective, both plants vs 5000 times the baseline loop; GA;
-6. the measuring stick of ``/work/shared/bench-reference`` (or ``$DIPCONTROL_BENCH_REFERENCE``;
+6. the measuring stick of ``../shared/bench-reference`` beside the checkout (or ``$DIPCONTROL_BENCH_REFERENCE``;
    skipped if absent): its ``ref_pso.py`` in a subprocess, beside dipcontrol's PSO 100 x 50 on
    both plants and one ``dipcontrol tune --json`` in a subprocess.
 """
@@ -46,7 +46,8 @@ from dipcontrol.tuning.search import SearchSpace, _batch_problem, _ParticleSwarm
 
 POP, GENS, SEED = 100, 50, 0
 X_REF = paper_setpoint()
-REFERENCE = Path(os.environ.get("DIPCONTROL_BENCH_REFERENCE", "/work/shared/bench-reference"))
+REFERENCE = Path(os.environ.get("DIPCONTROL_BENCH_REFERENCE",
+                             Path(__file__).resolve().parents[2] / "shared" / "bench-reference"))
 WIDTH = 58
 
 
