@@ -15,7 +15,8 @@ where it is cheap); ``ratio`` is baseline time / dipcontrol time, so above 1 is 
    pymoo's PSO, and pymoo's GA, 100 x 50;
 5. PSO 100 x 50 end to end (search time, the checks of the winner apart): linear plant vs
    pymoo's PSO on the same objective, both plants vs 5000 times the baseline loop; GA;
-6. the measuring stick of ``../shared/bench-reference`` beside the checkout (or ``$DIPCONTROL_BENCH_REFERENCE``;
+6. the measuring stick ``../shared/bench-reference`` beside the checkout (or
+   ``$DIPCONTROL_BENCH_REFERENCE``;
    skipped if absent): its ``ref_pso.py`` in a subprocess, beside dipcontrol's PSO 100 x 50 on
    both plants and one ``dipcontrol tune --json`` in a subprocess.
 """
@@ -87,7 +88,7 @@ def baseline(Q: np.ndarray, R: np.ndarray, nonlinear: bool) -> list[float]:
     lin = plant.linearize()
     W = PAPER_ERROR_WEIGHT
     values = []
-    for q, r in zip(Q, R):
+    for q, r in zip(Q, R, strict=True):
         K, _, _ = control.lqr(lin.A, lin.B, np.diag(q), np.array([[r]]))
         K = np.asarray(K)[0]
 
@@ -107,7 +108,7 @@ def baseline(Q: np.ndarray, R: np.ndarray, nonlinear: bool) -> list[float]:
 def scipy_care_loop(A, B, Q, R, with_cost: bool) -> None:
     """The plain per-candidate loop: SciPy CARE (and the two Lyapunov solves of J_optim)."""
     E = np.diag(PAPER_ERROR_WEIGHT)
-    for q, r in zip(Q, R):
+    for q, r in zip(Q, R, strict=True):
         S = sl.solve_continuous_are(A, B, np.diag(q), np.array([[r]]))
         if with_cost:
             K = B.T @ S / r

@@ -165,4 +165,4 @@ def test_mp4_frames_and_size(tmp_path, fall_run, paper_plant):
     meta = next(reader)
     assert sum(1 for _ in reader) == anim.n_frames
     width, height = anim.figure.get_size_inches() * 50
-    assert tuple(meta["size"]) == (int(round(width)) // 2 * 2, int(round(height)) // 2 * 2)
+    assert tuple(meta["size"]) == (round(width) // 2 * 2, round(height) // 2 * 2)

@@ -56,9 +56,9 @@ def test_linearize_params_file(capsys, tmp_path):
     (["linearize", "--at", "sideways"], "invalid choice"),
     (["linearize", "--bogus"], "unrecognized arguments"),
     (["nosuch"], "invalid choice"),
-    (["run", "--controller", "nope"] + NO_MEDIA, "unknown controller 'nope'"),
-    (["run", "--x0", "0", "0", "nan", "0", "0", "0"] + NO_MEDIA, "x0"),
-    (["run", "--t-final", "-1"] + NO_MEDIA, "t_final must be > 0"),
+    (["run", "--controller", "nope", *NO_MEDIA], "unknown controller 'nope'"),
+    (["run", "--x0", "0", "0", "nan", "0", "0", "0", *NO_MEDIA], "x0"),
+    (["run", "--t-final", "-1", *NO_MEDIA], "t_final must be > 0"),
     (["run", "--format", "jpg"], "--format"),
     (["compare", "--t-final", "0"], "t-final"),
     (["compare", "--format", "png,gif"], "--format"),
@@ -67,7 +67,7 @@ def test_linearize_params_file(capsys, tmp_path):
     (["analyze", "roa", "--controller", "nope"], "unknown controller 'nope'"),
 ])
 def test_bad_input_one_line_exit_2(capsys, args, match):
-    code, out, err = run_cli(capsys, *args)
+    code, _out, err = run_cli(capsys, *args)
     assert code == 2
     assert err.startswith("error: ") and err.count("\n") == 1 and match in err
     assert "Traceback" not in err
@@ -182,7 +182,7 @@ def test_full_run_writes_media_and_report_rebuilds(capsys, tmp_path):
                           "animation.gif", "report.html"} <= names
     first = (out / "report.html").read_text()
     (out / "report.html").unlink()
-    code, text, _ = run_cli(capsys, "report", str(out))
+    code, _text, _ = run_cli(capsys, "report", str(out))
     assert code == 0 and (out / "report.html").read_text() == first
     code, _, err = run_cli(capsys, "report", str(tmp_path / "missing"))
     assert code == 2 and err.startswith("error: ")
@@ -210,7 +210,7 @@ def test_rig_run_report_shows_effects(capsys, tmp_path):
 
     example = Path(__file__).parents[1] / "examples" / "lqg-rig.toml"
     out = tmp_path / "rig"
-    code, text, _ = run_cli(capsys, "run", "--config", str(example), "--no-animation", "--no-plots",
+    code, _text, _ = run_cli(capsys, "run", "--config", str(example), "--no-animation", "--no-plots",
                             "--t-final", "2", "--out", str(out))
     html = (out / "report.html").read_text()
     assert code == 0 and "Limits and rig effects" in html and "counts_per_rev" in html

@@ -35,7 +35,7 @@ def test_lqr_matches_python_control_on_random_systems(rng):
         Q = np.diag(rng.uniform(0.1, 10, n))
         R = np.array([[rng.uniform(0.01, 10)]])
         c = LQR(_lin(A, B), Q, R)
-        K_ref, S_ref, _ = control.lqr(A, B, Q, R)
+        K_ref, _S_ref, _ = control.lqr(A, B, Q, R)
         np.testing.assert_allclose(c.K, K_ref, rtol=1e-8)
         S_scipy = scipy.linalg.solve_continuous_are(A, B, Q, R)
         np.testing.assert_allclose(c.S, S_scipy, rtol=1e-10)

@@ -133,7 +133,7 @@ def _check_discrete(kf, Ad, C, W, V):
 def test_discrete_matches_dlqe_on_dip(paper_linear):
     for dt in (DT, 0.002):
         kf = DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, dt)
-        Ad, Bd = zoh(paper_linear.A, paper_linear.B, dt)
+        Ad, _Bd = zoh(paper_linear.A, paper_linear.B, dt)
         sysd = control.c2d(paper_linear.to_statespace(), dt, method="zoh")
         np.testing.assert_allclose(kf.Ad, sysd.A, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(kf.Bd, sysd.B, rtol=1e-10, atol=1e-12)
@@ -294,9 +294,9 @@ def test_batched_calls_match_single_calls(paper_linear, rng):
     xh, u, y = rng.normal(size=(5, 6)), rng.normal(size=5), rng.normal(size=(5, 3))
     for batched, single in (
         (lqg_c.estimator.estimator_rhs(xh, u, y),
-         [lqg_c.estimator.estimator_rhs(a, b, c) for a, b, c in zip(xh, u, y)]),
-        (lqg_d.estimator.update(xh, y), [lqg_d.estimator.update(a, c) for a, c in zip(xh, y)]),
-        (lqg_d.estimator.predict(xh, u), [lqg_d.estimator.predict(a, b) for a, b in zip(xh, u)]),
+         [lqg_c.estimator.estimator_rhs(a, b, c) for a, b, c in zip(xh, u, y, strict=True)]),
+        (lqg_d.estimator.update(xh, y), [lqg_d.estimator.update(a, c) for a, c in zip(xh, y, strict=True)]),
+        (lqg_d.estimator.predict(xh, u), [lqg_d.estimator.predict(a, b) for a, b in zip(xh, u, strict=True)]),
         (lqg_d(0.0, xh), [lqg_d(0.0, a) for a in xh]),
     ):
         np.testing.assert_allclose(batched, np.array(single), rtol=1e-14, atol=1e-14)

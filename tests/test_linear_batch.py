@@ -60,7 +60,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 @pytest.fixture(scope="module")
 def population():
     Q, R = _candidates(2000, seed=7)
-    ref = [_scipy_lqr(A_DIP, B_DIP, np.diag(q), np.array([[r]])) for q, r in zip(Q, R)]
+    ref = [_scipy_lqr(A_DIP, B_DIP, np.diag(q), np.array([[r]])) for q, r in zip(Q, R, strict=True)]
     S_ref = np.array([s for s, _ in ref])
     K_ref = np.array([k for _, k in ref])
     return Q, R, S_ref, K_ref, care_batch(A_DIP, B_DIP, Q, R)
@@ -144,7 +144,7 @@ def test_multi_input_full_weights_match_scipy():
     G = rng.normal(size=(n, nu, nu))
     R = G @ G.transpose(0, 2, 1) + 0.1 * np.eye(nu)
     care = care_batch(A, B, Q, R)
-    K_ref = np.array([_scipy_lqr(A, B, q, r)[1] for q, r in zip(Q, R)])
+    K_ref = np.array([_scipy_lqr(A, B, q, r)[1] for q, r in zip(Q, R, strict=True)])
     assert care.ok.all()
     assert _rel(care.K, K_ref).max() < 1e-8
 
@@ -210,10 +210,10 @@ def test_lyapunov_defective_matches_scipy():
     F = rng.normal(size=(20, 6, 6))
     P = F @ F.transpose(0, 2, 1)
     X = lyapunov_batch(Acl, P)
-    X_ref = np.array([sl.solve_continuous_lyapunov(a.T, -p) for a, p in zip(Acl, P)])
+    X_ref = np.array([sl.solve_continuous_lyapunov(a.T, -p) for a, p in zip(Acl, P, strict=True)])
     assert _rel(X, X_ref).max() < 1e-10
 
-    Y_ref = np.array([sl.solve_continuous_lyapunov(a.T, -x) for a, x in zip(Acl, X_ref)])
+    Y_ref = np.array([sl.solve_continuous_lyapunov(a.T, -x) for a, x in zip(Acl, X_ref, strict=True)])
     got = quadratic_integrals(Acl, Z0, P)
     np.testing.assert_allclose(got.i0, np.einsum("i,bij,j->b", Z0, X_ref, Z0), rtol=1e-10)
     np.testing.assert_allclose(got.i1, np.einsum("i,bij,j->b", Z0, Y_ref, Z0), rtol=1e-10)
@@ -321,7 +321,7 @@ def test_bad_candidates_are_flagged_without_poisoning_the_batch():
     np.testing.assert_array_equal(care.ok, is_good)
     for field in (care.S, care.K, care.poles):
         assert np.isnan(field[~is_good]).all() and np.isfinite(field[is_good]).all()
-    pairs = zip(Q[order][is_good], R[order][is_good])
+    pairs = zip(Q[order][is_good], R[order][is_good], strict=True)
     K_ref = np.array([_scipy_lqr(A_DIP, B_DIP, np.diag(q), np.array([[r]]))[1] for q, r in pairs])
     assert _rel(care.K[is_good], K_ref).max() < 1e-8
 
@@ -340,7 +340,7 @@ def test_given_poles_give_the_same_terms(population):
     _, R, _, _, care = population
     plain = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER)
     given = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER, poles=care.poles)
-    for got, ref in zip(given, plain):
+    for got, ref in zip(given, plain, strict=True):
         np.testing.assert_array_equal(got, ref)
     unstable = j_optim_terms(A_DIP, B_DIP, care.K[:3], R[:3], Z0, E_PAPER,
                              poles=-care.poles[:3])

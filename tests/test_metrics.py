@@ -111,7 +111,10 @@ def test_definitions_differ_on_an_initial_offset():
     new = step_info(t, y, yinit=0.0)
     yf = y[-1]  # the default yfinal
     # Classic: y = 1/2 + 0.1 (yf - 1/2) and 1/2 + 0.9 (yf - 1/2); band 2 % of yf - 1/2.
-    t_of = lambda level: -math.log((1 - level) / 0.5)
+
+    def t_of(level):
+        return -math.log((1 - level) / 0.5)
+
     assert classic.rise_time == pytest.approx(
         t_of(0.5 + 0.9 * (yf - 0.5)) - t_of(0.5 + 0.1 * (yf - 0.5)), abs=1e-6)
     assert classic.settling_time == pytest.approx(t_of(yf - 0.02 * (yf - 0.5)), abs=1e-6)

@@ -209,7 +209,8 @@ def test_equilibria_stability_pattern(paper_plant):
         assert paper_plant.linearize(name).poles().real.max() > 0.1
 
 
-_zero_or = lambda lo, hi: st.one_of(st.just(0.0), st.floats(lo, hi))
+def _zero_or(lo, hi):
+    return st.one_of(st.just(0.0), st.floats(lo, hi))
 
 
 @given(st.floats(0.1, 5), st.floats(0.01, 2), st.floats(0.01, 2), st.floats(0.05, 1.5),
@@ -236,12 +237,12 @@ def test_single_link_reduction_is_cart_pole():
     sub = {P["m2"]: 0, P["J2"]: 0, P["b2"]: 0}
     mm = s.mass_matrix.subs(sub)
     f = s.forcing.subs(sub)
-    M, m, l, J, g, b0, b1 = (P[k] for k in ("M", "m1", "l1", "J1", "g", "b0", "b1"))
+    M, m, lc, J, g, b0, b1 = (P[k] for k in ("M", "m1", "l1", "J1", "g", "b0", "b1"))
     th, thd = s.q[1], s.qd[1]
     xdd, thdd = s.qdd[0], s.qdd[1]
     # Written out independently (e.g. Florian 2007 with the angle from upright):
-    cart = (M + m) * xdd + m * l * sp.cos(th) * thdd - m * l * thd**2 * sp.sin(th) + b0 * s.qd[0] - s.u
-    pole = (J + m * l**2) * thdd + m * l * sp.cos(th) * xdd - m * g * l * sp.sin(th) + b1 * thd
+    cart = (M + m) * xdd + m * lc * sp.cos(th) * thdd - m * lc * thd**2 * sp.sin(th) + b0 * s.qd[0] - s.u
+    pole = (J + m * lc**2) * thdd + m * lc * sp.cos(th) * xdd - m * g * lc * sp.sin(th) + b1 * thd
     ours = mm[:2, :2] * sp.Matrix([xdd, thdd]) - f[:2, 0]
     assert sp.simplify(ours[0] - cart) == 0
     assert sp.simplify(ours[1] - pole) == 0
@@ -252,7 +253,7 @@ def test_dynamics_vectorised_matches_rows(paper_plant, rng):
     xs = rng.uniform(-2, 2, (50, 6))
     us = rng.uniform(-10, 10, 50)
     batch = paper_plant.dynamics(xs, us)
-    rows = np.array([paper_plant.dynamics(x, u) for x, u in zip(xs, us)])
+    rows = np.array([paper_plant.dynamics(x, u) for x, u in zip(xs, us, strict=True)])
     np.testing.assert_allclose(batch, rows, rtol=1e-14)
     assert batch.shape == (50, 6) and batch.dtype == np.float64
     np.testing.assert_allclose(paper_plant.dynamics(xs, 2.0), paper_plant.dynamics(xs, np.full(50, 2.0)))

@@ -40,7 +40,7 @@ def test_dict_round_trip_and_preset_base():
 
 
 def test_unknown_key_is_an_error():
-    with pytest.raises(ParameterError, match="unknown parameter.*mass"):
+    with pytest.raises(ParameterError, match=r"unknown parameter.*mass"):
         Params.from_dict({"mass": 1.0})
 
 

@@ -211,7 +211,7 @@ def test_minimal_and_bad_run_folders(tmp_path):
         build_report(tmp_path)
     empty = tmp_path / "empty"
     empty.mkdir()
-    with pytest.raises(ValueError, match="has no metrics.json"):
+    with pytest.raises(ValueError, match=r"has no metrics\.json"):
         build_report(empty)
     with pytest.raises(ValueError, match="does not exist"):
         build_report(tmp_path / "nowhere")

@@ -216,7 +216,7 @@ def test_bad_weights_and_steps(paper_plant, paper_linear, kwargs, match):
 
 
 def test_a_plain_function_is_not_a_controller(paper_plant):
-    with pytest.raises(DipcontrolError, match="controller contract.*OpenLoop"):
+    with pytest.raises(DipcontrolError, match=r"controller contract.*OpenLoop"):
         simulate(paper_plant, lambda t, x: 0.0, PAPER_X0, 0.1)
 
 

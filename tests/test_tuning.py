@@ -40,7 +40,7 @@ def test_linear_j_optim_and_quadratic_match_ode(ode_runs):
     Q, R = _weights(CANDIDATES)
     j = Objective("j_optim")(Q, R)
     quad = Objective("quadratic")(Q, R)
-    effort = np.array([0.5 * r * run.integrals["effort"] for run, r in zip(ode_runs, R)])
+    effort = np.array([0.5 * r * run.integrals["effort"] for run, r in zip(ode_runs, R, strict=True)])
     itse = np.array([run.integrals["itse"] for run in ode_runs])
     np.testing.assert_allclose(j.terms["effort"], effort, rtol=1e-8)
     np.testing.assert_allclose(j.terms["itse"], itse, rtol=1e-8)
@@ -136,7 +136,7 @@ def test_pso_full_budget_beats_the_paper_and_sits_on_the_bounds(full_pso):
 
     starts = lo + (hi - lo) * np.array([[0.5, 0.5, 0.5, 0.5], [0.2, 0.8, 0.1, 0.3],
                                         [0.9, 0.1, 0.9, 0.1]])
-    local = min(scipy.optimize.minimize(f, y0, method="L-BFGS-B", bounds=list(zip(lo, hi))).fun
+    local = min(scipy.optimize.minimize(f, y0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))).fun
                 for y0 in starts)
     assert full_pso.value <= local * (1 + 1e-9)
     assert full_pso.evaluations == 5000 and full_pso.generations == 50

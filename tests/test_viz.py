@@ -50,7 +50,7 @@ def test_plot_states_axes_units_and_data(lqr_run):
     assert len(axes) == 3
     assert [ax.get_ylabel().rsplit("(", 1)[1] for ax in axes] == ["m)", "deg)", "deg)"]
     assert axes[-1].get_xlabel() == "time t (s)"
-    for ax, col, scale in zip(axes, (0, 2, 4), (1.0, 180 / np.pi, 180 / np.pi)):
+    for ax, col, scale in zip(axes, (0, 2, 4), (1.0, 180 / np.pi, 180 / np.pi), strict=True):
         line = ax.get_lines()[0]
         np.testing.assert_allclose(line.get_xdata(), lqr_run.t)
         np.testing.assert_allclose(line.get_ydata(), lqr_run.x[:, col] * scale)
@@ -65,7 +65,7 @@ def test_settling_marker_is_the_metrics_stepinfo_and_enters_the_band(lqr_run):
     fig = viz.plot_states(lqr_run)
     table = evaluate(lqr_run)["signals"]
     targets = {0: 0.1, 2: 0.0, 4: 0.0}  # the set-point of each signal
-    for ax, (col, target), name in zip(fig.axes, targets.items(), ("cart", "theta1", "theta2")):
+    for ax, (col, target), name in zip(fig.axes, targets.items(), ("cart", "theta1", "theta2"), strict=True):
         y = lqr_run.x[:, col]
         scale = 1.0 if col == 0 else 180 / np.pi
         (marker,) = _by_gid(ax, "settling-time")
@@ -103,7 +103,7 @@ def test_velocities(lqr_run):
     fig = viz.plot_velocities(lqr_run)
     units = [ax.get_ylabel().rsplit("(", 1)[1] for ax in fig.axes]
     assert units == ["m/s)", "deg/s)", "deg/s)"]
-    for ax, col, scale in zip(fig.axes, (1, 3, 5), (1.0, 180 / np.pi, 180 / np.pi)):
+    for ax, col, scale in zip(fig.axes, (1, 3, 5), (1.0, 180 / np.pi, 180 / np.pi), strict=True):
         np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), lqr_run.x[:, col] * scale)
         assert _legend_texts(ax)
 
@@ -142,7 +142,7 @@ def test_overlay(lqr_run, passive_run):
     (ax,) = fig.axes
     assert ax.get_ylabel() == "link 1 angle θ1 (deg)"
     assert _legend_texts(ax) == ["lqr", "none"]
-    for line, run in zip(ax.get_lines(), (lqr_run, passive_run)):
+    for line, run in zip(ax.get_lines(), (lqr_run, passive_run), strict=True):
         np.testing.assert_allclose(line.get_xdata(), run.t)
         np.testing.assert_allclose(line.get_ydata(), np.rad2deg(run.x[:, 2]))
     (ax,) = viz.overlay({"lqr": lqr_run}, "u").axes

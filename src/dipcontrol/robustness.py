@@ -134,7 +134,10 @@ class MonteCarloResult:
 
     def to_dict(self) -> dict[str, Any]:
         ts = self.settling_time[np.isfinite(self.settling_time)]
-        pct = (lambda a, q: float(np.percentile(a, q)) if a.size else None)
+
+        def pct(a: np.ndarray, q: float) -> float | None:
+            return float(np.percentile(a, q)) if a.size else None
+
         return {"controller": self.controller, "samples": self.samples, "spread": self.spread,
                 "seed": self.seed, "success_rate": self.success_rate,
                 "settling_time": {"median": pct(ts, 50), "p95": pct(ts, 95),

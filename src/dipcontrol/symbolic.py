@@ -123,7 +123,7 @@ def derive() -> SymbolicModel:
 
     # Replace functions of time by plain symbols (highest derivatives first).
     to_symbols = {}
-    for f, s0, s1, s2 in zip(qt, q, qd, qdd):
+    for f, s0, s1, s2 in zip(qt, q, qd, qdd, strict=True):
         to_symbols[sp.diff(f, t, 2)] = s2
         to_symbols[sp.diff(f, t)] = s1
         to_symbols[f] = s0
@@ -133,7 +133,7 @@ def derive() -> SymbolicModel:
 
     generalized_force = [u, 0, 0]
     residual = []
-    for f, gf in zip(qt, generalized_force):
+    for f, gf in zip(qt, generalized_force, strict=True):
         el = (sp.diff(sp.diff(L_t, sp.diff(f, t)), t) - sp.diff(L_t, f)
               + sp.diff(D_t, sp.diff(f, t)) - gf)
         residual.append(plain(el))

@@ -134,7 +134,7 @@ def plot_velocities(traj: Trajectory) -> Figure:
     """Cart velocity (m/s) and both angular rates (deg/s) against time."""
     table = finite_table(traj)
     fig = new_figure(7.0, 7.0)
-    for ax, name in zip(_axes_column(fig, 3), ("xdot", "theta1dot", "theta2dot")):
+    for ax, name in zip(_axes_column(fig, 3), ("xdot", "theta1dot", "theta2dot"), strict=True):
         _plot_signal(ax, table, name, color="tab:purple", label=SIGNALS[name].label)
         ax.legend(loc="best", fontsize="small")
     fig.suptitle("Velocities")

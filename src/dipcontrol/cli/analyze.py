@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         figures.append((f"{args.kind}-{ctrl.name}", fig))
     if out is not None:
         with staged_folder(out) as tmp:
-            for (stem, fig), result in zip(figures, results):
+            for (stem, fig), result in zip(figures, results, strict=True):
                 viz.save_figure(fig, tmp / stem)
                 (tmp / f"{stem}.json").write_text(dumps(result), encoding="utf-8")
     if args.kind == "roa":
@@ -112,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
                   f"{r['seconds']:.1f} s)")
         else:
             st, pf = r["settling_time"], r["peak_force"]
-            fmt = (lambda v: "n/a" if v is None else f"{v:.2f}")
+
+            def fmt(v: float | None) -> str:
+                return "n/a" if v is None else f"{v:.2f}"
+
             print(f"{r['controller']}: {r['success_rate']:.1%} of {r['samples']} plants recovered "
                   f"(+-{100 * r['spread']:g} %); settling median {fmt(st['median'])} s, "
                   f"p95 {fmt(st['p95'])} s;"

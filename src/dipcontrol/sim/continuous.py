@@ -9,6 +9,8 @@ the wall-time budget runs out mid-run.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -29,7 +31,7 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
     ts, zs = [grid[:1]], [z[None, :]]
     status = message = None
     t_event = float("nan")
-    for t0, t1 in zip(bounds[:-1], bounds[1:], strict=True):
+    for t0, t1 in itertools.pairwise(bounds):
         if sample_time is None:
             def fun(t, zz):
                 return loop.rhs(t, zz, loop.force(t, zz[:6]))

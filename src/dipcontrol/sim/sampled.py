@@ -67,8 +67,8 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3,
     h = Ts / n_sub
     n_steps = math.ceil(loop.t_final / h - 1e-9)
     check.check_steps(n_steps, "this run", "choose a larger step dt or a shorter t_final")
-    every = max(1, int(round(loop.dt_out / h)))
-    delay_steps = int(round(effects.delay / h))
+    every = max(1, round(loop.dt_out / h))
+    delay_steps = round(effects.delay / h)
     tau = effects.actuator_tau
     rng = np.random.default_rng(effects.seed)
     euler = method == "euler"

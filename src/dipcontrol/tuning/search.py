@@ -519,7 +519,7 @@ def roa_check(Q: ArrayLike, R: float, u_max: float, params: Params | None = None
     if traj.status not in ("stabilized", "not_settled"):
         settling[:] = t_final
     return {"max_equal_tilt_deg": tilt, "settling_time": float(settling.max()),
-            "settling_times": dict(zip(("cart", "theta1", "theta2"), settling.tolist())),
+            "settling_times": dict(zip(("cart", "theta1", "theta2"), settling.tolist(), strict=True)),
             "settles": bool(settling.max() < SETTLING_LIMIT), "paper_status": traj.status,
             "tilts_deg": np.rad2deg(angles[[1, -1]]).tolist(),
             "seconds": time.perf_counter() - start}
