@@ -177,9 +177,12 @@ def run(args: argparse.Namespace) -> int:
                       params=params, t_final=args.t_final, tilts=tilts)
     finally:
         bar.close()
+    start = time.perf_counter()
     paper = paper_weights_status(u_max=args.u_max, params=params, t_final=args.t_final)
     command = command_line(args)
     document = {**result.to_dict(), "paper_weights_nonlinear_status": paper, "command": command}
+    # the checks of the paper's weights are checks too: seconds stays the search alone
+    document["check_seconds"] = result.check_seconds + time.perf_counter() - start
     header = f"# {command}\n" if command else ""
     from dipcontrol.viz import plot_convergence, save_figure
 
