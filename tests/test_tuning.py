@@ -218,8 +218,8 @@ def test_spaces_and_scaling():
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
-    ({"population": 1}, "population must be an integer >= 2"),
-    ({"generations": 0}, "generations must be an integer >= 1"),
+    ({"population": 1}, "population must be a whole number >= 2"),
+    ({"generations": 0}, "generations must be a whole number >= 1"),
     ({"method": "de"}, "unknown method 'de'"),
     ({"objective": "ise"}, "unknown objective 'ise'"),
     ({"plant": "real"}, "unknown plant 'real'"),
@@ -228,7 +228,7 @@ def test_spaces_and_scaling():
     ({"lower": [1, 1, 1]}, "need 4 finite numbers"),
     ({"lower": [0, 1, 1, 1e-3]}, "log scaling needs bounds > 0"),
     ({"u_max": -5.0}, "u_max must be > 0"),
-    ({"time_limit": 0}, "time_limit must be a positive number"),
+    ({"time_limit": 0}, "time_limit must be > 0 s"),
     ({"space": "diagonal", "scaling": "linear", "lower": [0] * 6 + [1e-3],
       "upper": [0] * 6 + [10], "population": 4, "generations": 2},
      "admit no LQR design"),  # Q = 0: every candidate fails, the search itself does not
@@ -276,8 +276,8 @@ def test_cli_json_files_and_round_trip(tune_cli, capsys, tmp_path, paper_linear)
 
 
 @pytest.mark.parametrize(("args", "match"), [
-    (["--method", "pso", "--population", "1"], "population must be an integer >= 2"),
-    (["--method", "pso", "--generations", "0"], "generations must be an integer >= 1"),
+    (["--method", "pso", "--population", "1"], "population must be a whole number >= 2"),
+    (["--method", "pso", "--generations", "0"], "generations must be a whole number >= 1"),
     (["--method", "sa"], "unknown method 'sa'"),
     (["--method", "pso", "--objective", "ise"], "unknown objective 'ise'"),
     (["--method", "pso", "--lb", "10", "1", "1", "0.001", "--ub", "1", "1e4", "1e4", "10"],

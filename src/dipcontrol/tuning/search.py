@@ -348,22 +348,6 @@ _OPTIMISERS = {"pso": _ParticleSwarm, "ga": _Genetic}
 # --- the search -------------------------------------------------------------------------
 
 
-def _count(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _optional_positive(name: str, value: Any, allow_zero: bool = False) -> float | None:
-    if value is None:
-        return None
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value < 0 or (value == 0 and not allow_zero):
-        raise ConfigError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} "
-                          f"number, got {value!r}")
-    return float(value)
-
-
 def tune(method: str = "pso", population: int = 100, generations: int = 50, seed: int = 0,
          plant: str | None = None, objective: str = "j_optim", u_max: float | None = None,
          space: str = "paper", time_limit: float | None = None, tol: float | None = None,
@@ -400,16 +384,16 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
         raise ConfigError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if objective not in OBJECTIVES:
         raise ConfigError(f"unknown objective {objective!r}; use one of {', '.join(OBJECTIVES)}")
-    population = _count("population", population, 2)
-    generations = _count("generations", generations, 1)
+    population = check.count("population", population, 2)
+    generations = check.count("generations", generations, 1)
     check.check_memory(population * check.CANDIDATE_BYTES, f"a population of {population}",
                        "use a smaller population")
     check.check_steps(population * generations * t_final / dt if plant != "linear" else 0.0,
                       f"{population} x {generations} candidates on the nonlinear plant",
                       "use a smaller population, fewer generations or a larger dt")
-    seed = _count("seed", seed, 0)
-    time_limit = _optional_positive("time_limit", time_limit)
-    tol = _optional_positive("tol", tol, allow_zero=True)
+    seed = check.count("seed", seed, 0)
+    time_limit = check.positive("time_limit", time_limit, allow_none=True, unit="s")
+    tol = check.positive("tol", tol, allow_none=True, allow_zero=True)
     search_space = SearchSpace(space, scaling, lower, upper)
     params = params if params is not None else Params()
     score = Objective(objective, plant, params, u_max=u_max, requirements=requirements,
