@@ -328,16 +328,18 @@ def test_uncontrollable_model_is_reported():
     assert not lin.is_controllable() and lin.controllability_rank() == 1
 
 
-def test_generated_module_is_current():
-    """Regenerate the NumPy code from the Lagrangian: it must equal the committed module."""
+@pytest.mark.parametrize("backend", ["numpy", "casadi"])
+def test_generated_module_is_current(backend):
+    """Regenerate the NumPy and CasADi code from the Lagrangian: each must equal its committed module."""
     import sympy
 
     from dipcontrol import codegen
 
-    committed = codegen.TARGET.read_text(encoding="utf-8")
+    target = codegen.TARGET if backend == "numpy" else codegen.CASADI_TARGET
+    committed = target.read_text(encoding="utf-8")
     if f"Generated with SymPy {sympy.__version__}." not in committed:
         pytest.skip(f"generated with another SymPy than {sympy.__version__}: text may differ")
-    assert codegen.generate_source() == committed
+    assert codegen.generate_source(backend=backend) == committed
 
 
 def test_generated_module_matches_fresh_lambdify(rng):

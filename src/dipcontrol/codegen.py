@@ -1,8 +1,11 @@
-"""Generate :mod:`dipcontrol._generated` (NumPy code) from the symbolic derivation.
+"""Generate :mod:`dipcontrol._generated` (NumPy) and :mod:`dipcontrol._generated_casadi` (CasADi).
 
 The numeric path never imports SymPy: this module turns :func:`dipcontrol.symbolic.derive`
-into plain arithmetic with common subexpressions eliminated and writes it to a committed module.
-A test regenerates the source and fails if it differs from the committed file.
+into plain arithmetic with common subexpressions eliminated and writes it to committed modules.
+Both backends are printed from the same expressions by the same printer; only the module that
+supplies ``sin`` and ``cos`` differs (NumPy's ufuncs, or CasADi's symbolic ``sin``/``cos``, so the
+trajectory optimiser of :mod:`dipcontrol.planning` differentiates the very same equations).
+A test regenerates both sources and fails if either differs from the committed file.
 Run ``python -m dipcontrol.codegen`` after changing the derivation.
 
 Every generated function takes the parameter tuple ``p`` (order of
@@ -21,16 +24,23 @@ from sympy.printing.numpy import NumPyPrinter
 from dipcontrol.symbolic import PARAM_NAMES, SymbolicModel, derive
 
 TARGET = Path(__file__).with_name("_generated.py")
+#: The CasADi backend: the same functions with CasADi's sin and cos (SX or MX arguments).
+CASADI_TARGET = Path(__file__).with_name("_generated_casadi.py")
 
 _HEADER = '''"""Equations of motion generated from the Lagrangian by :mod:`dipcontrol.codegen`.
 
 Do not edit: run ``python -m dipcontrol.codegen`` to regenerate (a test checks it is current).
-Generated with SymPy {version}.
+Generated with SymPy {version}.{extra}
 """
 
-from numpy import cos, sin
+from {module} import cos, sin
 
 '''
+_BACKENDS = {
+    "numpy": ("numpy", ""),
+    "casadi": ("casadi", "\nCasADi backend: imported only by the trajectory optimiser, never by "
+                         "``import dipcontrol``."),
+}
 
 
 class _Printer(NumPyPrinter):
@@ -51,8 +61,14 @@ def _function(name: str, doc: str, args: list[sp.Symbol], exprs: list[sp.Expr]) 
     return "\n".join(lines) + "\n"
 
 
-def generate_source(model: SymbolicModel | None = None) -> str:
-    """Python source of the generated module, as a string."""
+def generate_source(model: SymbolicModel | None = None, backend: str = "numpy") -> str:
+    """Python source of the generated module for ``backend`` ("numpy" or "casadi"), as a string.
+
+    The CasADi module holds ``mass_matrix`` and ``forcing`` (what a collocation needs; CasADi
+    differentiates them itself), the NumPy module every function.
+    """
+    if backend not in _BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(_BACKENDS)}")
     m = model or derive()
     x, th1, th2 = m.q
     xd, th1d, th2d = m.qd
@@ -75,12 +91,16 @@ def generate_source(model: SymbolicModel | None = None) -> str:
                   "Row-major dR/dq (3x3), dR/dqd (3x3), dR/du (3) of R = M(q) qdd - F.",
                   [*state, *m.qdd, m.u], [*dr_dq, *dr_dqd, *dr_du]),
     ]
-    return _HEADER.format(version=sp.__version__) + "\n\n".join(parts)
+    if backend == "casadi":
+        parts = parts[:2]
+    module, extra = _BACKENDS[backend]
+    return _HEADER.format(version=sp.__version__, module=module, extra=extra) + "\n\n".join(parts)
 
 
 def main() -> None:
-    """Regenerate the committed module."""
+    """Regenerate the committed modules."""
     TARGET.write_text(generate_source(), encoding="utf-8")
+    CASADI_TARGET.write_text(generate_source(backend="casadi"), encoding="utf-8")
 
 
 if __name__ == "__main__":
