@@ -54,3 +54,122 @@ def test_import_dipcontrol_does_not_import_casadi():
     code = "import sys, dipcontrol; from dipcontrol import controllers, sim; print('casadi' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# --- the planner ------------------------------------------------------------------------
+
+from dipcontrol.controllers import LQR  # noqa: E402
+from dipcontrol.planning import PlanningError, plan_swingup, winding_candidates  # noqa: E402
+from dipcontrol.sim import RigEffects  # noqa: E402
+
+U_MAX, X_MAX = 20.0, 0.5
+
+
+@pytest.fixture(scope="module")
+def plan():
+    """A 1.6 s swing-up of the paper's plant from down-down (2 starts per mirror pair of windings)."""
+    return plan_swingup(Params.preset("habib-ayankoso"), T=1.6, N=40, starts=2, u_max=U_MAX, x_max=X_MAX)
+
+
+@pytest.fixture(scope="module")
+def rods_plan():
+    return plan_swingup(Params.preset("uniform-rods"), T=1.6, N=40, starts=1, windings=(0, 1),
+                        u_max=U_MAX, x_max=X_MAX)
+
+
+def test_windings_and_their_mirror_pairs():
+    down = np.array([0, 0, np.pi, 0, np.pi, 0.0])
+    assert winding_candidates(down, np.zeros(6)) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    tilt = np.array([0, 0, 0.5, 0, 0.5, 0.0])
+    assert winding_candidates(tilt, np.zeros(6)) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    assert winding_candidates(np.zeros(6), np.zeros(6)) == [(0, 0)]
+
+
+def test_plan_meets_collocation_limits_and_ends(plan):
+    """Defects recomputed with the NumPy model are at the solver tolerance; limits and ends hold."""
+    assert plan.stats.converged
+    assert abs(plan.T - 1.6) < 1e-12
+    assert np.abs(plan.defects()).max() < 1e-7
+    assert plan.max_abs_u <= U_MAX - plan.u_margin + 1e-6
+    assert plan.max_abs_x <= X_MAX - plan.x_margin + 1e-6
+    assert np.allclose(plan.x0, [0, 0, np.pi, 0, np.pi, 0], atol=1e-9)
+    turns = np.array([0, 0, plan.windings[0], 0, plan.windings[1], 0]) * 2 * np.pi
+    assert np.allclose(plan.x_goal, turns, atol=1e-9)
+    assert plan.u[-1] == 0.0
+    # the dense interpolant passes through the knots and the midpoints
+    h = plan.T / plan.N
+    assert np.allclose(plan.state_at(plan.t), plan.x, atol=1e-12)
+    assert np.allclose(plan.state_at(plan.t[:-1] + h / 2), plan.x_mid, atol=1e-9)
+    assert np.allclose(plan.force_at(plan.t[:-1] + h / 2), plan.u_mid, atol=1e-12)
+
+
+def test_open_loop_replay_follows_the_plan(plan):
+    """The plan's own force on the nonlinear plant (DOP853) stays on the plan for the first 0.3 s."""
+    run = plan.simulate(controller=plan.open_loop(), t_final=0.3, x_max=None)
+    err = np.abs(run.x - plan.state_at(run.t))
+    assert err[:, [0, 2, 4]].max() < 2e-3 and err.max() < 2e-2
+
+
+def test_tvlqr_ends_in_the_upright_lqr_without_a_jump(plan, paper_plant):
+    ctrl = plan.controller()
+    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.05)  # the defaults, typed
+    assert np.allclose(ctrl.S[-1], lqr.S, rtol=1e-9, atol=1e-9)
+    assert np.allclose(ctrl.K[-1], lqr.K, rtol=1e-9, atol=1e-9)
+    assert ctrl.u_ff[-1] == 0.0 and np.allclose(ctrl.x_ref, plan.x_goal)
+    x = plan.x_goal + np.array([0.01, 0.02, -0.01, 0.03, 0.02, -0.01])
+    T = plan.T
+    forces = [ctrl(t, x) for t in (T - 1e-9, T, T + 1e-9, T + 5.0)]
+    assert np.allclose(forces, lqr.with_setpoint(plan.x_goal)(0.0, x), atol=1e-5)
+
+
+def test_riccati_of_a_resting_reference_stays_at_the_care_solution(paper_plant):
+    """Integrating the Riccati ODE along upright rest must stay at its fixed point, the CARE's S."""
+    from dipcontrol.tvlqr import tvlqr
+
+    ctrl = tvlqr(paper_plant.params, lambda t: np.zeros((np.size(t), 6)),
+                 lambda t: np.zeros(np.size(t)), 1.0, dt=0.01)
+    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.05)
+    assert np.abs(ctrl.S - lqr.S).max() < 1e-6 * np.abs(lqr.S).max()
+
+
+def _check_swingup(run, goal):
+    assert run.status == "stabilized", run.message
+    assert np.abs(run.u).max() <= U_MAX + 1e-9
+    assert np.abs(run.x[:, 0]).max() <= X_MAX
+    assert np.allclose(run.x[-1], goal, atol=0.01)
+
+
+def test_closed_loop_swings_up_and_stabilises_the_paper_plant(plan):
+    _check_swingup(plan.simulate(), plan.x_goal)
+
+
+def test_closed_loop_swings_up_uniform_rods(rods_plan):
+    _check_swingup(rods_plan.simulate(), rods_plan.x_goal)
+
+
+def test_closed_loop_in_the_sampled_rig_loop_at_200_hz(plan):
+    _check_swingup(plan.simulate(effects=RigEffects(sample_time=0.005)), plan.x_goal)
+
+
+def test_seeded_plans_are_deterministic():
+    rods = Params.preset("uniform-rods")
+    a = plan_swingup(rods, T=1.8, N=30, starts=2, windings=(0, 1), seed=3)
+    b = plan_swingup(rods, T=1.8, N=30, starts=2, windings=(0, 1), seed=3)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u) and a.windings == b.windings
+
+
+def test_a_force_too_small_is_one_clear_error():
+    with pytest.raises(PlanningError, match=r"no plan of T = 1\.5 s within \|u\| <= 1\.8 N"):
+        plan_swingup(T=1.5, N=30, starts=1, windings=(0, 1), u_max=2.0)
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"u_max": -1.0}, "u_max must be"),
+    ({"x0": "sideways"}, "unknown start state"),
+    ({"x_goal": [0, 1, 0, 0, 0, 0]}, "at rest"),
+    ({"u_margin": 25.0}, "u_margin must be in"),
+    ({"N": 10_000}, "collocation intervals"),
+])
+def test_bad_requests_raise(kwargs, match):
+    with pytest.raises(PlanningError, match=match):
+        plan_swingup(**kwargs)
