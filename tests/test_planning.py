@@ -112,7 +112,7 @@ def test_open_loop_replay_follows_the_plan(plan):
 
 def test_tvlqr_ends_in_the_upright_lqr_without_a_jump(plan, paper_plant):
     ctrl = plan.controller()
-    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.05)  # the defaults, typed
+    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.5)  # the defaults, typed
     assert np.allclose(ctrl.S[-1], lqr.S, rtol=1e-9, atol=1e-9)
     assert np.allclose(ctrl.K[-1], lqr.K, rtol=1e-9, atol=1e-9)
     assert ctrl.u_ff[-1] == 0.0 and np.allclose(ctrl.x_ref, plan.x_goal)
@@ -128,7 +128,7 @@ def test_riccati_of_a_resting_reference_stays_at_the_care_solution(paper_plant):
 
     ctrl = tvlqr(paper_plant.params, lambda t: np.zeros((np.size(t), 6)),
                  lambda t: np.zeros(np.size(t)), 1.0, dt=0.01)
-    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.05)
+    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.5)
     assert np.abs(ctrl.S - lqr.S).max() < 1e-6 * np.abs(lqr.S).max()
 
 
@@ -173,3 +173,39 @@ def test_a_force_too_small_is_one_clear_error():
 def test_bad_requests_raise(kwargs, match):
     with pytest.raises(PlanningError, match=match):
         plan_swingup(**kwargs)
+
+
+# --- dipcontrol swingup ---------------------------------------------------------------------
+
+
+def test_cli_swingup_writes_its_folder_and_limits_hold_on_the_csv(tmp_path, capsys):
+    import json
+
+    from dipcontrol import cli
+
+    out = tmp_path / "swing"
+    code = cli.main(["swingup", "--preset", "uniform-rods", "--T", "1.8", "--N", "40", "--starts", "1",
+                     "--json", "--no-animation", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    d = json.loads(captured.out)
+    assert {"plan", "status", "t_caught", "max_abs_u", "max_abs_x", "final_state", "tracker", "seconds",
+            "out_dir"} <= set(d)
+    assert d["status"] == "stabilized" and d["plan"]["T"] == 1.8
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "plan.csv", "report.html",
+                                                     "scenario.toml", "swingup.png", "trajectory.csv"]
+    traj = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    assert np.abs(traj["u"]).max() <= 20.0 + 1e-9 and np.abs(traj["x"]).max() <= 0.5
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == d["status"] and "closed_loop" in metrics
+
+
+def test_cli_swingup_infeasible_is_one_line_exit_2_nothing_written(tmp_path, capsys):
+    from dipcontrol import cli
+
+    out = tmp_path / "never"
+    code = cli.main(["swingup", "--T", "1.5", "--u-max", "2", "--N", "30", "--starts", "1",
+                     "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: no plan of T = 1.5 s within |u| <= 1.8 N")
+    assert err.count("\n") == 1 and not out.exists()

@@ -32,7 +32,7 @@ from dipcontrol.params import Params
 
 #: Default tracking weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R.
 DEFAULT_Q = (20.0, 1.0, 50.0, 1.0, 50.0, 1.0)
-DEFAULT_R = 0.05
+DEFAULT_R = 0.5  # 0.05 gave 7 of 10 robustness cases, 0.5 gives 8 (benchmarks/bench_swingup.py)
 #: Most knots a TVLQR table may have.
 MAX_KNOTS = 200_000
 

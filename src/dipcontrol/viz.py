@@ -347,3 +347,33 @@ def plot_monte_carlo(result: Any) -> Figure:
     fig.suptitle(f"{result.controller}: {result.success_rate:.1%} of {result.samples} plants "
                  f"(+-{result.spread:.0%} parameters) recovered")
     return fig
+
+
+def plot_plan_tracking(t_plan: np.ndarray, x_plan: np.ndarray, u_plan: np.ndarray, traj: Trajectory,
+                       u_max: float | None = None, x_max: float | None = None) -> Figure:
+    """A planned trajectory against the closed loop that tracked it, and the force with its limit.
+
+    ``t_plan`` (n,) s, ``x_plan`` (n, 6) planned states, ``u_plan`` (n,) planned forces (N);
+    ``u_max`` (N) and ``x_max`` (m) are drawn as dashed limits when given.
+    """
+    fig = new_figure(8, 8.5)
+    axes = _axes_column(fig, 4)
+    rows = ((0, "cart x (m)", x_max), (2, "theta1 (rad)", None), (4, "theta2 (rad)", None))
+    for ax, (i, label, limit) in zip(axes[:3], rows):
+        ax.plot(t_plan, x_plan[:, i], "--", color="0.3", lw=1.5, label="plan")
+        ax.plot(traj.t, traj.x[:, i], color="tab:blue", lw=1.2, label="closed loop")
+        if limit is not None:
+            for sign in (-1, 1):
+                ax.axhline(sign * limit, color="tab:red", ls=":", lw=1)
+        ax.set_ylabel(label)
+    axes[0].legend(loc="best", fontsize="small")
+    ax = axes[3]
+    ax.plot(t_plan, u_plan, "--", color="0.3", lw=1.5, label="plan (feed-forward)")
+    ax.plot(traj.t, traj.u, color="tab:blue", lw=1.0, label="applied")
+    if u_max is not None:
+        for sign in (-1, 1):
+            ax.axhline(sign * u_max, color="tab:red", ls=":", lw=1, label="limit" if sign > 0 else None)
+    ax.set_ylabel("force u (N)")
+    ax.set_xlabel("time (s)")
+    ax.legend(loc="best", fontsize="small")
+    return fig

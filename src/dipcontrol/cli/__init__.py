@@ -36,7 +36,7 @@ from dipcontrol import __version__
 from dipcontrol.errors import DipcontrolError
 
 #: Command modules, in the order ``--help`` lists them.
-COMMANDS = ("linearize", "run", "compare", "tune", "analyze", "report")
+COMMANDS = ("linearize", "run", "compare", "tune", "analyze", "swingup", "report")
 
 #: Exit codes (see the module docstring).
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130

@@ -1,0 +1,162 @@
+"""``dipcontrol swingup``: plan a swing-up, track it with TVLQR, catch it, write the results folder."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dipcontrol.cli.common import add_plant_arguments, command_line, dumps, params_from_args
+from dipcontrol.errors import ConfigError
+from dipcontrol.model import EQUILIBRIA
+from dipcontrol.params import Params
+from dipcontrol.serialization import read_toml
+from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
+
+#: Options of a swing-up scenario (scenario.toml's [swingup] table) and their defaults.
+DEFAULTS: dict[str, Any] = {"from": "down-down", "u_max": 20.0, "x_max": 0.5, "T": None, "starts": 3,
+                            "seed": 0, "N": 50, "t_final": None, "sample_time": None, "delay": 0.0,
+                            "noise_std": None}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("swingup", help="swing the pendulum up from a start state and catch it",
+                       description="Plan the shortest (or a given-T) swing-up by direct collocation "
+                                   "under the force and track limits, track it with TVLQR, hand off "
+                                   "to the balancing LQR, simulate the closed loop on the nonlinear "
+                                   "plant and write plan.csv, trajectory.csv, metrics.json, "
+                                   "scenario.toml, plots, animation.gif and report.html into --out.")
+    p.add_argument("--config", metavar="FILE", help="swing-up scenario.toml (flags override it)")
+    add_plant_arguments(p)
+    p.add_argument("--from", dest="start", metavar="STATE", nargs="+",
+                   help=f"start: {', '.join(EQUILIBRIA)} or 6 numbers (default down-down)")
+    p.add_argument("--u-max", type=float, metavar="N", help="force limit |u| <= N (default 20)")
+    p.add_argument("--x-max", type=float, metavar="M", help="track half-length |x| <= M (default 0.5)")
+    p.add_argument("--T", type=float, metavar="S", help="swing-up time (default: the shortest feasible)")
+    p.add_argument("--starts", type=int, metavar="N", help="initial guesses per winding (default 3)")
+    p.add_argument("--seed", type=int, help="seed of the initial guesses and the noise (default 0)")
+    p.add_argument("--N", type=int, metavar="N", help="collocation intervals (default 50)")
+    p.add_argument("--t-final", type=float, metavar="S", help="simulated time (default T + 3 s)")
+    r = p.add_argument_group("rig effects (off by default)")
+    r.add_argument("--sample-time", type=float, metavar="S", help="controller period (ZOH), s")
+    r.add_argument("--delay", type=float, metavar="S", help="computation delay, s")
+    r.add_argument("--noise-std", type=float, nargs=3, metavar=("X", "T1", "T2"),
+                   help="sensor noise std on x (m), theta1, theta2 (rad)")
+    p.add_argument("--out", metavar="DIR", help="results folder (default runs/<time>-swingup)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--no-animation", action="store_true", help="skip animation.gif")
+    p.set_defaults(handler=run)
+
+
+def options_from_args(args: argparse.Namespace) -> tuple[Params, dict[str, Any]]:
+    """The plant and the resolved options: scenario file (if any), then the flags."""
+    opts = dict(DEFAULTS)
+    params = Params()
+    if args.config:
+        data = read_toml(args.config, "swing-up scenario", error=ConfigError)
+        table = data.get("swingup", {})
+        unknown = sorted(set(table) - set(DEFAULTS))
+        if unknown:
+            raise ConfigError(f"unknown key(s) {', '.join(unknown)} in [swingup] of {args.config}; "
+                              f"known: {', '.join(DEFAULTS)}")
+        opts.update(table)
+        if "params" in data:
+            params = Params.from_dict(data["params"])
+    if args.preset or args.params:
+        params = params_from_args(args)
+    if args.start is not None:
+        if len(args.start) == 1:
+            opts["from"] = args.start[0]
+        elif len(args.start) == 6:
+            try:
+                opts["from"] = [float(v) for v in args.start]
+            except ValueError:
+                raise ConfigError("--from takes a state name or 6 numbers") from None
+        else:
+            raise ConfigError(f"--from takes a state name or 6 numbers, got {len(args.start)} values")
+    for key in ("u_max", "x_max", "T", "starts", "seed", "N", "t_final", "sample_time", "delay"):
+        value = getattr(args, key)
+        if value is not None:
+            opts[key] = value
+    if args.noise_std is not None:
+        opts["noise_std"] = list(args.noise_std)
+    return params, opts
+
+
+def _effects(opts: dict[str, Any]) -> Any:
+    from dipcontrol.sim import RigEffects
+
+    if opts["sample_time"] is None and not opts["delay"] and opts["noise_std"] is None:
+        return None
+    return RigEffects(sample_time=opts["sample_time"] or 0.005, delay=float(opts["delay"]),
+                      noise_std=None if opts["noise_std"] is None else tuple(opts["noise_std"]),
+                      seed=int(opts["seed"]))
+
+
+def _scenario_toml(params: Params, opts: dict[str, Any], T: float) -> str:
+    import tomli_w
+
+    table = {k: v for k, v in opts.items() if v is not None}
+    table["T"] = T  # resolved: rerunning plans the same T
+    return "# dipcontrol swingup scenario (resolved); rerun: dipcontrol swingup --config THIS_FILE\n" + \
+        tomli_w.dumps({"swingup": table, "params": params.to_dict()})
+
+
+def run(args: argparse.Namespace) -> int:
+    from dipcontrol.performance import evaluate
+    from dipcontrol.planning import PlanningError
+    from dipcontrol.swingup import swing_up
+
+    clock = time.perf_counter()
+    params, opts = options_from_args(args)
+    out = Path(args.out) if args.out else default_out_dir("swingup")
+    check_out_dir(out, args.force)
+    try:
+        result = swing_up(params, x0=opts["from"], u_max=opts["u_max"], x_max=opts["x_max"], T=opts["T"],
+                          t_final=opts["t_final"], effects=_effects(opts), N=opts["N"],
+                          starts=opts["starts"], seed=opts["seed"])
+    except PlanningError as exc:
+        raise ConfigError(str(exc)) from None
+    plan, traj = result.plan, result.trajectory
+    summary = {**result.to_dict(), "seconds": time.perf_counter() - clock, "out_dir": str(out)}
+    metrics = {**summary, "closed_loop": evaluate(traj), "command": command_line(args),
+               "params": params.to_dict()}
+    with staged_folder(out) as tmp:
+        table = np.column_stack([plan.t, plan.x, plan.u])
+        np.savetxt(tmp / "plan.csv", table, delimiter=",", comments="",
+                   header="t,x,xdot,theta1,theta1dot,theta2,theta2dot,u")
+        traj.to_csv(str(tmp / "trajectory.csv"))
+        (tmp / "metrics.json").write_text(dumps(metrics), encoding="utf-8")
+        (tmp / "scenario.toml").write_text(_scenario_toml(params, opts, plan.T), encoding="utf-8")
+        from dipcontrol.viz import plot_plan_tracking, save_figure
+
+        dense = np.linspace(0.0, plan.T, 4 * plan.N + 1)
+        save_figure(plot_plan_tracking(dense, plan.state_at(dense), plan.force_at(dense), traj,
+                                       plan.u_max, plan.x_max), tmp / "swingup")
+        if not args.no_animation:
+            from dipcontrol.animation import Animator
+            from dipcontrol.model import DoublePendulumCart
+
+            Animator(traj, DoublePendulumCart(params)).save_gif(tmp / "animation.gif")
+        from dipcontrol.report import build_report
+
+        build_report(tmp)
+    if args.json:
+        print(dumps(summary))
+    else:
+        p = summary["plan"]
+        caught = summary["t_caught"]
+        print(f"plan: T = {p['T']:.3f} s, windings {tuple(p['windings'])}, max |u| = {p['max_abs_u']:.2f} N, "
+              f"max |x| = {p['max_abs_x']:.3f} m; {p['starts']['converged']} of {p['starts']['tried']} "
+              f"starts converged in {p['solve_seconds']:.2f} s")
+        when = "never" if math.isnan(caught) else f"{caught:.2f} s"
+        print(f"status: {summary['status']} ({traj.message}); caught at {when}; "
+              f"max |u| = {summary['max_abs_u']:.2f} N, max |x| = {summary['max_abs_x']:.3f} m")
+        print(f"wrote plan.csv, trajectory.csv, metrics.json, scenario.toml, plots"
+              f"{'' if args.no_animation else ', animation.gif'} and report.html to {out}")
+    return 0
