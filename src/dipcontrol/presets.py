@@ -57,6 +57,11 @@ PAPER_CONTROLLERS = ("paper-poles", "paper-q1", "paper-q2", "paper-q3", "paper-q
 
 SIGNALS = ("cart", "theta1", "theta2")
 
+#: Start of the name of a controller taken from a Pareto front (``dipcontrol tune --method
+#: nsga2``), e.g. "pareto point 3 of 41, pick knee, objectives settling,peak_force"; the
+#: report recognises it.
+FRONT_POINT_PREFIX = "pareto point "
+
 
 def controller_preset(name: str, model: LinearModel, x_ref: Any = None) -> StateFeedback:
     """Design the named controller (see ``CONTROLLER_PRESETS``) on ``model``."""
