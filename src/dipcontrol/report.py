@@ -27,6 +27,7 @@ import numpy as np
 from dipcontrol import __version__
 from dipcontrol.errors import DipcontrolError
 from dipcontrol.metrics import SETTLING_DEFINITIONS
+from dipcontrol.presets import FRONT_POINT_PREFIX
 
 try:  # Python 3.11+
     import tomllib
@@ -276,6 +277,13 @@ def _scenario(scenario: tuple[str, dict[str, Any]] | None) -> str:
 def _controller(metrics: dict[str, Any]) -> str:
     ctrl = _dict(metrics.get("controller"))
     items = [(k, _e(ctrl[k])) for k in ("type", "name", "sample_time") if ctrl.get(k) is not None]
+    name = str(ctrl.get("name", ""))
+    if name.startswith(FRONT_POINT_PREFIX):
+        items.append(("Pareto front", _e(
+            "a point of a Pareto front written by `dipcontrol tune --method nsga2` "
+            f"({name[len('pareto '):]}); the row of that number in the front's pareto.csv "
+            "gives the values the search predicted (batch RK4, 1 ms; settling by the band "
+            "definition)")))
     out = _definition_list(items) if items else ""
     if _rows(ctrl.get("K")):
         out += "<h3>Gain K (u = −K (x − x_ref))</h3>" + _table(_rows(ctrl["K"]), STATE_LABELS)

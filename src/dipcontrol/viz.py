@@ -346,3 +346,56 @@ def plot_monte_carlo(result: Any) -> Figure:
     fig.suptitle(f"{result.controller}: {result.success_rate:.1%} of {result.samples} plants "
                  f"(+-{result.spread:.0%} parameters) recovered")
     return fig
+
+
+def plot_pareto(front: Any, labels: Sequence[str], designs: Mapping[str, Any] | None = None,
+                picked: int | None = None, title: str = "Pareto front") -> Figure:
+    """Pairwise scatter of a Pareto front, with named designs placed on the same axes.
+
+    Parameters
+    ----------
+    front : (m, k) objective values of the front points, k >= 2, in the units of ``labels``
+    labels : (k,) axis labels with units
+    designs : name -> (k,) values of other designs (e.g. the paper's), drawn as labelled
+        crosses; a design with a non-finite value (it fell) is listed in the title instead
+    picked : row of ``front`` to mark (the point written to tuned.toml), or None
+
+    One panel per pair of objectives (k (k - 1) / 2 panels).
+    """
+    F = np.asarray(front, dtype=float)
+    if F.ndim != 2 or F.shape[1] < 2 or F.shape[1] != len(labels) or len(F) == 0:
+        raise DipcontrolError(f"front must be (m, k) with k = len(labels) >= 2 and m >= 1, "
+                              f"got shape {F.shape} for {len(labels)} labels")
+    k = F.shape[1]
+    pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+    cols = min(3, len(pairs))
+    rows = -(-len(pairs) // cols)
+    fig = new_figure(max(6.0, 4.6 * cols), 4.2 * rows)
+    axes = np.atleast_1d(fig.subplots(rows, cols)).ravel()
+    placed = {name: np.asarray(v, dtype=float) for name, v in (designs or {}).items()}
+    failed = [name for name, v in placed.items() if not np.isfinite(v).all()]
+    for ax, (i, j) in zip(axes, pairs, strict=False):
+        order = np.argsort(F[:, i])
+        ax.plot(F[order, i], F[order, j], ".", color="tab:blue", ms=4, label="front")
+        if picked is not None:
+            ax.plot(F[picked, i], F[picked, j], "o", mfc="none", mec="tab:red", ms=10,
+                    mew=2, label=f"picked point {picked + 1}")
+        for name, v in placed.items():
+            if name in failed:
+                continue
+            ax.plot(v[i], v[j], "x", color="black", ms=7)
+            ax.annotate(name, (v[i], v[j]), textcoords="offset points", xytext=(4, 4),
+                        fontsize="x-small")
+        ax.set_xlabel(labels[i])
+        ax.set_ylabel(labels[j])
+        for c, set_scale in ((i, ax.set_xscale), (j, ax.set_yscale)):
+            shown = np.r_[F[:, c], [v[c] for n, v in placed.items() if n not in failed]]
+            if shown.min() > 0 and shown.max() > 100 * shown.min():
+                set_scale("log")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="x-small")
+    for ax in axes[len(pairs):]:
+        ax.set_visible(False)
+    note = f"\nfell from the paper's x0, not shown: {', '.join(failed)}" if failed else ""
+    fig.suptitle(f"{title}: {len(F)} points{note}", fontsize="small")
+    return fig

@@ -34,6 +34,7 @@ from dipcontrol.cli.common import (
 from dipcontrol.errors import ConfigError
 from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
 from dipcontrol.tuning.objectives import OBJECTIVES, PLANTS, ROA_TILTS
+from dipcontrol.tuning.pareto import FRONT_METHODS, FRONT_OBJECTIVES, FrontProgress
 from dipcontrol.tuning.search import (
     METHODS,
     SPACES,
@@ -55,14 +56,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "on the nonlinear plant and write tuned.toml, history.csv "
                                    "and result.json into --out.")
     p.add_argument("--method", default="pso", metavar="NAME",
-                   help=f"{' | '.join(METHODS)} (default pso)")
+                   help=f"{' | '.join(METHODS + FRONT_METHODS)} (default pso); nsga2: the "
+                        "Pareto front of --objectives on the nonlinear plant")
     p.add_argument("--population", type=int, default=100, help="candidates per generation")
     p.add_argument("--generations", type=int, default=50, help="maximum generations")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--plant", metavar="NAME",
                    help=f"{' | '.join(PLANTS)}: exact linear scores or batch RK4 of the "
                         "nonlinear plant (default linear; nonlinear for roa, which needs it)")
-    p.add_argument("--objective", default="j_optim", metavar="NAME",
+    p.add_argument("--objectives", metavar="A,B,...",
+                   help=f"nsga2: two or more of {', '.join(FRONT_OBJECTIVES)} "
+                        "(default settling,peak_force; roa needs --u-max)")
+    p.add_argument("--pick", default="knee", metavar="WHICH",
+                   help="nsga2: the front point written to tuned.toml: knee, min:NAME, max:NAME "
+                        "or a point number of pareto.csv (default knee)")
+    p.add_argument("--max-points", type=int, metavar="N",
+                   help="nsga2: thin the front to about N points (default the population)")
+    p.add_argument("--objective", default=None, metavar="NAME",
                    help=f"{' | '.join(OBJECTIVES)} (default j_optim, paper eq. (30)); roa: "
                         "maximise the equal tilt theta1_0 = theta2_0 recovered under --u-max, "
                         "subject to settling < 3 s from the paper's initial state")
@@ -116,9 +126,9 @@ class _ProgressLog:
         self.bar = None
         self.redrawn = False  # the in-place line needs its newline at the end
         self.printed_at: float | None = None
-        self.pending: Progress | None = None
+        self.pending: Progress | FrontProgress | None = None
 
-    def __call__(self, p: Progress) -> None:
+    def __call__(self, p: Progress | FrontProgress) -> None:
         if self.terminal:
             self._draw(p)
             return
@@ -129,7 +139,7 @@ class _ProgressLog:
         else:
             self.pending = p
 
-    def _draw(self, p: Progress) -> None:
+    def _draw(self, p: Progress | FrontProgress) -> None:
         if self.bar is None and not self.redrawn:
             try:
                 from tqdm import tqdm
@@ -139,17 +149,17 @@ class _ProgressLog:
                 self.bar = tqdm(total=p.generations, desc="tune", unit="gen", file=self.stream,
                                 dynamic_ncols=True)
         if self.bar is not None:
-            self.bar.set_postfix_str(f"best {p.best:.6g}", refresh=False)
+            self.bar.set_postfix_str(_state(p), refresh=False)
             self.bar.update(p.generation - self.bar.n)
             return
         done = self.WIDTH * p.generation // p.generations
         self.stream.write(f"\r[{'#' * done}{'.' * (self.WIDTH - done)}] generation "
-                          f"{p.generation}/{p.generations}  best {p.best:.6g}  {p.seconds:.1f} s")
+                          f"{p.generation}/{p.generations}  {_state(p)}  {p.seconds:.1f} s")
         self.stream.flush()
         self.redrawn = True
 
-    def _line(self, p: Progress) -> None:
-        self.stream.write(f"generation {p.generation}/{p.generations}  best {p.best:.6g}  "
+    def _line(self, p: Progress | FrontProgress) -> None:
+        self.stream.write(f"generation {p.generation}/{p.generations}  {_state(p)}  "
                           f"{p.evaluations} evaluations  {p.seconds:.1f} s\n")
         self.stream.flush()
 
@@ -164,9 +174,17 @@ class _ProgressLog:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.method in FRONT_METHODS:
+        from dipcontrol.cli.front import run_front
+
+        return run_front(args, _ProgressLog(), tilts_from_args(args))
+    for flag in ("objectives", "max_points"):
+        if getattr(args, flag) is not None:
+            raise ConfigError(f"--{flag.replace('_', '-')} goes with --method nsga2")
+    args.objective = args.objective or "j_optim"
     out = check_out_dir(args.out or default_out_dir(f"tune-{args.method}"), args.force)
     params = params_from_args(args)
-    tilts = _tilts(args)
+    tilts = tilts_from_args(args)
     bar = _ProgressLog()
     try:
         result = tune(args.method, population=args.population, generations=args.generations,
@@ -202,12 +220,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _tilts(args: argparse.Namespace) -> np.ndarray | None:
+def _state(p: Progress | FrontProgress) -> str:
+    """What a generation reached: the best value, or the size of the front so far."""
+    return f"front {p.front_size}" if isinstance(p, FrontProgress) else f"best {p.best:.6g}"
+
+
+def tilts_from_args(args: argparse.Namespace) -> np.ndarray | None:
     """The roa tilts (rad) from --tilt-max/--tilt-step, or None for the default."""
+    return _tilts(args, args.method in FRONT_METHODS or args.objective == "roa")
+
+
+def _tilts(args: argparse.Namespace, roa: bool) -> np.ndarray | None:
     if args.tilt_max is None and args.tilt_step is None:
         return None
-    if args.objective != "roa":
-        raise ConfigError("--tilt-max and --tilt-step go with --objective roa")
+    if not roa:
+        raise ConfigError("--tilt-max and --tilt-step go with --objective roa or "
+                          "--objectives ...,roa")
     top = ROA_TILTS[-1] if args.tilt_max is None else np.deg2rad(args.tilt_max)
     step = ROA_TILTS[0] if args.tilt_step is None else np.deg2rad(args.tilt_step)
     if not (np.isfinite(step) and step > 0 and np.isfinite(top) and top >= step):

@@ -106,6 +106,7 @@ __all__ = [
     "FrontProgress",
     "FrontScores",
     "ParetoResult",
+    "check_pick",
     "crowding_distance",
     "exact_roa",
     "front_point_name",
@@ -345,6 +346,17 @@ def exact_roa(params: Params, K: ArrayLike, u_max: float, t_final: float = 10.0,
                           x_max=None, tol_deg=tol_deg)
 
 
+def check_pick(spec: str, objectives: Sequence[str]) -> str:
+    """``spec`` if it is a pick of :meth:`ParetoResult.pick` for these objectives, else a
+    one-line ConfigError (the range of a point number is checked against the front later)."""
+    spec = str(spec).strip()
+    kind, _, name = spec.partition(":")
+    if spec == "knee" or spec.isdigit() or (kind in ("min", "max") and name in objectives):
+        return spec
+    raise ConfigError(f"pick must be knee, min:NAME, max:NAME (NAME one of "
+                      f"{', '.join(objectives)}) or a point number, got {spec!r}")
+
+
 def front_point_name(point: int, size: int, pick: str, objectives: Sequence[str]) -> str:
     """The controller name of a front point: it says which point of which front it is."""
     return f"{FRONT_POINT_PREFIX}{point} of {size}, pick {pick}, objectives {','.join(objectives)}"
@@ -415,7 +427,7 @@ class ParetoResult:
         The knee is the point nearest the ideal point (each objective's best over the front)
         after scaling every objective to [0, 1] over the front.
         """
-        spec = str(spec).strip()
+        spec = check_pick(spec, self.objectives)
         if spec == "knee":
             F = self.values * np.array([FRONT_OBJECTIVES[n].sense for n in self.objectives])
             span = F.max(axis=0) - F.min(axis=0)
@@ -427,9 +439,6 @@ class ParetoResult:
                 raise ConfigError(f"pick {point} is not a point of the front (1 .. {self.size})")
             return point - 1
         kind, _, name = spec.partition(":")
-        if kind not in ("min", "max") or name not in self.objectives:
-            raise ConfigError(f"pick must be knee, min:NAME, max:NAME (NAME one of "
-                              f"{', '.join(self.objectives)}) or a point number, got {spec!r}")
         column = self.values[:, self.objectives.index(name)]
         return int(np.argmin(column) if kind == "min" else np.argmax(column))
 
