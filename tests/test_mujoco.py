@@ -252,3 +252,47 @@ def test_mujoco_engine_sees_a_fall_like_dop853():
     assert mj.status == ref.status == "fell"
     assert mj.t_event == pytest.approx(ref.t_event, abs=2e-3)
     assert np.abs(mj.u).max() <= 5.0
+
+
+def test_cli_reads_an_mjcf_file(tmp_path, capsys):
+    import json
+
+    from dipcontrol import cli
+
+    assert cli.main(["linearize", "--mjcf", str(GYM_XML), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["params"] == params_from_model(load_model(GYM_XML)).to_dict()
+    broken = tmp_path / "tilted.xml"
+    broken.write_text(to_mjcf(Params()).replace('gravity="0 0 -9.8"', 'gravity="3 0 -9.8"'),
+                      encoding="utf-8")
+    for command in ("linearize", "analyze"):
+        extra = ["roa"] if command == "analyze" else []
+        assert cli.main([command, *extra, "--mjcf", str(broken)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: assumption failed: gravity along -z") and err.count("\n") == 1
+    assert cli.main(["linearize", "--mjcf", str(GYM_XML), "--preset", "uniform-rods"]) == 2
+    assert "not allowed with" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_run_with_the_mujoco_engine(tmp_path, capsys):
+    import json
+
+    from dipcontrol import cli
+
+    model = tmp_path / "model.xml"
+    model.write_text(to_mjcf(Params(b0=0.1)), encoding="utf-8")
+    common = ["run", "--mjcf", str(model), "--t-final", "4", "--no-plots", "--no-animation",
+              "--no-report", "--json"]
+    assert cli.main([*common, "--engine", "mujoco", "--out", str(tmp_path / "mj")]) == 0
+    mj = json.loads(capsys.readouterr().out)
+    assert cli.main([*common, "--out", str(tmp_path / "ref")]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert (mj["engine"], ref["engine"]) == ("mujoco", "dipcontrol")
+    assert mj["status"] == ref["status"]
+    assert mj["max_abs_u"] == pytest.approx(ref["max_abs_u"], rel=1e-6)
+    assert mj["signals"]["cart"]["peak"] == pytest.approx(ref["signals"]["cart"]["peak"], rel=1e-5)
+    assert 'engine = "mujoco"' in (tmp_path / "mj" / "scenario.toml").read_text(encoding="utf-8")
+    assert cli.main(["run", "--engine", "mujoco", "--plant", "linear", "--out",
+                     str(tmp_path / "bad")]) == 2
+    assert "engine = 'mujoco' simulates the nonlinear plant" in capsys.readouterr().err

@@ -61,9 +61,15 @@ def execute(scenario: Scenario) -> RunResult:
     lin = DoublePendulumCart(scenario.design_params or scenario.params).linearize()
     ctrl = build_controller(scenario.controller, lin, x_ref=scenario.x_ref)
     target = plant.linearize() if scenario.plant == "linear" else plant
-    traj = simulate(target, ctrl, scenario.x0, scenario.t_final, u_max=scenario.u_max,
-                    x_max=scenario.x_max, dt_out=scenario.dt_out, method=scenario.method,
-                    effects=scenario.rig)
+    if scenario.engine == "mujoco":
+        from dipcontrol import mujoco
+
+        traj = mujoco.simulate(scenario.params, ctrl, scenario.x0, scenario.t_final,
+                               u_max=scenario.u_max, x_max=scenario.x_max, dt_out=scenario.dt_out)
+    else:
+        traj = simulate(target, ctrl, scenario.x0, scenario.t_final, u_max=scenario.u_max,
+                        x_max=scenario.x_max, dt_out=scenario.dt_out, method=scenario.method,
+                        effects=scenario.rig)
     metrics = evaluate(traj)
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
@@ -73,6 +79,7 @@ def execute(scenario: Scenario) -> RunResult:
     metrics.update({
         "scenario": scenario.name,
         "plant": scenario.plant,
+        "engine": scenario.engine,
         "controller": ctrl.describe(),
         "closed_loop_poles": [[float(p.real), float(p.imag)] for p in poles],
         "linear_model": lin.to_dict(),

@@ -10,6 +10,7 @@ u_max = 20.0                   # optional force limit, N
 x_max = 1.0                    # optional track half-length, m
 dt_out = 0.01                  # output sample period, s
 method = "dop853"              # or "rk4", "euler" (fixed step dt)
+engine = "dipcontrol"          # or "mujoco": MuJoCo simulates to_mjcf(params) (mujoco extra)
 
 [params]                       # Params fields; "preset" gives the base
 preset = "habib-ayankoso"
@@ -55,6 +56,10 @@ from dipcontrol.params import Params
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT, PAPER_X0, controller_preset
 from dipcontrol.serialization import read_toml
 from dipcontrol.sim.effects import RigEffects
+
+#: Simulators of a run: dipcontrol's own (:func:`dipcontrol.simulate`) or MuJoCo's
+#: (:func:`dipcontrol.mujoco.simulate`).
+ENGINES = ("dipcontrol", "mujoco")
 
 _CONTROLLER_KEYS = {
     "lqr": {"type", "name", "Q", "R", "sample_time"},
@@ -204,10 +209,16 @@ class Scenario:
     x_max: float | None = None
     dt_out: float = 0.01
     method: str = "dop853"
+    engine: str = "dipcontrol"
     rig: RigEffects | None = None
     design_params: Params | None = None
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
+        if self.engine == "mujoco" and (self.plant != "nonlinear" or self.rig is not None):
+            raise ConfigError("engine = 'mujoco' simulates the nonlinear plant without rig effects; "
+                              "use the dipcontrol engine for a linear plant or a [rig]")
         if self.plant not in ("nonlinear", "linear"):
             raise ConfigError(f"plant must be 'nonlinear' or 'linear', got {self.plant!r}")
         if not isinstance(self.name, str):

@@ -28,15 +28,24 @@ FIGURE_FORMATS = ("png", "svg")
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--preset NAME | --params FILE.toml``."""
+    """``--preset NAME | --params FILE.toml | --mjcf FILE.xml`` (a MuJoCo model, read by
+    :func:`dipcontrol.mujoco.params_from_model`)."""
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--preset", metavar="NAME",
                        help=f"parameter preset: {', '.join(Params.presets())} "
                             "(default habib-ayankoso)")
     group.add_argument("--params", metavar="FILE", help="TOML file with the parameters")
+    group.add_argument("--mjcf", metavar="FILE",
+                       help="MuJoCo model (MJCF XML) of a cart with two hinged links; needs the "
+                            "mujoco extra")
 
 
 def params_from_args(args: argparse.Namespace) -> Params:
+    """The Params that ``--preset``, ``--params`` or ``--mjcf`` select (default habib-ayankoso)."""
+    if getattr(args, "mjcf", None):
+        from dipcontrol.mujoco import params_from_file
+
+        return params_from_file(args.mjcf)
     if getattr(args, "params", None):
         return Params.from_toml(args.params)
     return Params.preset(args.preset or "habib-ayankoso")

@@ -20,7 +20,7 @@ from dipcontrol.cli.common import (
 )
 from dipcontrol.errors import ConfigError
 from dipcontrol.runner import RunResult, run_scenario
-from dipcontrol.scenario import Scenario, rig_from_dict
+from dipcontrol.scenario import ENGINES, Scenario, rig_from_dict
 from dipcontrol.staging import default_out_dir
 
 
@@ -39,6 +39,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--u-max", type=float, metavar="N", help="force limit |u| <= N")
     p.add_argument("--x-max", type=float, metavar="M", help="track half-length |x| <= M")
     p.add_argument("--plant", choices=("nonlinear", "linear"), help="plant to simulate")
+    p.add_argument("--engine", choices=ENGINES,
+                   help="simulator: dipcontrol (default) or mujoco (MuJoCo's RK4 on to_mjcf of "
+                        "the parameters; needs the mujoco extra)")
     r = p.add_argument_group("rig effects (a real rig's loop; all off by default)")
     r.add_argument("--sample-time", type=float, metavar="S", help="controller period (ZOH), s")
     r.add_argument("--noise-std", type=float, nargs=3, metavar=("X", "T1", "T2"),
@@ -68,13 +71,14 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """The scenario file (if any) with the command-line flags applied on top."""
     base = Scenario.from_toml(args.config) if args.config else Scenario()
     changes: dict[str, Any] = {}
-    if args.preset or args.params:
+    if args.preset or args.params or args.mjcf:
         changes["params"] = params_from_args(args)
     controller = controller_from_args(args)
     if controller is not None:
         changes["controller"] = controller
     for flag, key in (("x0", "x0"), ("setpoint", "setpoint"), ("t_final", "t_final"),
-                      ("u_max", "u_max"), ("x_max", "x_max"), ("plant", "plant")):
+                      ("u_max", "u_max"), ("x_max", "x_max"), ("plant", "plant"),
+                      ("engine", "engine")):
         value = getattr(args, flag)
         if value is not None:
             changes[key] = tuple(value) if flag == "x0" else value
