@@ -119,12 +119,12 @@ def test_images_are_inline_copies_of_the_run_files(run):
     decoded = [base64.b64decode(s.split(",", 1)[1]) for s in srcs]
     assert all(s.startswith(("data:image/png;base64,", "data:image/svg+xml;base64,",
                              "data:image/gif;base64,")) for s in srcs)
-    # One image per plot (SVG preferred over PNG), the extra PNG plot, and the animation.
-    expected = [folder / f"{n}.svg" for n in ("states", "velocities", "control")]
-    expected += [folder / "extra.png", folder / "animation.gif"]
+    # The animation and the states plot first, then one image per other plot (SVG preferred
+    # over PNG) and the extra PNG plot.
+    expected = [folder / "animation.gif", folder / "states.svg"]
+    expected += [folder / f"{n}.svg" for n in ("velocities", "control")] + [folder / "extra.png"]
     assert decoded == [p.read_bytes() for p in expected]
-    gif_src = srcs[-1]
-    assert gif_src.startswith("data:image/gif;base64,")
+    assert srcs[0].startswith("data:image/gif;base64,")
 
 
 def test_no_external_resource_and_no_script(run):
@@ -157,9 +157,10 @@ def test_input_text_is_escaped(run):
 def test_content_sections(run):
     folder, _, page, metrics = run
     text = page.all_text()
-    for heading in ("Summary", "Scenario and parameters", "Linear model (A, B)", "Controller",
-                    "Performance", "Plots", "Animation", "Trajectory", "Versions"):
-        assert heading in [d for tag, d in page.text if tag == "h2"]
+    assert [d for tag, d in page.text if tag == "h2"] == ["The run", "Headline metrics", "Details"]
+    assert [d for tag, d in page.text if tag == "summary"] == [
+        "Other plots", "Scenario and parameters", "Controller", "Linear model (A, B)",
+        "Trajectory", "Reproduce this run", "Versions"]
     assert COMMAND in [d for tag, d in page.text if tag == "code"]
     assert (folder / "scenario.toml").read_text(encoding="utf-8") in text
     cells = [d for tag, d in page.text if tag == "td"]
@@ -175,6 +176,34 @@ def test_content_sections(run):
     table = np.loadtxt(folder / "trajectory.csv", delimiter=",", skiprows=1)
     assert f"{table[-1, 1]:.4g}" in cells and f"{table.shape[0]} samples" in text
     assert "requirements not met" in text
+
+
+def test_the_run_comes_first(run):
+    """Status, then the animation and the states plot, then the metrics; the rest is folded."""
+    _, path, page, _ = run
+    raw = path.read_text(encoding="utf-8")
+    body = raw[raw.index("<body>"):]
+    status = body.index('class="status"')
+    animation = body.index('alt="animation of the run"')
+    states = body.index('alt="states plot"')
+    metrics = body.index("<h2>Headline metrics</h2>")
+    first_details = body.index("<details>")
+    assert status < animation < states < metrics < first_details
+    assert body.index("<table>") > metrics  # no table before the run and its numbers
+    assert body.index("Resolved scenario (scenario.toml)") > first_details
+    assert all(not attrs or "open" not in attrs for tag, attrs in page.tags if tag == "details")
+
+
+def test_scenario_arrays_print_on_one_line(tmp_path):
+    from dipcontrol.runner import run_scenario
+    from dipcontrol.scenario import Scenario
+
+    run_scenario(Scenario(t_final=0.5), tmp_path / "r", plots=False, animation=False)
+    text = (tmp_path / "r" / "scenario.toml").read_text(encoding="utf-8")
+    assert "x0 = [0.0, 0.0, 0.08726646259971647, 0.0, 0.08726646259971647, 0.0]" in text
+    assert "Q = [10.0, 1.0, 100.0, 50.0, 1000.0, 1000.0]" in text
+    report = (tmp_path / "r" / "report.html").read_text(encoding="utf-8")
+    assert "x0 = [0.0, 0.0, 0.08726646259971647" in report
 
 
 def test_requirements_pass_and_fail_badges(run):
@@ -236,16 +265,17 @@ def _page_requests(netlog: Path) -> list[str]:
             and e["params"].get("initiator") != "not an origin"]
 
 
-def _render(page: Path, tmp: Path) -> tuple[np.ndarray, list[str]]:
-    shot, netlog = tmp / f"{page.stem}.png", tmp / f"{page.stem}.netlog.json"
+def _render(page: Path, tmp: Path, size: tuple[int, int] = (1200, 2000),
+            mode: str = "L") -> tuple[np.ndarray, list[str]]:
+    shot, netlog = tmp / f"{page.stem}-{size[1]}.png", tmp / f"{page.stem}-{size[1]}.netlog.json"
     cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
            "--no-first-run", "--disable-background-networking", "--disable-component-update",
            "--disable-sync", f"--user-data-dir={tmp / ('profile-' + page.stem)}",
-           f"--log-net-log={netlog}", f"--screenshot={shot}", "--window-size=1200,2000",
+           f"--log-net-log={netlog}", f"--screenshot={shot}", f"--window-size={size[0]},{size[1]}",
            page.resolve().as_uri()]
     subprocess.run(cmd, check=True, capture_output=True, timeout=60)
     with Image.open(shot) as im:
-        pixels = np.asarray(im.convert("L"), dtype=float)
+        pixels = np.asarray(im.convert(mode), dtype=float)
     return pixels, _page_requests(netlog)
 
 
@@ -267,3 +297,23 @@ def test_browser_renders_without_network(run, tmp_path):
     assert pixels.std() > 10
     assert np.mean(pixels != pixels[0, 0]) > 0.05
     assert requests == []
+
+
+@pytest.mark.browser
+def test_first_screen_shows_the_run(run, tmp_path):
+    """A screenshot of the first screen (1200 x 800) shows the animation and the states plot."""
+    if _chromium() is None:
+        pytest.skip("headless Chromium not found (install chromium to run the browser test)")
+    _, path, _, _ = run
+    pixels, requests = _render(path, tmp_path, size=(1200, 800), mode="RGB")
+    assert pixels.shape == (800, 1200, 3) and requests == []
+    Image.fromarray(pixels.astype(np.uint8)).save(tmp_path / "first-screen.png")
+
+    def near(colour):
+        return np.abs(pixels - colour).sum(axis=-1) < 40
+
+    # the animation's links (tab:blue, tab:orange) and its cart, the plot's curves; both halves
+    blue, orange = near((31, 119, 180)), near((255, 127, 14))
+    left, right = slice(0, 600), slice(600, 1200)
+    assert blue[:, left].sum() > 40 and orange[:, left].sum() > 40  # the animation's two links
+    assert blue[:, right].sum() > 300 and orange[:, right].sum() == 0  # the states plot's curves

@@ -7,6 +7,12 @@ an inline ``<style>``, there is no script and no external resource, and a
 Content-Security-Policy ``<meta>`` makes a browser refuse any other load. Nothing is simulated.
 Every piece of text from the inputs is escaped with :func:`html.escape`.
 
+The page shows what a reader wants first, in this order: the status (how the run ended, the
+requirements verdict and why), the run itself (the animation beside the states plot: the first
+screen), the headline metrics (force, costs, the per-signal table), and then the rest folded in
+``<details>``: the other plots, the scenario and parameters, the controller, the linear model,
+the trajectory, the command that reproduces the run and the versions.
+
 It is written with string templates rather than a template engine so that it needs only the
 standard library and NumPy, and so that escaping is explicit at each insertion.
 """
@@ -78,6 +84,14 @@ figcaption { color: var(--muted); font-size: 13px; }
 .grid dt { color: var(--muted); }
 .grid dd { margin: 0; }
 a.download { font-weight: 600; }
+.status { font-size: 16px; margin: 10px 0 0; }
+.hero { display: grid; grid-template-columns: 1fr 1fr; gap: 16px; align-items: start; }
+.hero figure { margin: 0; }
+.hero figure img { width: 100%; }
+@media (max-width: 900px) { .hero { grid-template-columns: 1fr; } }
+details { border: 1px solid var(--line); border-radius: 6px; padding: 4px 12px; margin: 8px 0; }
+details > summary { cursor: pointer; font-weight: 600; font-size: 16px; padding: 4px 0; }
+details[open] > summary { border-bottom: 1px solid var(--line); margin-bottom: 8px; }
 """
 
 _CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
@@ -227,7 +241,8 @@ def _installed_version(name: str) -> str:
 
 
 # ---------------------------------------------------------------------- sections
-def _summary(metrics: dict[str, Any]) -> str:
+def _status(metrics: dict[str, Any]) -> str:
+    """The status line: how the run ended, whether the requirements are met, and why."""
     status = str(metrics.get("status", "unknown"))
     kind = {"stabilized": "ok", "not_settled": "warn"}.get(status, "bad")
     req = metrics.get("requirements_pass")
@@ -235,20 +250,44 @@ def _summary(metrics: dict[str, Any]) -> str:
     if isinstance(req, bool):
         badges += _badge("requirements met" if req else "requirements not met",
                          "ok" if req else "bad")
-    items = [("status", badges), ("message", _num(metrics.get("message")))]
-    if metrics.get("t_event") is not None:
-        items.append(("event time", f"{_num(metrics['t_event'])} s"))
+    event = (f" at {_num(metrics['t_event'])} s" if metrics.get("t_event") is not None else "")
+    return f'<p class="status">{badges}{_num(metrics.get("message"))}{event}</p>'
+
+
+def _headline(metrics: dict[str, Any]) -> str:
+    """Force, costs and the per-signal table: the numbers a reader looks for first."""
+    items = []
     for key, label, unit in (("max_abs_u", "max |u|", " N"), ("quadratic", "quadratic cost", "")):
         if key in metrics:
             items.append((label, _num(metrics[key]) + unit))
     j = _dict(metrics.get("j_optim"))
     if j:
         items.append(("J (paper eq. 30)", ", ".join(f"{_e(k)} = {_num(v)}" for k, v in j.items())))
+    if metrics.get("engine"):
+        items.append(("simulated by", _e(metrics["engine"])))
+    return (_definition_list(items) if items else "") + _performance(metrics)
+
+
+def _reproduce(metrics: dict[str, Any]) -> str:
     command = metrics.get("command")
-    out = _definition_list(items)
-    if command:
-        out += f"<h3>Reproduce this run</h3><pre><code>{_e(command)}</code></pre>"
-    return out
+    if not command:
+        return '<p class="sub">No command recorded in metrics.json.</p>'
+    return f"<pre><code>{_e(command)}</code></pre>"
+
+
+def _the_run(run_dir: Path, plots: list[Path]) -> str:
+    """The animation and the states plot side by side (the first screen of the report)."""
+    gif = run_dir / "animation.gif"
+    parts = []
+    if gif.is_file():
+        parts.append(f'<figure><img src="{_data_uri(gif)}" alt="animation of the run">'
+                     "<figcaption>animation.gif</figcaption></figure>")
+    states = [p for p in plots if p.stem == "states"]
+    parts += [f'<figure><img src="{_data_uri(p)}" alt="states plot">'
+              f"<figcaption>{_e(p.name)}</figcaption></figure>" for p in states]
+    if not parts:
+        return '<p class="sub">No animation.gif and no states plot in the run folder.</p>'
+    return f'<div class="hero">{"".join(parts)}</div>'
 
 
 def _scenario(scenario: tuple[str, dict[str, Any]] | None) -> str:
@@ -382,22 +421,24 @@ def render_report(run_dir: str | Path) -> str:
     name = metrics.get("scenario") or run_dir.name
     ctrl = _dict(metrics.get("controller")).get("name", "?")
     subtitle = f"dipcontrol run report · {metrics.get('plant', '?')} plant, controller {ctrl}"
-    gif = run_dir / "animation.gif"
-    animation = (f'<figure><img src="{_data_uri(gif)}" alt="animation of the run">'
-                 "<figcaption>animation.gif</figcaption></figure>" if gif.is_file()
-                 else '<p class="sub">No animation.gif in the run folder.</p>')
-    sections = [
-        ("Summary", _summary(metrics)),
+    plots = _plots(run_dir)
+    details = [
+        ("Other plots", _figures([p for p in plots if p.stem != "states"])),
         ("Scenario and parameters", _scenario(scenario)),
-        ("Linear model (A, B)", _linear_model(metrics)),
         ("Controller", _controller(metrics)),
-        ("Performance", _performance(metrics)),
-        ("Plots", _figures(_plots(run_dir))),
-        ("Animation", animation),
+        ("Linear model (A, B)", _linear_model(metrics)),
         ("Trajectory", _trajectory(run_dir / "trajectory.csv")),
+        ("Reproduce this run", _reproduce(metrics)),
         ("Versions", _versions(metrics)),
     ]
-    body = "".join(f"<section><h2>{_e(title)}</h2>{html_}</section>" for title, html_ in sections)
+    # what a reader wants first: the status, the run itself, the headline numbers; then the rest
+    body = (f"{_status(metrics)}"
+            f"<section><h2>The run</h2>{_the_run(run_dir, plots)}</section>"
+            f"<section><h2>Headline metrics</h2>{_headline(metrics)}</section>"
+            "<section><h2>Details</h2>"
+            + "".join(f"<details><summary>{_e(title)}</summary>{html_}</details>"
+                      for title, html_ in details)
+            + "</section>")
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">'
             '<meta name="viewport" content="width=device-width, initial-scale=1">'

@@ -54,7 +54,7 @@ from dipcontrol.estimation import LQG, DiscreteKalmanFilter, KalmanFilter
 from dipcontrol.linear import LinearModel
 from dipcontrol.params import Params
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT, PAPER_X0, controller_preset
-from dipcontrol.serialization import read_toml
+from dipcontrol.serialization import compact_toml_arrays, read_toml
 from dipcontrol.sim.effects import RigEffects
 
 #: Simulators of a run: dipcontrol's own (:func:`dipcontrol.simulate`) or MuJoCo's
@@ -278,4 +278,4 @@ class Scenario:
         return {k: v for k, v in d.items() if v is not None}
 
     def to_toml(self, ctrl: Controller) -> str:
-        return tomli_w.dumps(self.resolved(ctrl))
+        return compact_toml_arrays(tomli_w.dumps(self.resolved(ctrl)))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import stat
 from pathlib import Path
 from typing import Any
@@ -99,3 +100,22 @@ def read_toml(path: str | Path, what: str, *,
         raise error(f"{what} {path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {path} is not valid TOML: {exc}") from None
+
+
+#: An array of scalars as tomli_w writes it: one item per line.
+_TOML_ARRAY = re.compile(r"\[\n((?:[ ]+[^\[\]\n]+,\n)+)[ ]*\]")
+
+
+def compact_toml_arrays(text: str, width: int = 100) -> str:
+    """TOML text with each array of scalars on one line when that line fits in ``width``.
+
+    tomli_w writes one item per line; a state or a diagonal of six numbers reads better as one
+    line, and a matrix then as one row per line. Only the layout changes: the text parses to the
+    same values.
+    """
+    def one_line(match: re.Match[str]) -> str:
+        items = [line.strip().rstrip(",") for line in match.group(1).splitlines()]
+        joined = "[" + ", ".join(items) + "]"
+        return joined if len(joined) <= width else match.group(0)
+
+    return _TOML_ARRAY.sub(one_line, text)
