@@ -261,6 +261,9 @@ class Animator:
             writer.close()
         return path
 
+    def _repr_html_(self) -> str:  # Jupyter's rich display: the animation plays inline
+        return self.to_jshtml()
+
     def to_jshtml(self) -> str:
         """HTML5 player (inline script, base64 PNG frames), through ``FuncAnimation``."""
         anim = FuncAnimation(self.figure, self._draw, frames=self.n_frames,

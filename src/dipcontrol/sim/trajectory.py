@@ -86,6 +86,17 @@ class Trajectory:
 
         return plot_states(self, **kwargs)
 
+    def animate(self, fps: float = 20, speed: float = 1.0, dpi: float = 60, **kwargs: Any):
+        """An :class:`~dipcontrol.animation.Animator` of this run; in Jupyter it displays inline
+        as an HTML5/JavaScript player (``_repr_html_``), elsewhere ``.save_gif(path)``."""
+        from dipcontrol.animation import Animator
+        from dipcontrol.model import DoublePendulumCart
+        from dipcontrol.params import Params
+
+        params = self.inputs.get("params")
+        plant = DoublePendulumCart(Params(**params) if params else None)
+        return Animator(self, plant, fps=fps, speed=speed, dpi=dpi, **kwargs)
+
 
 def output_grid(t_final: float, dt_out: float) -> np.ndarray:
     """Output times 0, dt_out, 2 dt_out, ... and always t_final itself (s)."""
