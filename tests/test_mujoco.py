@@ -32,12 +32,16 @@ from dipcontrol.mujoco import simulate as simulate_mujoco  # noqa: E402
 GYM_XML = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "inverted_double_pendulum.xml"
 
 positive = st.floats(0.05, 5.0)
+_offset = st.one_of(st.just(0.0), st.floats(0.01, 1.2))
 params_strategy = st.builds(
     lambda M, m1, m2, L1, L2, f1, f2, j1, j2, g, b0, b1, b2: Params(
         M=M, m1=m1, m2=m2, L1=L1, L2=L2, l1=f1 * L1, l2=f2 * L2, J1=j1 * m1 * L1**2,
         J2=j2 * m2 * L2**2, g=g, b0=b0, b1=b1, b2=b2),
     positive, positive, positive, st.floats(0.1, 2.0), st.floats(0.1, 2.0),
-    st.floats(0.0, 1.2), st.floats(0.0, 1.2), st.floats(1e-3, 0.3), st.floats(1e-3, 0.3),
+    # centre-of-mass offsets: 0, or at least 1 % of the link. MuJoCo zeroes the effect of an
+    # offset below about 1e-7 m (l2 = 6e-8 m: its theta2'' is 0 where dipcontrol's scales
+    # linearly with l2 and both agree from 1e-6 m on), not a physical case.
+    _offset, _offset, st.floats(1e-3, 0.3), st.floats(1e-3, 0.3),
     st.floats(1.0, 20.0), st.floats(0.0, 2.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5))
 
 
