@@ -539,6 +539,269 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
         quadratic[row] = QUAD[i]
 
 
+# ------------------------------------------------------------------ the ideal loop
+# Rows without rig effects (no sensor effects, delay or lag, one step per controller sample, a
+# constant law) take a second kernel: each thread keeps up to LANES rows in flight, packed at
+# the front of its lanes, and steps them by one loop over the lanes that holds the whole RK4
+# step (four derivatives, integrals, bands and stop rules) in registers. A lane whose row stops
+# takes the thread's next row (rows keep their own step count) or the last lane's row, so the
+# cost follows the rows still running. The shared parameter row, the quadratic weights and
+# the bands are compile-time choices (their argument types), so a loop pays only for what it
+# uses.
+LANES = 32  # rows in flight per thread
+_PAD = 8  # the lane loop runs over a multiple of this (no scalar remainder; the rest repeat)
+# Rows of the lane table F (NF, LANES): state, gain, set-point, u_eq, r, step count, outputs,
+# quadratic weights, parameters, status code and row index of each lane.
+_Z, _K, _XR, _UEQ, _R, _STEP, _TEND, _PEAK, _EFF, _ISE, _QUAD, _LO, _QD, _P, _CODE, _ROW = (
+    0, 6, 12, 18, 19, 20, 21, 22, 23, 24, 25, 26, 32, 38, 51, 52)
+_NF = 53
+
+
+def _lane_params(P, F, i):
+    """The 13 parameters of lane ``i``: ``P`` itself when it is the shared tuple."""
+
+
+@overload(_lane_params, inline="always")
+def _lane_params_impl(P, F, i):
+    if isinstance(P, numba.types.BaseTuple):
+        return lambda P, F, i: P
+    return lambda P, F, i: (F[_P, i], F[_P + 1, i], F[_P + 2, i], F[_P + 3, i], F[_P + 4, i],
+                            F[_P + 5, i], F[_P + 6, i], F[_P + 7, i], F[_P + 8, i],
+                            F[_P + 9, i], F[_P + 10, i], F[_P + 11, i], F[_P + 12, i])
+
+
+def _quad_states(QD, F, i, d_quad, h, z1, z2, z3, z4, xr):
+    """``d_quad`` plus the state part of the quadratic over the step (QD None: none)."""
+
+
+@overload(_quad_states, inline="always")
+def _quad_states_impl(QD, F, i, d_quad, h, z1, z2, z3, z4, xr):
+    if isinstance(QD, numba.types.NoneType):
+        return lambda QD, F, i, d_quad, h, z1, z2, z3, z4, xr: d_quad
+
+    def impl(QD, F, i, d_quad, h, z1, z2, z3, z4, xr):
+        q = (F[_QD, i], F[_QD + 1, i], F[_QD + 2, i], F[_QD + 3, i], F[_QD + 4, i], F[_QD + 5, i])
+        return d_quad + h / 6.0 * (_ws(z1, xr, q) + 2.0 * (_ws(z2, xr, q) + _ws(z3, xr, q))
+                                   + _ws(z4, xr, q))
+    return impl
+
+
+def _bands(band, F, i, z, zn, xr, t0, h, t_new, take):
+    """Update of the lane's last_outside over the step (band None: not tracked)."""
+
+
+@overload(_bands, inline="always")
+def _bands_impl(band, F, i, z, zn, xr, t0, h, t_new, take):
+    if isinstance(band, numba.types.NoneType):
+        return lambda band, F, i, z, zn, xr, t0, h, t_new, take: None
+
+    def impl(band, F, i, z, zn, xr, t0, h, t_new, take):
+        for j in range(6):
+            last = _last_outside(F[_LO + j, i], z[j] - xr[j], zn[j] - xr[j], band[j], t0, h, t_new)
+            F[_LO + j, i] = last if take else F[_LO + j, i]
+    return impl
+
+
+def _load_lane(P, QD, F, i, row, X0, K, XR, UEQ, R):
+    """Put row ``row`` into lane ``i`` at t = 0."""
+
+
+@overload(_load_lane, inline="always")
+def _load_lane_impl(P, QD, F, i, row, X0, K, XR, UEQ, R):
+    per_row = not isinstance(P, numba.types.BaseTuple)
+    with_q = not isinstance(QD, numba.types.NoneType)
+
+    def impl(P, QD, F, i, row, X0, K, XR, UEQ, R):
+        for j in range(6):
+            F[_Z + j, i], F[_K + j, i], F[_XR + j, i] = X0[row, j], K[row, j], XR[row, j]
+            F[_LO + j, i] = 0.0
+            if with_q:
+                F[_QD + j, i] = QD[row, j]
+        if per_row:
+            for j in range(13):
+                F[_P + j, i] = P[row, j]
+        F[_UEQ, i], F[_R, i], F[_ROW, i] = UEQ[row], R[row], row
+        for j in (_STEP, _TEND, _PEAK, _EFF, _ISE, _QUAD, _CODE):
+            F[j, i] = 0.0
+    return impl
+
+
+@numba.njit(inline="always")
+def _ws(z, ref, w):
+    """sum_j w_j (z_j - ref_j)^2 of 6-tuples."""
+    total = 0.0
+    for j in range(6):
+        total += w[j] * (z[j] - ref[j]) ** 2
+    return total
+
+
+@numba.njit(inline="always")
+def _rhs(p, z, u):
+    """dz/dt of the 6-tuple state z under the force u."""
+    th1 = _Angle(*_sincos(z[2]))
+    th2 = _Angle(*_sincos(z[4]))
+    m = _mass_matrix(p, th1, th2)
+    f = _forcing(p, z[0], z[1], th1, z[3], th2, z[5], u)
+    a = _solve3(m[0], m[1], m[2], m[3], m[4], m[5], f[0], f[1], f[2])
+    return (z[1], a[0], z[3], a[1], z[5], a[2])
+
+
+@numba.njit(inline="always")
+def _stage(z, a, d):
+    """z + a d of 6-tuples."""
+    return (z[0] + a * d[0], z[1] + a * d[1], z[2] + a * d[2], z[3] + a * d[3], z[4] + a * d[4],
+            z[5] + a * d[5])
+
+
+@numba.njit(inline="always")
+def _stops_at_start(X0, row, x_max, fall_angle):
+    """Status code of a row that stops at t = 0 (COMPLETED: it runs)."""
+    if abs(X0[row, 2]) > fall_angle or abs(X0[row, 4]) > fall_angle:
+        return FELL
+    if abs(X0[row, 0]) > x_max:
+        return LEFT_TRACK
+    return COMPLETED
+
+
+@numba.njit(inline="always")
+def _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
+                last_outside):
+    row = int(F[_ROW, i])
+    status[row] = int(F[_CODE, i])
+    t_end[row] = F[_TEND, i]
+    for j in range(6):
+        x_final[row, j] = F[_Z + j, i]
+        last_outside[row, j] = F[_LO + j, i]
+    max_abs_u[row], effort[row] = F[_PEAK, i], F[_EFF, i]
+    itse[row], quadratic[row] = F[_ISE, i], F[_QUAD, i]
+
+
+@numba.njit(fastmath=_FASTMATH, error_model="numpy")
+def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_steps, t_final,
+                 u_max, x_max, fall_angle, settle_tol, status, t_end, x_final, max_abs_u,
+                 effort, itse, quadratic, last_outside):
+    """Run rows ``ORDER[c::n_chunks]`` of the ideal loop and write their outputs."""
+    F = np.zeros((_NF, LANES))
+    STOP = np.zeros(LANES, dtype=np.bool_)
+    wt = (w[0], w[1], w[2], w[3], w[4], w[5])
+    last_step = float(n_steps - 1)
+    n_rows = ORDER.shape[0]
+    q, stride = np.int64(c), np.int64(n_chunks)  # next entry of ORDER for this chunk
+    nl = 0  # lanes in flight, packed at the front
+    while nl < LANES and q < n_rows:
+        row = ORDER[q]
+        q += stride
+        code = _stops_at_start(X0, row, x_max, fall_angle)
+        if code != COMPLETED:
+            status[row] = code
+            for j in range(6):
+                x_final[row, j] = X0[row, j]
+            continue
+        _load_lane(P, QD, F, nl, row, X0, K, XR, UEQ, R)
+        nl += 1
+    for i in range(nl, LANES):  # the spare lanes repeat lane 0 (computed, never taken)
+        for r in range(_NF):
+            F[r, i] = F[r, 0]
+    while nl > 0:
+        n_pad = min(LANES, (nl + _PAD - 1) // _PAD * _PAD)
+        n_stop = 0
+        for i in range(n_pad):  # one RK4 step of every lane (vectorised)
+            p = _lane_params(P, F, i)
+            z = (F[_Z, i], F[_Z + 1, i], F[_Z + 2, i], F[_Z + 3, i], F[_Z + 4, i], F[_Z + 5, i])
+            xr = (F[_XR, i], F[_XR + 1, i], F[_XR + 2, i], F[_XR + 3, i], F[_XR + 4, i],
+                  F[_XR + 5, i])
+            k = F[_STEP, i]
+            t0 = k * dt
+            last = k == last_step
+            h = t_final - t0 if last else dt
+            t_mid, t_new = t0 + 0.5 * h, t_final if last else t0 + h
+            # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
+            u = F[_UEQ, i] - ((z[0] - xr[0]) * F[_K, i] + (z[1] - xr[1]) * F[_K + 1, i]
+                              + (z[2] - xr[2]) * F[_K + 2, i] + (z[3] - xr[3]) * F[_K + 3, i]
+                              + (z[4] - xr[4]) * F[_K + 4, i] + (z[5] - xr[5]) * F[_K + 5, i])
+            u_ok = np.isfinite(u)
+            u = min(max(u, -u_max), u_max)
+            d1 = _rhs(p, z, u)
+            z2 = _stage(z, 0.5 * h, d1)
+            d2 = _rhs(p, z2, u)
+            z3 = _stage(z, 0.5 * h, d2)
+            d3 = _rhs(p, z3, u)
+            z4 = _stage(z, h, d3)
+            d4 = _rhs(p, z4, u)
+            a = h / 6.0
+            zn = (z[0] + a * (d1[0] + 2.0 * (d2[0] + d3[0]) + d4[0]),
+                  z[1] + a * (d1[1] + 2.0 * (d2[1] + d3[1]) + d4[1]),
+                  z[2] + a * (d1[2] + 2.0 * (d2[2] + d3[2]) + d4[2]),
+                  z[3] + a * (d1[3] + 2.0 * (d2[3] + d3[3]) + d4[3]),
+                  z[4] + a * (d1[4] + 2.0 * (d2[4] + d3[4]) + d4[4]),
+                  z[5] + a * (d1[5] + 2.0 * (d2[5] + d3[5]) + d4[5]))
+            d_ise = a * (t0 * _ws(z, xr, wt) + 2.0 * t_mid * (_ws(z2, xr, wt) + _ws(z3, xr, wt))
+                         + (t0 + h) * _ws(z4, xr, wt))
+            d_eff = h * (u * u)
+            d_quad = _quad_states(QD, F, i, F[_R, i] * d_eff, h, z, z2, z3, z4, xr)
+            take = u_ok & np.isfinite(zn[0] + zn[1] + zn[2] + zn[3] + zn[4] + zn[5] + d_ise
+                                      + d_quad + d_eff + u)  # else: not taken, diverged
+            _bands(band, F, i, z, zn, xr, t0, h, t_new, take)
+            for j in range(6):
+                F[_Z + j, i] = zn[j] if take else z[j]
+            F[_STEP, i] = k + 1.0 if take else k
+            F[_TEND, i] = t_new if take else F[_TEND, i]
+            F[_PEAK, i] = max(F[_PEAK, i], abs(u)) if take else F[_PEAK, i]
+            F[_EFF, i] += d_eff if take else 0.0
+            F[_ISE, i] += d_ise if take else 0.0
+            F[_QUAD, i] += d_quad if take else 0.0
+            fell = (abs(zn[2]) > fall_angle) | (abs(zn[4]) > fall_angle)
+            left = abs(zn[0]) > x_max
+            settled = ((abs(zn[1]) < settle_tol) & (abs(zn[3]) < settle_tol)
+                       & (abs(zn[5]) < settle_tol))
+            for j in range(6):
+                settled = settled & (abs(zn[j] - xr[j]) < settle_tol)
+            code = FELL if fell else LEFT_TRACK if left else COMPLETED
+            F[_CODE, i] = code if take else DIVERGED
+            stop = (not take) | fell | left | settled | last
+            STOP[i] = stop
+            n_stop += stop & (i < nl)
+        if n_stop == 0:
+            continue
+        for i in range(nl - 1, -1, -1):  # stopped lanes: outputs out, next row or last lane in
+            if not STOP[i]:
+                continue
+            _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
+                        last_outside)
+            loaded = False
+            while q < n_rows and not loaded:
+                row = ORDER[q]
+                q += stride
+                code = _stops_at_start(X0, row, x_max, fall_angle)
+                if code != COMPLETED:
+                    status[row] = code
+                    for j in range(6):
+                        x_final[row, j] = X0[row, j]
+                    continue
+                _load_lane(P, QD, F, i, row, X0, K, XR, UEQ, R)
+                loaded = True
+            if not loaded:
+                nl -= 1
+                for r in range(_NF):
+                    F[r, i] = F[r, nl]
+
+
+def _make_ideal_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
+    """The parallel kernel of the ideal loop (``physics_key`` as in :func:`_make_kernel`)."""
+
+    def ideal_kernel(ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_steps, t_final, u_max,
+                     x_max, fall_angle, settle_tol, n_chunks, status, t_end, x_final, max_abs_u,
+                     effort, itse, quadratic, last_outside):
+        physics_key  # noqa: B018 - referenced so that it is a closure cell (the cache key)
+        for c in numba.prange(n_chunks):
+            _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_steps,
+                         t_final, u_max, x_max, fall_angle, settle_tol, status, t_end, x_final,
+                         max_abs_u, effort, itse, quadratic, last_outside)
+
+    return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(
+        ideal_kernel)
+
+
 def _make_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
     """The parallel kernel; ``physics_key`` enters Numba's cache key (see module docstring)."""
 
@@ -558,9 +821,11 @@ def _make_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
     return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(kernel)
 
 
-_kernel = _make_kernel(hashlib.sha256("".join(
+_PHYSICS_KEY = hashlib.sha256("".join(
     inspect.getsource(f) for f in (gen.mass_matrix, gen.forcing, solve_symmetric3)
-).encode()).hexdigest())
+).encode()).hexdigest()
+_kernel = _make_kernel(_PHYSICS_KEY)
+_ideal_kernel = _make_ideal_kernel(_PHYSICS_KEY)
 
 
 # ------------------------------------------------------------------ validation
@@ -747,6 +1012,9 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
             raise ConfigError("give either feedback or K (with x_ref, u_eq), not both")
         table = _table(feedback)
         K, x_ref, u_eq = np.zeros(6), feedback.x_ref, 0.0
+        if len(table[0]) == 1 and np.array_equal(table[3][0], x_ref):  # the constant law
+            K, u_eq = table[1][0], table[2][0]
+            table = (np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
         if feedback.sample_time is not None:
             if sample_time is not None and abs(sample_time - feedback.sample_time) > \
                     1e-12 * feedback.sample_time:
@@ -822,11 +1090,40 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
     out = BatchResult(status=np.zeros(n, dtype=np.int8), t_end=np.zeros(n),
                       x_final=np.zeros((n, 6)), max_abs_u=np.zeros(n), effort=np.zeros(n),
                       itse=np.zeros(n), quadratic=np.zeros(n), last_outside=np.zeros((n, 6)))
-    _kernel(rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"], rows["q_diag"],
-            rows["r"], w, bands, *table, h, n_steps, t_final, *scalars, n_sub, Ts,
-            np.rint(rows["delay"] / h).astype(np.int64), rows["actuator_tau"], quantum, sensor,
-            noise_arr, min(numba.get_num_threads(), -(-n // BLOCK)), out.status, out.t_end,
-            out.x_final, out.max_abs_u, out.effort, out.itse, out.quadratic, out.last_outside)
+    delay_steps = np.rint(rows["delay"] / h).astype(np.int64)
+    ideal = (~sensor & (delay_steps == 0) & (rows["actuator_tau"] == 0.0) if n_sub == 1
+             and len(table[0]) == 0 else np.zeros(n, dtype=bool))
+    if ideal.any():
+        order = np.flatnonzero(ideal)
+        shared = len(per_row["params"]) == 1
+        _ideal_kernel(order, tuple(float(v) for v in rows["params"][0]) if shared
+                      else rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"],
+                      rows["q_diag"] if np.any(rows["q_diag"] > 0) else None, rows["r"], w,
+                      bands if np.any(bands < np.inf) else None, h, n_steps, t_final, *scalars,
+                      min(numba.get_num_threads(), -(-len(order) // _PAD)), out.status,
+                      out.t_end, out.x_final, out.max_abs_u, out.effort, out.itse,
+                      out.quadratic, out.last_outside)
+    if not ideal.all():
+        rest = np.flatnonzero(~ideal)
+        part = out if len(rest) == n else BatchResult(
+            status=np.zeros(len(rest), dtype=np.int8), t_end=np.zeros(len(rest)),
+            x_final=np.zeros((len(rest), 6)), max_abs_u=np.zeros(len(rest)),
+            effort=np.zeros(len(rest)), itse=np.zeros(len(rest)),
+            quadratic=np.zeros(len(rest)), last_outside=np.zeros((len(rest), 6)))
+        sub = {name: a if len(rest) == n else np.ascontiguousarray(a[rest])
+               for name, a in rows.items()}
+        _kernel(sub["params"], sub["K"], sub["x0"], sub["x_ref"], sub["u_eq"], sub["q_diag"],
+                sub["r"], w, bands, *table, h, n_steps, t_final, *scalars, n_sub, Ts,
+                delay_steps[rest], sub["actuator_tau"], np.ascontiguousarray(quantum[rest]),
+                sensor[rest], noise_arr if len(noise_arr) <= 1 or len(rest) == n
+                else np.ascontiguousarray(noise_arr[rest]),
+                min(numba.get_num_threads(), -(-len(rest) // BLOCK)), part.status, part.t_end,
+                part.x_final, part.max_abs_u, part.effort, part.itse, part.quadratic,
+                part.last_outside)
+        if part is not out:
+            for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse",
+                         "quadratic", "last_outside"):
+                getattr(out, name)[rest] = getattr(part, name)
     if q_diag is None and r is None:
         out.quadratic[:] = np.nan
     if band is None:
