@@ -13,6 +13,7 @@ from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.controllers import StateFeedback, TimeVaryingFeedback
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.sim import RigEffects, simulate
+from dipcontrol.sim import batch as batch_module
 from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
 
 W_DEFAULT = np.array([1.0, 0, 1, 0, 1, 0])
@@ -248,6 +249,81 @@ def test_gain_in_batched_care_layout(K_lqr):
     a = simulate_batch(Params(), K[:, None, :], X0, 0.2)
     b = simulate_batch(Params(), K, X0, 0.2)
     np.testing.assert_array_equal(a.x_final, b.x_final)
+
+
+
+# ------------------------------------------------------------------ the ideal-loop kernel
+def stop_mix(K_lqr, n, seed):
+    """n rows that stop every way at different times: settled, fell, left, diverged, ran out."""
+    rng = np.random.default_rng(seed)
+    K = K_lqr * rng.uniform(0.5, 1.5, (n, 6))
+    x0 = rng.uniform(-0.1, 0.1, (n, 6))
+    x0[::7, 2] = rng.uniform(0.5, 1.2, len(x0[::7]))  # some fall
+    K[::11] = 0.0  # open loop: falls
+    K[5::13] = 1.7e308  # an infinite force at once: diverged at t = 0
+    x0[5::13, 1] = 2.0
+    x0[3::17, 1] = 3.0  # some leave the track
+    x0[9::19, 2] = 2.0  # fallen at t = 0
+    return K, x0
+
+
+def test_ideal_kernel_matches_the_block_kernel(K_lqr, monkeypatch):
+    """Rows without rig effects take the ideal-loop kernel: same numbers as the block kernel."""
+    n = 90
+    K, x0 = stop_mix(K_lqr, n, 3)
+    rng = np.random.default_rng(4)
+    params = np.array(Params().as_tuple()) * rng.uniform(0.9, 1.1, (n, 13))
+    x_ref = np.zeros((n, 6))
+    x_ref[:, 0] = rng.uniform(-0.1, 0.1, n)
+    kw = dict(t_final=1.2005, x_ref=x_ref, x_max=0.6, q_diag=rng.uniform(0, 2, (n, 6)),
+              r=rng.uniform(0.1, 1, n), band=np.array([0.01, np.inf, 0.02, np.inf, 0.02, 0.5]),
+              settle_tol=5e-3, u_eq=rng.uniform(-0.1, 0.1, n))
+    for p, u_max in ((Params(), None), (params, None), (Params(), 40.0)):
+        ideal = simulate_batch(p, K, x0, u_max=u_max, **kw)
+        monkeypatch.setattr(batch_module, "_ideal_kernel", None)  # every row: the block kernel
+        block = simulate_batch(p, K, x0, u_max=u_max, **kw)
+        monkeypatch.undo()
+        if u_max is None:
+            assert set(ideal.status_names()) == set(STATUS_NAMES)
+        else:
+            assert np.sum(ideal.max_abs_u == u_max) > 10
+        np.testing.assert_array_equal(ideal.status, block.status)
+        np.testing.assert_array_equal(ideal.t_end, block.t_end)
+        for name in ("x_final", "max_abs_u", "effort", "itse", "quadratic", "last_outside"):
+            np.testing.assert_allclose(getattr(ideal, name), getattr(block, name), rtol=1e-12,
+                                       atol=1e-15, err_msg=name)
+
+
+def test_ideal_rows_refilled_and_packed_are_each_row_alone(K_lqr):
+    """More rows than lanes per thread, stopping at different times: each row as if alone."""
+    n = 150
+    K, x0 = stop_mix(K_lqr, n, 5)
+    kw = dict(t_final=0.8, band=np.full(6, 0.02), settle_tol=1e-2, x_max=0.5)
+    batch = simulate_batch(Params(), K, x0, **kw)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        serial = simulate_batch(Params(), K, x0, **kw)
+    finally:
+        numba.set_num_threads(threads)
+    assert len(set(batch.t_end)) > 20 and set(batch.status_names()) == set(STATUS_NAMES)
+    for i in range(n):
+        alone = simulate_batch(Params(), K[i], x0[i], **kw)
+        for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "last_outside"):
+            np.testing.assert_array_equal(getattr(batch, name)[i], getattr(alone, name)[0])
+            np.testing.assert_array_equal(getattr(batch, name)[i], getattr(serial, name)[i])
+
+
+def test_rows_with_and_without_effects_in_one_batch(K_lqr):
+    """A batch mixing rig-effect rows (block kernel) and ideal rows gives each row's own run."""
+    x0 = np.stack([X0, -X0, 0.5 * X0, X0])
+    delay, tau = np.array([0.0, 3e-3, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 0.02])
+    kw = dict(t_final=1.0, u_max=RIG_U_MAX, q_diag=RIG_Q, r=RIG_R)
+    mixed = simulate_batch(Params(), K_lqr, x0, delay=delay, actuator_tau=tau, **kw)
+    for i in range(4):
+        alone = simulate_batch(Params(), K_lqr, x0[i], delay=delay[i], actuator_tau=tau[i], **kw)
+        for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "quadratic"):
+            np.testing.assert_array_equal(getattr(mixed, name)[i], getattr(alone, name)[0])
 
 
 # ------------------------------------------------------------------ validation

@@ -1092,7 +1092,7 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
                       itse=np.zeros(n), quadratic=np.zeros(n), last_outside=np.zeros((n, 6)))
     delay_steps = np.rint(rows["delay"] / h).astype(np.int64)
     ideal = (~sensor & (delay_steps == 0) & (rows["actuator_tau"] == 0.0) if n_sub == 1
-             and len(table[0]) == 0 else np.zeros(n, dtype=bool))
+             and len(table[0]) == 0 and _ideal_kernel is not None else np.zeros(n, dtype=bool))
     if ideal.any():
         order = np.flatnonzero(ideal)
         shared = len(per_row["params"]) == 1
