@@ -1,21 +1,28 @@
 """Batch kernel speed: one PSO generation (100 rows x 10 s at 1 ms) against a plain baseline.
 
-Run: ``python benchmarks/bench_batch.py`` (under a minute on 2 cores). Everything printed is
-measured in this run, best of several interleaved repeats:
+Run: ``python benchmarks/bench_batch.py [--pso]`` (under a minute on 2 cores; ``--pso`` about
+one more). Everything printed is measured in this run, best of several interleaved repeats:
 
 1. the plain baseline: a NumPy RK4 loop stepping all 100 rows at once as arrays (the
    generated ``mass_matrix``/``forcing`` on (100,) arrays, zero-order hold, the J_optim
    integrals), over 1 s and scaled to 10 s;
 2. ``simulate_batch`` on the same rows for 10 s, as the tuning objective calls it
    (``settle_tol = 1e-6``), and the ratio;
-3. if ``/work/shared/bench-reference`` exists, its Numba SIMD kernel and ``simulate_batch`` on
+3. the same generation on the block kernel (the rig-effects path, which ideal rows took before
+   the ideal-loop kernel), and the ratio;
+4. if ``/work/shared/bench-reference`` exists, its Numba SIMD kernel and ``simulate_batch`` on
    100 rows that run the whole 10 s (Q = I, R = 1 on each one's plant; the reference
-   computes J only), and the ratio.
+   computes J only), and the ratio;
+5. with ``--pso``: the whole search, ``dipcontrol tune --method pso --plant nonlinear`` (its
+   ``seconds``, which include loading Numba and the kernel on the first generation) against
+   the reference's ``ref_pso.py`` (``nonlinear``, after its warm-up), interleaved, best of 3.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
 import sys
 import time
 
@@ -25,6 +32,7 @@ from dipcontrol import _generated as gen
 from dipcontrol.model import DoublePendulumCart, solve_symmetric3
 from dipcontrol.params import Params
 from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
+from dipcontrol.sim import batch as batch_module
 from dipcontrol.sim.batch import simulate_batch
 from dipcontrol.tuning.linear_batch import care_batch
 from dipcontrol.tuning.objectives import SETTLE_TOL
@@ -90,6 +98,36 @@ def reference_kernel():
     return lambda: nbkernels.nl_cost_rk4_numba_simd(K_ref, X[:, 3], DT, round(T_FINAL / DT))
 
 
+def block_kernel(run):
+    """``run`` with every row on the block kernel (the ideal-loop kernel switched off)."""
+    def blocked():
+        ideal, batch_module._ideal_kernel = batch_module._ideal_kernel, None
+        try:
+            return run()
+        finally:
+            batch_module._ideal_kernel = ideal
+    return blocked
+
+
+def pso_search(repeats: int = 3) -> None:
+    """``dipcontrol tune`` (PSO 100 x 50, nonlinear) against ``ref_pso.py``, interleaved."""
+    src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src")
+    env = dict(os.environ, PYTHONPATH=src)
+    tune = [sys.executable, "-m", "dipcontrol", "tune", "--method", "pso", "--plant", "nonlinear",
+            "--out", "/tmp/bench_batch_tune", "--force", "--json"]
+    ours, ref = np.inf, np.inf
+    for _ in range(repeats):
+        out = subprocess.run(tune, env=env, capture_output=True, text=True, check=True).stdout
+        ours = min(ours, json.loads(out)["seconds"])
+        if os.path.isdir(REFERENCE):
+            out = subprocess.run([sys.executable, "ref_pso.py"], cwd=REFERENCE,
+                                 capture_output=True, text=True, check=True).stdout
+            ref = min(ref, json.loads(out)["nonlinear"])
+    print(f"PSO 100 x 50 on the nonlinear plant (best of {repeats}): dipcontrol tune {ours:.2f} s", end="")
+    print(f", reference {ref:.2f} s -> tune / reference = {ours / ref:.2f}" if np.isfinite(ref)
+          else ", reference not found")
+
+
 def main() -> None:
     K = population()
     kw = dict(x_ref=paper_setpoint(), error_weight=PAPER_ERROR_WEIGHT, settle_tol=SETTLE_TOL)
@@ -98,6 +136,8 @@ def main() -> None:
     K_one = np.tile(care_batch(lin.A, lin.B, np.ones((1, 6)), np.ones(1)).K[0, 0], (ROWS, 1))
     runs = {"numpy": lambda: numpy_rk4(K, 1.0),
             "batch": lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw),
+            "block": block_kernel(lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT,
+                                                         **kw)),
             "batch_full": lambda: simulate_batch(Params(), K_one, PAPER_X0, T_FINAL, dt=DT, **kw)}
     if reference is not None:
         runs["reference"] = reference
@@ -117,6 +157,8 @@ def main() -> None:
     print(f"  plain NumPy RK4 over the rows, 1 s scaled to {T_FINAL:g} s: {base:.2f} s")
     print(f"  simulate_batch (settle_tol {SETTLE_TOL:g}): {batch * 1e3:.1f} ms "
           f"-> speed-up x{base / batch:.0f}")
+    print(f"  the same on the block kernel (rig-effects path): {best['block'] * 1e3:.1f} ms "
+          f"-> block / ideal-loop kernel = {best['block'] / batch:.2f}")
     if reference is None:
         print(f"  reference kernel: {REFERENCE} not found, skipped")
     else:
@@ -129,3 +171,5 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+    if "--pso" in sys.argv[1:]:
+        pso_search()
