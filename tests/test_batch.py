@@ -459,10 +459,10 @@ def test_rig_effects_match_the_rig_loop(plant, K_lqr, rig_batch, case):
 
 def test_rig_cases_cover_every_stop_and_saturation(rig_batch):
     batch, _ = rig_batch
-    names = dict(zip(RIG_CASES, batch.status_names()))
+    names = dict(zip(RIG_CASES, batch.status_names(), strict=True))
     assert names["all_leaves_track"] == "left_track" and names["long_delay_falls"] == "fell"
     assert names["all"] == "completed" and batch.t_end[list(RIG_CASES).index("all")] == RIG_T
-    saturated = dict(zip(RIG_CASES, batch.max_abs_u == RIG_U_MAX))
+    saturated = dict(zip(RIG_CASES, batch.max_abs_u == RIG_U_MAX, strict=True))
     assert saturated["angle_encoders"] and saturated["long_delay_falls"]
 
 
@@ -501,7 +501,7 @@ def test_seeded_noise_is_the_rigs_sequence_of_draws(K_lqr):
     n_samples = round(RIG_T / TS)
     seeds, std = np.array([3, 11]), np.array([[1e-3, 2e-3, 3e-3], [4e-3, 0.0, 1e-2]])
     drawn = []
-    for seed, s in zip(seeds, std):
+    for seed, s in zip(seeds, std, strict=True):
         rng = np.random.default_rng(seed)
         drawn.append([rng.normal(0.0, 1.0, 3) * s for _ in range(n_samples)])  # the rig's draws
     drawn = np.array(drawn)
@@ -619,7 +619,7 @@ def test_feedback_excludes_the_constant_law(swing_plan):
     _, tvf = swing_plan
     with pytest.raises(ConfigError, match="either feedback or K"):
         simulate_batch(Params(), np.zeros(6), np.zeros(6), 1.0, feedback=tvf)
-    with pytest.raises(ConfigError, match="sample_time 0.002 s differs"):
+    with pytest.raises(ConfigError, match=r"sample_time 0\.002 s differs"):
         simulate_batch(Params(), None, np.zeros(6), 1.0, sample_time=2e-3,
                        feedback=TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, 5e-3))
 

@@ -570,36 +570,20 @@ def _lane_params_impl(P, F, i):
                             F[_P + 9, i], F[_P + 10, i], F[_P + 11, i], F[_P + 12, i])
 
 
-def _quad_states(QD, F, i, d_quad, h, z1, z2, z3, z4, xr):
-    """``d_quad`` plus the state part of the quadratic over the step (QD None: none)."""
+@numba.njit(inline="always")
+def _quad_states(F, i, d_quad, h, z1, z2, z3, z4, xr):
+    """``d_quad`` plus the state part of the quadratic over the step (zero weights: none)."""
+    q = (F[_QD, i], F[_QD + 1, i], F[_QD + 2, i], F[_QD + 3, i], F[_QD + 4, i], F[_QD + 5, i])
+    return d_quad + h / 6.0 * (_ws(z1, xr, q) + 2.0 * (_ws(z2, xr, q) + _ws(z3, xr, q))
+                               + _ws(z4, xr, q))
 
 
-@overload(_quad_states, inline="always")
-def _quad_states_impl(QD, F, i, d_quad, h, z1, z2, z3, z4, xr):
-    if isinstance(QD, numba.types.NoneType):
-        return lambda QD, F, i, d_quad, h, z1, z2, z3, z4, xr: d_quad
-
-    def impl(QD, F, i, d_quad, h, z1, z2, z3, z4, xr):
-        q = (F[_QD, i], F[_QD + 1, i], F[_QD + 2, i], F[_QD + 3, i], F[_QD + 4, i], F[_QD + 5, i])
-        return d_quad + h / 6.0 * (_ws(z1, xr, q) + 2.0 * (_ws(z2, xr, q) + _ws(z3, xr, q))
-                                   + _ws(z4, xr, q))
-    return impl
-
-
+@numba.njit(inline="always")
 def _bands(band, F, i, z, zn, xr, t0, h, t_new, take):
-    """Update of the lane's last_outside over the step (band None: not tracked)."""
-
-
-@overload(_bands, inline="always")
-def _bands_impl(band, F, i, z, zn, xr, t0, h, t_new, take):
-    if isinstance(band, numba.types.NoneType):
-        return lambda band, F, i, z, zn, xr, t0, h, t_new, take: None
-
-    def impl(band, F, i, z, zn, xr, t0, h, t_new, take):
-        for j in range(6):
-            last = _last_outside(F[_LO + j, i], z[j] - xr[j], zn[j] - xr[j], band[j], t0, h, t_new)
-            F[_LO + j, i] = last if take else F[_LO + j, i]
-    return impl
+    """Update of the lane's last_outside over the step (an inf band: never outside)."""
+    for j in range(6):
+        last = _last_outside(F[_LO + j, i], z[j] - xr[j], zn[j] - xr[j], band[j], t0, h, t_new)
+        F[_LO + j, i] = last if take else F[_LO + j, i]
 
 
 def _load_lane(P, QD, F, i, row, X0, K, XR, UEQ, R):
@@ -609,14 +593,12 @@ def _load_lane(P, QD, F, i, row, X0, K, XR, UEQ, R):
 @overload(_load_lane, inline="always")
 def _load_lane_impl(P, QD, F, i, row, X0, K, XR, UEQ, R):
     per_row = not isinstance(P, numba.types.BaseTuple)
-    with_q = not isinstance(QD, numba.types.NoneType)
 
     def impl(P, QD, F, i, row, X0, K, XR, UEQ, R):
         for j in range(6):
             F[_Z + j, i], F[_K + j, i], F[_XR + j, i] = X0[row, j], K[row, j], XR[row, j]
             F[_LO + j, i] = 0.0
-            if with_q:
-                F[_QD + j, i] = QD[row, j]
+            F[_QD + j, i] = QD[row, j]
         if per_row:
             for j in range(13):
                 F[_P + j, i] = P[row, j]
@@ -738,7 +720,7 @@ def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_st
             d_ise = a * (t0 * _ws(z, xr, wt) + 2.0 * t_mid * (_ws(z2, xr, wt) + _ws(z3, xr, wt))
                          + (t0 + h) * _ws(z4, xr, wt))
             d_eff = h * (u * u)
-            d_quad = _quad_states(QD, F, i, F[_R, i] * d_eff, h, z, z2, z3, z4, xr)
+            d_quad = _quad_states(F, i, F[_R, i] * d_eff, h, z, z2, z3, z4, xr)
             take = u_ok & np.isfinite(zn[0] + zn[1] + zn[2] + zn[3] + zn[4] + zn[5] + d_ise
                                       + d_quad + d_eff + u)  # else: not taken, diverged
             _bands(band, F, i, z, zn, xr, t0, h, t_new, take)
@@ -917,7 +899,7 @@ def _param_rows(params: Params | np.ndarray) -> np.ndarray:
     arr = _rows("params", params, _N_PARAMS,
                 f"({_N_PARAMS},) or (n, {_N_PARAMS}) (rows of Params.as_tuple())")
     unique, first = np.unique(arr, axis=0, return_index=True)
-    for row, index in zip(unique, first):
+    for row, index in zip(unique, first, strict=True):
         try:
             Params(*(float(v) for v in row))
         except ParameterError as exc:
@@ -1098,8 +1080,7 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
         shared = len(per_row["params"]) == 1
         _ideal_kernel(order, tuple(float(v) for v in rows["params"][0]) if shared
                       else rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"],
-                      rows["q_diag"] if np.any(rows["q_diag"] > 0) else None, rows["r"], w,
-                      bands if np.any(bands < np.inf) else None, h, n_steps, t_final, *scalars,
+                      rows["q_diag"], rows["r"], w, bands, h, n_steps, t_final, *scalars,
                       min(numba.get_num_threads(), -(-len(order) // _PAD)), out.status,
                       out.t_end, out.x_final, out.max_abs_u, out.effort, out.itse,
                       out.quadratic, out.last_outside)
