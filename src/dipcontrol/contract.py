@@ -24,8 +24,11 @@ State order and units everywhere: ``x = [x, xdot, theta1, theta1dot, theta2, the
 ``u_eq``
     Feed-forward force at that set-point (N); 0 upright.
 ``estimator``
-    None for state feedback; the filter (``KalmanFilter`` or ``DiscreteKalmanFilter``) of an
-    output-feedback controller, which the loop runs.
+    None for state feedback; the filter (``KalmanFilter``, ``DiscreteKalmanFilter`` or
+    ``dipcontrol.ekf.ExtendedKalmanFilter``) of an output-feedback controller, which the loop
+    runs: it calls ``estimator.start()`` once per run and runs the filter that returns (a
+    steady-state filter returns itself; a filter with memory, a fresh copy), with
+    ``update(xhat_pred, y)`` / ``predict(xhat, u)`` at each sample of a discrete filter.
 ``weights``
     ``(Q (6, 6), R)`` the controller was designed with, the default weights of the run's
     quadratic cost; None when it has none.

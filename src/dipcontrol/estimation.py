@@ -119,6 +119,10 @@ class _SteadyStateFilter:
 
     KIND = ""
 
+    def start(self) -> _SteadyStateFilter:
+        """The filter a loop runs (the contract's hook): itself, a steady-state filter has no memory."""
+        return self
+
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (type, gain L, noise covariances W and V, sample time)."""
         return {"type": self.KIND, "L": self.L.tolist(), "W": self.W.tolist(),
@@ -235,7 +239,7 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
         return {**super().describe(), "M": self.M.tolist()}
 
 
-Estimator = KalmanFilter | DiscreteKalmanFilter
+Estimator = KalmanFilter | DiscreteKalmanFilter  # and dipcontrol.ekf.ExtendedKalmanFilter
 
 
 @dataclass(frozen=True, eq=False, init=False)

@@ -9,6 +9,9 @@ the track ``|x| <= x_max``, with no fall angle (the swing passes through the bot
 :func:`robustness_cases` runs the issue's ten perturbations with the controller designed on the
 nominal plant and the simulated plant (or loop) perturbed; a case succeeds when the run ends
 "stabilized" at the plan's end state and never leaves the track.
+:func:`robustness_cases_batch` runs the same cases on the batch kernel (a fast proxy for weight
+searches) and :func:`monte_carlo_swingup` runs the plan's tracker on many plants with parameter
+errors at once (:func:`dipcontrol.sim.batch.simulate_batch` with the TVLQR as ``feedback``).
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ from dipcontrol.params import Params
 from dipcontrol.planning import Plan, plan_swingup
 from dipcontrol.sim import RigEffects, simulate
 from dipcontrol.sim.trajectory import Trajectory
+
+#: Resolution of the worst track excursion of a batch (bisection on the kernel's band test), m.
+EXCURSION_TOL = 5e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,3 +133,149 @@ def robustness_cases(plan: Plan, controller: TimeVaryingFeedback | None = None,
                      "max_abs_u": float(np.abs(run.u).max()),
                      "max_abs_x": float(np.abs(run.x[:, 0]).max())})
     return rows
+
+
+def _batch_runner(plan: Plan, controller: TimeVaryingFeedback, t_final: float, dt: float,
+                  rows: np.ndarray, x0: np.ndarray, **rig: Any) -> Any:
+    """A function of an optional cart band (m) that runs the batch of a tracked plan."""
+    from dipcontrol.sim.batch import simulate_batch
+
+    def run(cart_band: float | None = None) -> Any:
+        band = None if cart_band is None else np.array([cart_band] + [np.inf] * 5)
+        return simulate_batch(rows, None, x0, t_final, dt=dt, u_max=plan.u_max, x_max=plan.x_max,
+                              fall_angle=np.inf, band=band, feedback=controller, **rig)
+
+    return run
+
+
+def worst_excursion(run: Any, x_max: float | None, first: Any, tol: float = EXCURSION_TOL) -> float:
+    """Largest ``|x|`` (m) over a batch's rows, to ``tol``, by bisection on its cart band test.
+
+    ``run(band)`` runs the batch with the cart band ``band`` (its ``last_outside[:, 0] > 0``
+    where ``|x| > band`` at some step end); ``first`` is the run without a band. A row that
+    left the track went past ``x_max``, so the answer is then ``x_max`` (reached).
+    """
+    from dipcontrol.sim.batch import LEFT_TRACK
+
+    if x_max is not None and np.any(first.status == LEFT_TRACK):
+        return float(x_max)
+    lo, hi = 0.0, float(x_max) if x_max is not None else 10.0
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if np.any(run(mid).last_outside[:, 0] > 0):
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+@dataclass(frozen=True, eq=False)
+class SwingUpMonteCarlo:
+    """A tracked plan on ``samples`` plants with parameter errors (batch kernel, RK4, ZOH at ``dt``).
+
+    Attributes
+    ----------
+    samples, spread, seed : plants, relative error (uniform in +-spread) and its seed
+    success : (n,) bool, "recovered" at the plan's end state after ``t_final`` (not left the track)
+    status : (n,) batch status names;  peak_force : (n,) largest applied |u|, N
+    worst_abs_x : largest |x| over all rows, m (to :data:`EXCURSION_TOL`; ``x_max`` if one left)
+    params : (n, 13) the sampled parameter rows;  t_final, dt : s;  seconds : wall time, s
+    """
+
+    samples: int
+    spread: float
+    seed: int
+    success: np.ndarray
+    status: tuple[str, ...]
+    peak_force: np.ndarray
+    worst_abs_x: float
+    params: np.ndarray
+    t_final: float
+    dt: float
+    seconds: float
+
+    @property
+    def success_rate(self) -> float:
+        return float(self.success.mean())
+
+    def to_dict(self) -> dict[str, Any]:
+        counts = {name: self.status.count(name) for name in sorted(set(self.status))}
+        return {"samples": self.samples, "spread": self.spread, "seed": self.seed,
+                "success_rate": self.success_rate, "successes": int(self.success.sum()),
+                "status_counts": counts, "worst_abs_x": self.worst_abs_x,
+                "worst_abs_u": float(self.peak_force.max()), "t_final": self.t_final, "dt": self.dt,
+                "seconds": self.seconds}
+
+
+def monte_carlo_swingup(plan: Plan, controller: TimeVaryingFeedback | None = None, samples: int = 100,
+                        spread: float = 0.05, seed: int = 0, t_final: float | None = None,
+                        dt: float = 1e-3) -> SwingUpMonteCarlo:
+    """Run the plan's tracker (designed on the nominal plant) on ``samples`` perturbed plants at once.
+
+    The parameters of :data:`dipcontrol.robustness.PERTURBED` are scaled by U(1 - spread,
+    1 + spread) (:func:`~dipcontrol.robustness.sample_params`); every row starts at the plan's
+    start, saturated at ``u_max``, on the track ``x_max``, with no fall angle; ``t_final``
+    default ``T + 3`` s. Success: "recovered" (:func:`dipcontrol.metrics.recovered`) at the
+    plan's end state, windings included.
+    """
+    from dipcontrol.metrics import recovered
+    from dipcontrol.robustness import sample_params
+    from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES
+
+    clock = time.perf_counter()
+    ctrl = controller if controller is not None else plan.controller()
+    t_final = plan.T + 3.0 if t_final is None else float(t_final)
+    rows = sample_params(plan.params, samples, spread, seed)
+    run = _batch_runner(plan, ctrl, t_final, dt, rows, plan.x0)
+    first = run()
+    ok = recovered(first.x_final, first.status == COMPLETED, plan.x_goal)
+    worst = worst_excursion(run, plan.x_max, first)
+    return SwingUpMonteCarlo(samples=rows.shape[0], spread=float(spread), seed=int(seed), success=ok,
+                             status=tuple(STATUS_NAMES[c] for c in first.status),
+                             peak_force=first.max_abs_u, worst_abs_x=worst, params=rows,
+                             t_final=t_final, dt=dt, seconds=time.perf_counter() - clock)
+
+
+def robustness_cases_batch(plan: Plan, controller: TimeVaryingFeedback | None = None,
+                           t_final: float | None = None, dt: float = 1e-3,
+                           excursions: bool = True) -> list[dict[str, Any]]:
+    """The ten cases of :func:`robustness_case_list` on the batch kernel (two calls; a fast proxy).
+
+    The plant cases run with the law held over steps of ``dt`` (RK4), the sampled ones at 5 ms
+    with their delay and (finite-difference velocity) sensor noise, as the rig loop does for a
+    state-feedback controller. Same keys as :func:`robustness_cases` (``max_abs_x`` to
+    :data:`EXCURSION_TOL`; NaN with ``excursions=False``, which skips the bisection).
+    """
+    from dipcontrol.metrics import recovered
+    from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES
+
+    ctrl = controller if controller is not None else plan.controller()
+    t_final = plan.T + 3.0 if t_final is None else float(t_final)
+    cases = robustness_case_list(plan.params)
+    out: dict[str, dict[str, Any]] = {}
+    for sampled in (False, True):
+        group = [c for c in cases if (c[3] is not None) == sampled]
+        rows = np.array([c[1].as_tuple() for c in group], dtype=float)
+        x0 = plan.x0 + np.array([c[2] for c in group])
+        rig: dict[str, Any] = {}
+        if sampled:
+            rig = {"sample_time": 0.005, "delay": np.array([c[3].delay for c in group]),
+                   "noise_std": np.array([c[3].noise_std or (0.0, 0.0, 0.0) for c in group]),
+                   "seeds": np.array([c[3].seed for c in group])}
+        run = _batch_runner(plan, ctrl, t_final, dt, rows, x0, **rig)
+        first = run()
+        ok = recovered(first.x_final, first.status == COMPLETED, plan.x_goal)
+        for i, (name, *_rest) in enumerate(group):
+            if not excursions:
+                out[name] = {"case": name, "status": STATUS_NAMES[first.status[i]],
+                             "success": bool(ok[i]), "max_abs_u": float(first.max_abs_u[i]),
+                             "max_abs_x": float("nan")}
+                continue
+            single = _batch_runner(plan, ctrl, t_final, dt, rows[i:i + 1], x0[i:i + 1],
+                                   **{k: v[i:i + 1] if isinstance(v, np.ndarray) else v
+                                      for k, v in rig.items()})
+            res_i = single()
+            out[name] = {"case": name, "status": STATUS_NAMES[first.status[i]], "success": bool(ok[i]),
+                         "max_abs_u": float(first.max_abs_u[i]),
+                         "max_abs_x": worst_excursion(single, plan.x_max, res_i)}
+    return [out[c[0]] for c in cases]

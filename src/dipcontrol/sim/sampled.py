@@ -50,7 +50,8 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3,
         raise ConfigError(f"unknown fixed-step method {method!r}; use {' or '.join(METHODS)}")
     dt = check.positive("dt", dt, unit="s")
     ctrl = loop.controller
-    estimator = ctrl.estimator
+    # a filter with memory (an extended Kalman filter's covariance) runs as a fresh copy per run
+    estimator = None if ctrl.estimator is None else ctrl.estimator.start()
     own = ctrl.sample_time
     Ts = effects.sample_time or own or dt
     if own is not None and estimator is None and abs(own - Ts) > 1e-12 * Ts:
