@@ -117,21 +117,32 @@ def robustness_case_list(params: Params) -> list[tuple[str, Params, np.ndarray, 
 
 
 def robustness_cases(plan: Plan, controller: TimeVaryingFeedback | None = None,
-                     t_final: float | None = None) -> list[dict[str, Any]]:
+                     t_final: float | None = None, estimator: bool = True) -> list[dict[str, Any]]:
     """Run the ten perturbations (controller designed on the plan's plant); one dict per case.
 
     Each: ``case``, ``status``, ``success`` (stabilized at the plan's end, on the track),
-    ``max_abs_u`` (N), ``max_abs_x`` (m).
+    ``max_abs_u`` (N), ``max_abs_x`` (m), ``estimator`` (what gave the law its velocities).
+    With ``estimator`` (default) the sensor-noise case runs the law on the estimate of an
+    :class:`~dipcontrol.ekf.ExtendedKalmanFilter` designed for that noise at the loop's 5 ms
+    (output feedback, as the issue asks); without, on finite-difference velocities.
     """
+    from dipcontrol.ekf import ExtendedKalmanFilter, OutputFeedback
+
     ctrl = controller if controller is not None else plan.controller()
     t_final = plan.T + 3.0 if t_final is None else t_final
     rows = []
     for name, params, dx0, effects in robustness_case_list(plan.params):
-        run = simulate(DoublePendulumCart(params), ctrl, plan.x0 + dx0, t_final, u_max=plan.u_max,
+        law, how = ctrl, "true state" if effects is None or not effects.sensor_effects else \
+            "finite differences"
+        if estimator and effects is not None and effects.noise_std is not None:
+            V = np.square(np.maximum(effects.noise_std, 1e-6))
+            law = OutputFeedback(ctrl, ExtendedKalmanFilter(plan.params, V, effects.sample_time))
+            how = "extended Kalman filter"
+        run = simulate(DoublePendulumCart(params), law, plan.x0 + dx0, t_final, u_max=plan.u_max,
                        x_max=plan.x_max, fall_angle=None, effects=effects)
         rows.append({"case": name, "status": run.status, "success": run.status == "stabilized",
                      "max_abs_u": float(np.abs(run.u).max()),
-                     "max_abs_x": float(np.abs(run.x[:, 0]).max())})
+                     "max_abs_x": float(np.abs(run.x[:, 0]).max()), "estimator": how})
     return rows
 
 
@@ -279,3 +290,23 @@ def robustness_cases_batch(plan: Plan, controller: TimeVaryingFeedback | None = 
                          "max_abs_u": float(first.max_abs_u[i]),
                          "max_abs_x": worst_excursion(single, plan.x_max, res_i)}
     return [out[c[0]] for c in cases]
+
+
+def swingup_robustness(plan: Plan, controller: TimeVaryingFeedback | None = None, samples: int = 100,
+                       spread: float = 0.05, seed: int = 0,
+                       t_final: float | None = None) -> tuple[dict[str, Any], SwingUpMonteCarlo]:
+    """The ten cases (exact simulators, EKF in the noise case) and the batch Monte Carlo of a plan.
+
+    Returns the JSON-ready summary (``cases``, ``cases_passed``, ``monte_carlo``,
+    ``worst_abs_x`` (m) and ``worst_abs_u`` (N) over the cases and the Monte Carlo) and the
+    :class:`SwingUpMonteCarlo` (for its plot).
+    """
+    ctrl = controller if controller is not None else plan.controller()
+    cases = robustness_cases(plan, ctrl, t_final=t_final)
+    mc = monte_carlo_swingup(plan, ctrl, samples=samples, spread=spread, seed=seed, t_final=t_final)
+    summary = {"cases": cases, "cases_passed": sum(c["success"] for c in cases),
+               "monte_carlo": mc.to_dict(),
+               "worst_abs_x": max(mc.worst_abs_x, *(c["max_abs_x"] for c in cases)),
+               "worst_abs_u": max(float(mc.peak_force.max()), *(c["max_abs_u"] for c in cases)),
+               "u_max": plan.u_max, "x_max": plan.x_max}
+    return summary, mc

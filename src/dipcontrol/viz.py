@@ -376,3 +376,36 @@ def plot_plan_tracking(t_plan: np.ndarray, x_plan: np.ndarray, u_plan: np.ndarra
     ax.set_xlabel("time (s)")
     ax.legend(loc="best", fontsize="small")
     return fig
+
+
+def plot_swingup_robustness(summary: Mapping[str, Any], peak_force: np.ndarray,
+                            success: np.ndarray) -> Figure:
+    """The ten swing-up cases (peak |x| in m, peak |u| in N, against the limits) and the Monte Carlo.
+
+    ``summary`` is the dict of :func:`dipcontrol.swingup.swingup_robustness`; ``peak_force``
+    (n,) N and ``success`` (n,) bool are its Monte Carlo rows.
+    """
+    fig = new_figure(10.0, 4.2)
+    ax1, ax2, ax3 = fig.subplots(1, 3)
+    cases = summary["cases"]
+    y = np.arange(len(cases))
+    colors = ["tab:green" if c["success"] else "tab:red" for c in cases]
+    for ax, key, limit, label in ((ax1, "max_abs_x", summary["x_max"], "peak |x| (m)"),
+                                  (ax2, "max_abs_u", summary["u_max"], "peak |u| (N)")):
+        ax.barh(y, [c[key] for c in cases], color=colors)
+        if limit is not None:
+            ax.axvline(limit, color="tab:red", ls=":", lw=1)
+        ax.set_xlabel(label)
+        ax.set_yticks(y)
+        ax.invert_yaxis()
+    ax1.set_yticklabels([c["case"] for c in cases], fontsize="small")
+    ax2.set_yticklabels([])
+    ax3.hist([peak_force[success], peak_force[~success]], bins=20, stacked=True,
+             color=["tab:green", "tab:red"], label=["recovered", "failed"])
+    ax3.set_xlabel("peak |u| (N), Monte Carlo")
+    ax3.set_ylabel("plants")
+    ax3.legend(loc="best", fontsize="small")
+    mc = summary["monte_carlo"]
+    fig.suptitle(f"swing-up robustness: {summary['cases_passed']} of {len(cases)} cases; "
+                 f"{mc['success_rate']:.0%} of {mc['samples']} plants (+-{100 * mc['spread']:g} %)")
+    return fig

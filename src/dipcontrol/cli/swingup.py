@@ -46,6 +46,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--delay", type=float, metavar="S", help="computation delay, s")
     r.add_argument("--noise-std", type=float, nargs=3, metavar=("X", "T1", "T2"),
                    help="sensor noise std on x (m), theta1, theta2 (rad)")
+    m = p.add_argument_group("robustness (off by default)")
+    m.add_argument("--monte-carlo", type=int, metavar="N", help="also run the ten robustness cases "
+                   "and N plants with parameter errors (batch kernel); writes robustness.json/.png")
+    m.add_argument("--spread", type=float, default=5.0, metavar="PCT",
+                   help="Monte Carlo parameter errors uniform in +-PCT %% (default 5)")
     p.add_argument("--out", metavar="DIR", help="results folder (default runs/<time>-swingup)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -116,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
     params, opts = options_from_args(args)
     out = Path(args.out) if args.out else default_out_dir("swingup")
     check_out_dir(out, args.force)
+    if args.monte_carlo is not None and (args.monte_carlo < 1 or not 0 <= args.spread < 100):
+        raise ConfigError(f"--monte-carlo takes a number of plants >= 1 and --spread a percentage in "
+                          f"[0, 100), got {args.monte_carlo} and {args.spread}")
     try:
         result = swing_up(params, x0=opts["from"], u_max=opts["u_max"], x_max=opts["x_max"], T=opts["T"],
                           t_final=opts["t_final"], effects=_effects(opts), N=opts["N"],
@@ -124,6 +132,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(str(exc)) from None
     plan, traj = result.plan, result.trajectory
     summary = {**result.to_dict(), "seconds": time.perf_counter() - clock, "out_dir": str(out)}
+    robust = None
+    if args.monte_carlo is not None:
+        from dipcontrol.swingup import swingup_robustness
+
+        robust = swingup_robustness(plan, result.controller, samples=args.monte_carlo,
+                                    spread=args.spread / 100, seed=opts["seed"], t_final=opts["t_final"])
+        summary["robustness"] = robust[0]
     metrics = {**summary, "closed_loop": evaluate(traj), "command": command_line(args),
                "params": params.to_dict()}
     with staged_folder(out) as tmp:
@@ -138,6 +153,12 @@ def run(args: argparse.Namespace) -> int:
         dense = np.linspace(0.0, plan.T, 4 * plan.N + 1)
         save_figure(plot_plan_tracking(dense, plan.state_at(dense), plan.force_at(dense), traj,
                                        plan.u_max, plan.x_max), tmp / "swingup")
+        if robust is not None:
+            from dipcontrol.viz import plot_swingup_robustness
+
+            (tmp / "robustness.json").write_text(dumps(robust[0]), encoding="utf-8")
+            save_figure(plot_swingup_robustness(robust[0], robust[1].peak_force, robust[1].success),
+                        tmp / "robustness")
         if not args.no_animation:
             from dipcontrol.animation import Animator
             from dipcontrol.model import DoublePendulumCart
@@ -157,6 +178,22 @@ def run(args: argparse.Namespace) -> int:
         when = "never" if math.isnan(caught) else f"{caught:.2f} s"
         print(f"status: {summary['status']} ({traj.message}); caught at {when}; "
               f"max |u| = {summary['max_abs_u']:.2f} N, max |x| = {summary['max_abs_x']:.3f} m")
+        if robust is not None:
+            print(_robustness_table(robust[0]))
         print(f"wrote plan.csv, trajectory.csv, metrics.json, scenario.toml, plots"
               f"{'' if args.no_animation else ', animation.gif'} and report.html to {out}")
     return 0
+
+
+def _robustness_table(r: dict[str, Any]) -> str:
+    """The ten cases and the Monte Carlo as a plain-text table."""
+    lines = [f"{'case':30s} {'status':12s} {'max|u| N':>9} {'max|x| m':>9}  velocities from"]
+    for c in r["cases"]:
+        lines.append(f"{c['case']:30s} {c['status']:12s} {c['max_abs_u']:9.2f} {c['max_abs_x']:9.3f}  "
+                     f"{c['estimator']}")
+    mc = r["monte_carlo"]
+    lines.append(f"{r['cases_passed']} of {len(r['cases'])} cases swing up and stay on the rail; "
+                 f"Monte Carlo: {mc['successes']} of {mc['samples']} plants "
+                 f"(+-{100 * mc['spread']:g} %) recovered, "
+                 f"worst |x| {mc['worst_abs_x']:.3f} m, worst |u| {mc['worst_abs_u']:.2f} N")
+    return "\n".join(lines)
