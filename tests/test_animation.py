@@ -166,3 +166,19 @@ def test_mp4_frames_and_size(tmp_path, fall_run, paper_plant):
     assert sum(1 for _ in reader) == anim.n_frames
     width, height = anim.figure.get_size_inches() * 50
     assert tuple(meta["size"]) == (round(width) // 2 * 2, round(height) // 2 * 2)
+
+
+def test_track_limits_are_drawn_when_the_run_had_one(paper_plant, paper_linear):
+    """A run on a finite track shows its end stops at +-x_max (and the view includes them)."""
+    ctrl = LQR(paper_linear, np.eye(6), 1.0)
+    run = simulate(paper_plant, ctrl, X0, 0.5, x_max=0.7)
+    anim = Animator(run, paper_plant)
+    stops = [line for line in anim.ax.lines if line.get_label().startswith("track |x| <=")]
+    assert len(stops) == 1 and stops[0].get_label() == "track |x| <= 0.7 m"
+    xs = sorted({float(x) for line in anim.ax.lines for x in line.get_xdata()
+                 if line.get_color() == "tab:red" and len(line.get_xdata()) == 2})
+    assert xs == [-0.7, 0.7]
+    lo, hi = anim.ax.get_xlim()
+    assert lo < -0.7 and hi > 0.7
+    free = Animator(simulate(paper_plant, ctrl, X0, 0.5), paper_plant)
+    assert not [line for line in free.ax.lines if line.get_label().startswith("track")]

@@ -112,7 +112,7 @@ def test_open_loop_replay_follows_the_plan(plan):
 
 def test_tvlqr_ends_in_the_upright_lqr_without_a_jump(plan, paper_plant):
     ctrl = plan.controller()
-    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.5)  # the defaults, typed
+    lqr = LQR(paper_plant.linearize(), np.diag([100.0, 1, 200, 1, 200, 1]), 0.5)  # the defaults, typed
     assert np.allclose(ctrl.S[-1], lqr.S, rtol=1e-9, atol=1e-9)
     assert np.allclose(ctrl.K[-1], lqr.K, rtol=1e-9, atol=1e-9)
     assert ctrl.u_ff[-1] == 0.0 and np.allclose(ctrl.x_ref, plan.x_goal)
@@ -128,7 +128,7 @@ def test_riccati_of_a_resting_reference_stays_at_the_care_solution(paper_plant):
 
     ctrl = tvlqr(paper_plant.params, lambda t: np.zeros((np.size(t), 6)),
                  lambda t: np.zeros(np.size(t)), 1.0, dt=0.01)
-    lqr = LQR(paper_plant.linearize(), np.diag([20.0, 1, 50, 1, 50, 1]), 0.5)
+    lqr = LQR(paper_plant.linearize(), np.diag([100.0, 1, 200, 1, 200, 1]), 0.5)
     assert np.abs(ctrl.S - lqr.S).max() < 1e-6 * np.abs(lqr.S).max()
 
 

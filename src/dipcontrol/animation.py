@@ -96,6 +96,8 @@ class Animator:
         self._x_ref = float(traj.x_ref[0])
         u_max = traj.inputs.get("u_max")
         self._u_scale = float(u_max) if u_max else max(float(np.abs(self._force).max()), 1e-12)
+        x_max = traj.inputs.get("x_max")
+        self._x_max = None if x_max is None else float(x_max)  # the track's end stops, drawn when given
         self._size = plant.params.L1 + plant.params.L2
         self._trail_len = round(self.trail / step)
         self._build_figure()
@@ -114,14 +116,18 @@ class Animator:
         reach = max(self._cart_w / 2, self._arrow_max)
         rail_y = -self._cart_h / 2
         pad = 0.08 * s
-        ax.set_xlim(min(xs.min(), cart_x.min() - reach, self._x_ref) - pad,
-                    max(xs.max(), cart_x.max() + reach, self._x_ref) + pad)
+        stops = [] if self._x_max is None else [-self._x_max, self._x_max]
+        ax.set_xlim(min(xs.min(), cart_x.min() - reach, self._x_ref, *stops) - pad,
+                    max(xs.max(), cart_x.max() + reach, self._x_ref, *stops) + pad)
         ax.set_ylim(min(ys.min(), rail_y) - pad, max(ys.max(), rail_y) + 2.5 * pad)  # text room
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("height (m)")
         ax.axhline(rail_y, color="0.35", lw=2, zorder=1)
         ax.axvline(self._x_ref, color="tab:green", ls="--", lw=1, zorder=1)
+        for i, stop in enumerate(stops):  # the cart's centre may not pass |x| = x_max
+            ax.plot([stop, stop], [rail_y - pad / 2, rail_y + self._cart_h], color="tab:red", lw=3,
+                    solid_capstyle="butt", zorder=2, label=f"track |x| <= {self._x_max:g} m" if i else None)
         ax.plot([self._x_ref], [rail_y], marker="^", color="tab:green", ms=9, ls="",
                 label=f"set-point x = {self._x_ref:g} m", zorder=2)
         moving = {"animated": True}
