@@ -129,7 +129,8 @@ def test_cli_swingup_monte_carlo_writes_table_json_and_plot(tmp_path, capsys):
 
     out = tmp_path / "mc"
     code = cli.main(["swingup", "--preset", "uniform-rods", "--T", "1.8", "--N", "40", "--starts", "1",
-                     "--monte-carlo", "20", "--t-final", "3.2", "--json", "--no-animation", "--out", str(out)])
+                     "--monte-carlo", "20", "--t-final", "2.4", "--json", "--no-animation",
+                     "--out", str(out)])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     r = json.loads(captured.out)["robustness"]
