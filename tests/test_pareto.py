@@ -98,7 +98,7 @@ def test_paper_designs_against_the_front(front):
         if not d["stabilises"]:
             continue
         v = np.array([d["values"]["settling_s"], d["values"]["peak_force_N"]])
-        covered = bool(np.any(np.all(F <= v * (1 + 1e-6), axis=1)))
+        covered = bool(np.any(np.all(v * (1 + 1e-6) >= F, axis=1)))
         assert covered == d["covered"], name
         if name in doc["seeded_designs"]:
             assert covered, name
