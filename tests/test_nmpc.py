@@ -1,0 +1,172 @@
+"""The nonlinear MPC: LQR equivalence, hard limits, recovery beyond LQR, determinism, rig, failure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dipcontrol import nmpc
+from dipcontrol.contract import Controller
+from dipcontrol.controllers import DLQR
+from dipcontrol.metrics import recovered
+from dipcontrol.model import DoublePendulumCart
+from dipcontrol.params import Params
+from dipcontrol.presets import CONTROLLER_PRESETS, controller_preset
+from dipcontrol.sim import RigEffects, simulate
+
+U_MAX, X_MAX = 20.0, 0.5
+PLANT = DoublePendulumCart(Params())
+
+
+def tilt(deg: float) -> np.ndarray:
+    a = np.deg2rad(deg)
+    return np.array([0.0, 0.0, a, 0.0, a, 0.0])
+
+
+def test_contract():
+    ctrl = nmpc.NMPC(horizon=10)
+    assert isinstance(ctrl, Controller)
+    assert ctrl.sample_time == 0.02 and ctrl.estimator is None and ctrl.u_eq == 0.0
+    assert ctrl.describe()["type"] == "nmpc"
+    moved = ctrl.with_setpoint([0.1, 0, 0, 0, 0, 0])
+    assert moved.x_ref[0] == 0.1 and ctrl.x_ref[0] == 0.0
+
+
+@pytest.mark.parametrize("solver", ["qpoases", "daqp", "qrqp"])
+def test_first_move_equals_dlqr_without_active_constraints(solver):
+    """Unconstrained, converged, near upright: u_0 = -K x0 of the DLQR of the same Q, R, Ts
+    (the terminal cost is that DLQR's DARE solution), to 1e-4 relative."""
+    Q, R, Ts = [20, 1, 50, 1, 50, 1], 0.05, 0.02
+    ctrl = nmpc.NMPC(horizon=40, sample_time=Ts, Q=Q, R=R, u_max=None, x_max=None,
+                     solver=solver, max_iter_cold=30, tol=1e-12)
+    lqr = DLQR(PLANT.linearize(), Q, R, Ts)
+    x0 = np.array([0.01, -0.02, 0.002, 0.01, -0.001, 0.005])
+    u, expected = ctrl(0.0, x0), -lqr.K[0] @ x0
+    assert abs(u - expected) <= 1e-4 * abs(expected)
+    assert ctrl.stats.status[0] and not ctrl.stats.fallback[0]
+
+
+@pytest.fixture(scope="module")
+def recovery_run():
+    """12 deg equal tilt from rest, |u| <= 20 N, |x| <= 0.5 m, horizon 1 s, real-time iteration."""
+    ctrl = nmpc.NMPC(horizon=50, u_max=U_MAX, x_max=X_MAX)
+    traj = simulate(PLANT, ctrl, tilt(12.0), 6.0, u_max=U_MAX, x_max=X_MAX, max_wall_time=120)
+    return ctrl, traj
+
+
+@pytest.mark.slow
+def test_recovers_a_tilt_no_lqr_preset_recovers_inside_the_limits(recovery_run):
+    ctrl, traj = recovery_run
+    ok = recovered(traj.x[-1:], np.array([traj.status in ("stabilized", "not_settled")]), ctrl.x_ref)
+    assert traj.status == "stabilized" and ok[0]
+    # the hard limits, measured on the closed-loop trajectory of the nonlinear plant
+    assert np.abs(traj.u).max() <= U_MAX + 1e-12
+    assert np.abs(traj.x[:, 0]).max() <= X_MAX
+    assert np.abs(traj.u).max() > 0.99 * U_MAX  # the force limit was active
+    for name in CONTROLLER_PRESETS:  # every LQR preset, saturated, from the same start
+        lqr = simulate(PLANT, controller_preset(name, PLANT.linearize()), tilt(12.0), 6.0,
+                       u_max=U_MAX, x_max=X_MAX)
+        assert lqr.status in ("left_track", "fell"), name
+
+
+@pytest.mark.slow
+def test_statistics_recorded(recovery_run):
+    ctrl, traj = recovery_run
+    st = ctrl.statistics()
+    assert st.steps == round(6.0 / 0.02)
+    assert np.isfinite([st.median_ms, st.p95_ms, st.max_ms]).all() and st.median_ms <= st.p95_ms <= st.max_ms
+    assert st.fallbacks == 0 and st.max_sqp_iterations <= ctrl.max_iter_cold
+    assert set(ctrl.stats.sqp_iterations[1:]) == {1}  # real-time iteration after the cold start
+    recorded = traj.inputs["controller"]["solve_stats"]
+    assert recorded["steps"] == st.steps and recorded["median_ms"] == st.median_ms
+    assert len(traj.inputs["controller"]["solve_times"]["seconds"]) == st.steps
+
+
+def test_constraints_hold_where_saturated_lqr_leaves_the_track():
+    """8 deg: every LQR preset leaves the 0.5 m track; the NMPC stays inside both limits."""
+    start = tilt(8.0)
+    lqr = simulate(PLANT, controller_preset("report", PLANT.linearize()), start, 3.0, u_max=U_MAX,
+                   x_max=X_MAX)
+    assert lqr.status == "left_track"
+    ctrl = nmpc.NMPC(horizon=40, u_max=U_MAX, x_max=X_MAX)
+    traj = simulate(PLANT, ctrl, start, 3.0, u_max=U_MAX, x_max=X_MAX, max_wall_time=60)
+    assert traj.status in ("stabilized", "not_settled")
+    assert np.abs(traj.u).max() <= U_MAX + 1e-12 and np.abs(traj.x[:, 0]).max() <= X_MAX
+    assert np.abs(traj.x[-1, [2, 4]]).max() < np.deg2rad(0.5)
+
+
+@pytest.mark.parametrize("solver", ["daqp", "qpoases"])
+def test_deterministic_repeated_runs_reset_the_warm_start(solver):
+    ctrl = nmpc.NMPC(horizon=25, solver=solver)
+    a = simulate(PLANT, ctrl, tilt(5.0), 1.0, u_max=U_MAX, x_max=X_MAX)
+    first = list(ctrl.stats.status)
+    b = simulate(PLANT, ctrl, tilt(5.0), 1.0, u_max=U_MAX, x_max=X_MAX)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.u, b.u)
+    assert ctrl.stats.status == first and len(first) == 50  # one record per sample, not 100
+
+
+@pytest.mark.slow
+def test_rig_sampling_delay_noise():
+    """The sampled rig loop: 5 ms delay, encoder noise with finite-difference velocities."""
+    rig = RigEffects(sample_time=0.02, delay=0.005, noise_std=(1e-4, 5e-4, 5e-4), seed=3)
+    ctrl = nmpc.NMPC(horizon=25)
+    runs = [simulate(PLANT, ctrl, tilt(5.0), 3.0, u_max=U_MAX, x_max=X_MAX, effects=rig)
+            for _ in range(2)]
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)  # seeded: identical
+    traj = runs[0]
+    assert traj.status in ("stabilized", "not_settled")
+    assert np.abs(traj.u).max() <= U_MAX + 1e-12 and np.abs(traj.x[:, 0]).max() <= X_MAX
+    assert np.abs(traj.x[-1, [2, 4]]).max() < np.deg2rad(1.0)
+
+
+def test_rig_sample_time_must_match():
+    from dipcontrol.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="same sample time"):
+        simulate(PLANT, nmpc.NMPC(horizon=10), tilt(1.0), 0.1, effects=RigEffects(sample_time=0.01))
+
+
+def test_solver_failure_falls_back_and_says_so(monkeypatch):
+    ctrl = nmpc.NMPC(horizon=15)
+    x = tilt(3.0)
+    assert np.isfinite(ctrl(0.0, x))
+    planned = ctrl.predicted[1].copy()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the QP could not be built")
+
+    monkeypatch.setattr(nmpc, "condense", broken)
+    u1 = ctrl(0.02, x)  # the shifted previous solution
+    assert u1 == planned[1] and ctrl.stats.fallback[-1] == "shifted"
+    assert ctrl.stats.status[-1].startswith("error")
+    cold = nmpc.NMPC(horizon=15)
+    u = cold(0.0, x)  # no solution to shift: the LQR, clipped
+    assert cold.stats.fallback == ["lqr"] and cold.statistics().fallbacks == 1
+    assert u == pytest.approx(float(np.clip(-cold.lqr.K[0] @ x, -U_MAX, U_MAX)))
+
+
+def test_bad_options_are_one_line_errors():
+    from dipcontrol.errors import ConfigError
+
+    for kwargs in ({"solver": "acados"}, {"horizon": 0}, {"sample_time": -1.0},
+                   {"x_max": 0.1, "x_margin": 0.2}, {"horizon": 10_000}):
+        with pytest.raises(ConfigError):
+            nmpc.NMPC(**kwargs)
+    with pytest.raises(ConfigError, match="not vectorised"):
+        nmpc.NMPC(horizon=5)(0.0, np.zeros((3, 6)))
+
+
+@pytest.mark.slow
+def test_tracks_a_swingup_plan_inside_the_limits():
+    """A 2.5 s swing-up plan from down-down, tracked at 50 Hz (horizon 0.5 s, RTI), caught."""
+    from dipcontrol.planning import plan_swingup
+
+    plan = plan_swingup(Params(), T=2.5, N=50, starts=1, u_max=U_MAX, x_max=X_MAX)
+    ctrl = nmpc.NMPC(plan.params, horizon=25, plan=plan)
+    assert np.array_equal(ctrl.x_ref, plan.x_goal)
+    traj = plan.simulate(t_final=plan.T + 2.0, controller=ctrl, max_wall_time=120)
+    assert traj.status == "stabilized"
+    assert np.abs(traj.u).max() <= U_MAX + 1e-12 and np.abs(traj.x[:, 0]).max() <= X_MAX
+    assert np.abs(traj.x[-1] - plan.x_goal)[[0, 2, 4]].max() < 1e-2
+    assert ctrl.statistics().fallbacks == 0
