@@ -170,3 +170,41 @@ def test_tracks_a_swingup_plan_inside_the_limits():
     assert np.abs(traj.u).max() <= U_MAX + 1e-12 and np.abs(traj.x[:, 0]).max() <= X_MAX
     assert np.abs(traj.x[-1] - plan.x_goal)[[0, 2, 4]].max() < 1e-2
     assert ctrl.statistics().fallbacks == 0
+
+
+def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):
+    """``dipcontrol run --controller nmpc``: metrics.json, report and plot carry the solve times;
+    the written scenario.toml rebuilds the same NMPC (type = "nmpc" with its keys)."""
+    import json
+
+    from dipcontrol import cli
+    from dipcontrol.scenario import Scenario, build_controller
+
+    out = tmp_path / "run"
+    code = cli.main(["run", "--controller", "nmpc", "--u-max", "20", "--x-max", "0.5", "--t-final", "1",
+                     "--no-animation", "--out", str(out)])
+    assert code == 0 and "solve time median" in capsys.readouterr().out
+    metrics = json.loads((out / "metrics.json").read_text())
+    st = metrics["solve_time"]
+    assert st["steps"] == 50 and st["sample_time_ms"] == 20.0
+    assert st["median_ms"] <= st["p95_ms"] <= st["max_ms"]
+    assert (out / "solve_time.png").is_file()
+    assert "Solve time per step" in (out / "report.html").read_text()
+    scenario = Scenario.from_toml(out / "scenario.toml")
+    rebuilt = build_controller(scenario.controller, PLANT.linearize(), x_ref=scenario.x_ref)
+    assert isinstance(rebuilt, nmpc.NMPC)
+    assert (rebuilt.u_max, rebuilt.x_max, rebuilt.horizon) == (20.0, 0.5, 25)
+    code = cli.main(["run", "--config", str(out / "scenario.toml"), "--no-plots", "--no-animation",
+                     "--no-report", "--json", "--out", str(tmp_path / "again")])
+    again = json.loads(capsys.readouterr().out)
+    assert code == 0 and again["max_abs_u"] == metrics["max_abs_u"]  # deterministic rerun
+
+
+def test_scenario_nmpc_table_errors(tmp_path):
+    from dipcontrol.errors import ConfigError
+    from dipcontrol.scenario import build_controller
+
+    with pytest.raises(ConfigError, match="unknown controller key"):
+        build_controller({"type": "nmpc", "horizons": 3}, PLANT.linearize())
+    with pytest.raises(ConfigError, match="solver"):
+        build_controller({"type": "nmpc", "solver": "acados"}, PLANT.linearize())

@@ -38,7 +38,7 @@ STATE_LABELS = ("x", "ẋ", "θ1", "θ̇1", "θ2", "θ̇2")
 #: Distributions whose versions are listed (dipcontrol's own from the package).
 DEPENDENCIES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pillow")
 #: Plots listed first, in this order; any other plot follows alphabetically.
-PLOT_ORDER = ("states", "velocities", "control", "energy")
+PLOT_ORDER = ("states", "velocities", "control", "energy", "solve_time")
 IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"}
 SIGNAL_UNITS = {"cart": "m", "theta1": "rad", "theta2": "rad"}
 METRIC_COLUMNS = (("rise_time", "rise time (s)"), ("settling_time", "settling time (s), stepinfo"),
@@ -286,6 +286,13 @@ def _controller(metrics: dict[str, Any]) -> str:
     if _rows(ctrl.get("R")):
         out += "<h3>R</h3>" + _table(_rows(ctrl["R"]))
     out += f"<h3>Closed-loop poles</h3><p>{_poles(metrics.get('closed_loop_poles'))}</p>"
+    solve = _dict(metrics.get("solve_time"))
+    if solve:  # an optimising controller: its per-step solve times against its period
+        out += "<h3>Solve time per step (ms)</h3>" + _table(
+            [[solve.get(k) for k in ("median_ms", "p95_ms", "max_ms", "sample_time_ms", "steps",
+                                     "over_period", "fallbacks")]],
+            header=["median", "p95", "max", "sample period", "steps", "over the period",
+                    "fallbacks"])
     return out
 
 

@@ -2,10 +2,10 @@
 
 ``run_scenario`` designs the controller on the upright linearisation, simulates, evaluates and
 writes into ``out_dir``: the resolved ``scenario.toml`` (running it again reproduces the run),
-``metrics.json``, ``trajectory.csv`` and, unless switched off, the plots, ``animation.gif`` and
-``report.html``. Everything is written into a temporary folder first and moved into place at
-the end, so a failure leaves no half-written results; a non-empty ``out_dir`` is refused unless
-``force`` is set.
+``metrics.json`` (with the solve-time statistics of an NMPC), ``trajectory.csv`` and, unless
+switched off, the plots, ``animation.gif`` and ``report.html``. Everything is written into a
+temporary folder first and moved into place at the end, so a failure leaves no half-written
+results; a non-empty ``out_dir`` is refused unless ``force`` is set.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from dipcontrol.controllers import DLQR, LQR, PolePlacement
 from dipcontrol.estimation import LQG
 from dipcontrol.linear import LinearModel
 from dipcontrol.model import DoublePendulumCart
+from dipcontrol.nmpc import NMPC
 from dipcontrol.performance import evaluate
 from dipcontrol.presets import PAPER_RESULTS
 from dipcontrol.scenario import Scenario, build_controller
@@ -59,7 +60,8 @@ def execute(scenario: Scenario) -> RunResult:
     plant = DoublePendulumCart(scenario.params)
     # the controller is designed on design_params when given (parameter mismatch)
     lin = DoublePendulumCart(scenario.design_params or scenario.params).linearize()
-    ctrl = build_controller(scenario.controller, lin, x_ref=scenario.x_ref)
+    ctrl = build_controller(scenario.controller, lin, x_ref=scenario.x_ref,
+                            limits=(scenario.u_max, scenario.x_max))
     target = plant.linearize() if scenario.plant == "linear" else plant
     traj = simulate(target, ctrl, scenario.x0, scenario.t_final, u_max=scenario.u_max,
                     x_max=scenario.x_max, dt_out=scenario.dt_out, method=scenario.method,
@@ -68,8 +70,13 @@ def execute(scenario: Scenario) -> RunResult:
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
         row["paper"] = paper[name] if paper else None
-    # the design's own poles (continuous or z-plane), else those of A - B K on the model
-    poles = ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) else ctrl.closed_loop_poles(lin)
+    # the design's own poles (continuous or z-plane), else those of A - B K on the model; an
+    # NMPC's are those of the DLQR it equals without active constraints near upright (z-plane)
+    if isinstance(ctrl, NMPC):
+        poles = ctrl.lqr.poles
+    else:
+        poles = ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) \
+            else ctrl.closed_loop_poles(lin)
     metrics.update({
         "scenario": scenario.name,
         "plant": scenario.plant,
@@ -78,6 +85,9 @@ def execute(scenario: Scenario) -> RunResult:
         "linear_model": lin.to_dict(),
         "versions": versions(),
     })
+    recorded = traj.inputs["controller"]
+    if "solve_stats" in recorded:  # per-step solve times of an optimising controller (ms)
+        metrics["solve_time"] = recorded["solve_stats"]
     return RunResult(scenario, lin, ctrl, traj, metrics)
 
 

@@ -30,6 +30,8 @@ preset = "report"
 # type = "poles"; poles = [[-4, 4.08], [-4, -4.08], -8, -8, -8, -8]; method = "acker"
 # type = "gain"; K = [6 entries]
 # type = "lqg"; Q, R as lqr; W = [6] process noise, V = [3] sensor noise; sample_time -> discrete
+# type = "nmpc"; horizon = 50; sample_time = 0.02; Q, R (default dipcontrol.nmpc's); solver = "daqp";
+#   max_iter = 1 (real-time iteration); u_max, x_max default the scenario's limits (see NMPC)
 ```
 :meth:`Scenario.to_toml` writes the fully resolved scenario (all parameters, the controller's
 numbers), so that running the written file reproduces the run.
@@ -51,6 +53,7 @@ from dipcontrol.controllers import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.errors import ConfigError, DipcontrolError
 from dipcontrol.estimation import LQG, DiscreteKalmanFilter, KalmanFilter
 from dipcontrol.linear import LinearModel
+from dipcontrol.nmpc import NMPC
 from dipcontrol.params import Params
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT, PAPER_X0, controller_preset
 from dipcontrol.serialization import read_toml
@@ -61,6 +64,8 @@ _CONTROLLER_KEYS = {
     "poles": {"type", "name", "poles", "method"},
     "gain": {"type", "name", "K", "sample_time"},
     "lqg": {"type", "name", "Q", "R", "W", "V", "sample_time"},
+    "nmpc": {"type", "name", "Q", "R", "P", "horizon", "sample_time", "substeps", "solver", "max_iter",
+             "max_iter_cold", "tol", "u_max", "x_max", "x_margin", "rho1", "rho2"},
 }
 
 
@@ -81,8 +86,13 @@ def controller_table(data: Any, source: str = "controller file") -> dict[str, An
     return table
 
 
-def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None) -> Controller:
-    """Design the controller a ``[controller]`` table describes, on ``model``."""
+def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None,
+                     limits: tuple[float | None, float | None] = (None, None)) -> Controller:
+    """Design the controller a ``[controller]`` table describes, on ``model``.
+
+    ``limits`` (u_max N, x_max m) of the run are the constraints of an ``nmpc`` table that does
+    not give its own.
+    """
     spec = dict(controller_table(spec, "scenario"))
     if "preset" in spec:
         extra = set(spec) - {"preset"}
@@ -108,6 +118,8 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
                 return DLQR(model, spec["Q"], spec["R"], float(spec["sample_time"]), x_ref=x_ref,
                             name=name)
             return LQR(model, spec["Q"], spec["R"], x_ref=x_ref, name=name)
+        if kind == "nmpc":
+            return _nmpc(spec, model, x_ref, name, limits)
         if kind == "lqg":
             missing = sorted({"Q", "R", "W", "V"} - set(spec))
             if missing:
@@ -131,6 +143,17 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
         if isinstance(exc, DipcontrolError):
             raise
         raise ConfigError(f"bad controller value: {exc}") from None
+
+
+def _nmpc(spec: dict[str, Any], model: LinearModel, x_ref: Any, name: str,
+          limits: tuple[float | None, float | None]) -> NMPC:
+    """The NMPC of an ``nmpc`` table on the plant ``model`` was linearised from."""
+    if model.params is None:
+        raise ConfigError("controller type nmpc needs the plant's parameters (a nonlinear model)")
+    options = {k: v for k, v in spec.items() if k not in ("type", "name")}
+    options.setdefault("u_max", limits[0])
+    options.setdefault("x_max", limits[1])
+    return NMPC(model.params, x_ref=x_ref, name=name, **options)
 
 
 def _lqg(spec: dict[str, Any], model: LinearModel, x_ref: Any, name: str) -> LQG:
@@ -158,6 +181,11 @@ def _compact(matrix: Any) -> Any:
 def controller_spec(ctrl: Controller) -> dict[str, Any]:
     """The ``[controller]`` table that rebuilds ``ctrl`` (numbers, not a preset name)."""
     d = ctrl.describe()
+    if d["type"] == "nmpc":
+        keys = sorted(_CONTROLLER_KEYS["nmpc"] - {"type", "name"})
+        spec = {"type": "nmpc", "name": d["name"],
+                **{k: _compact(d[k]) if k in ("Q", "P") else d[k] for k in keys if d[k] is not None}}
+        return spec
     if d["type"] in ("lqr", "dlqr", "lqg"):
         spec = {"type": "lqg" if d["type"] == "lqg" else "lqr", "name": d["name"],
                 "Q": _compact(d["Q"]), "R": _compact(d["R"])}

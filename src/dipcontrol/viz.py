@@ -157,6 +157,31 @@ def plot_control(traj: Trajectory) -> Figure:
     return fig
 
 
+def plot_solve_times(t: Sequence[float], seconds: Sequence[float], sample_time: float) -> Figure:
+    """Wall time (ms) of each controller call against time (s), beside the sample period.
+
+    An optimising controller (:class:`dipcontrol.nmpc.NMPC`) must answer within its period on a
+    rig; the dashed line is that period, the dotted ones the run's median and 95th percentile.
+    """
+    ms = np.asarray(seconds, dtype=float) * 1e3
+    fig = new_figure(7.0, 3.2)
+    (ax,) = _axes_column(fig, 1)
+    ax.plot(np.asarray(t, dtype=float), ms, ".", ms=3, color="tab:blue", label="solve time per step")
+    ax.axhline(sample_time * 1e3, color="tab:red", ls="--", lw=1, gid="sample-period",
+               label=f"sample period {sample_time * 1e3:g} ms")
+    if ms.size:
+        for q, style in ((50, ":"), (95, "-.")):
+            ax.axhline(np.percentile(ms, q), color="0.3", ls=style, lw=1,
+                       label=f"{'median' if q == 50 else 'p95'} {np.percentile(ms, q):.2f} ms")
+    ax.set_yscale("log")
+    ax.set_ylabel("solve time (ms)")
+    ax.set_xlabel("t (s)")
+    ax.grid(True, alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize="small")
+    fig.suptitle("Controller solve time per step")
+    return fig
+
+
 def plot_energy(traj: Trajectory, plant: DoublePendulumCart) -> Figure:
     """Kinetic, potential (zero at hinge height) and total energy (J) against time."""
     table = finite_table(traj)
@@ -280,7 +305,8 @@ def is_passive(traj: Trajectory) -> bool:
 
 def write_plots(traj: Trajectory, out_dir: str | Path, formats: Sequence[str] = ("png",),
                 dpi: int = 100, plant: DoublePendulumCart | None = None) -> list[Path]:
-    """Write ``states``, ``velocities``, ``control`` and, for a passive run, ``energy`` plots.
+    """Write ``states``, ``velocities``, ``control`` and, for a passive run, ``energy`` plots
+    (and ``solve_time`` for a controller that records its solve times, the NMPC).
 
     Parameters
     ----------
@@ -298,6 +324,10 @@ def write_plots(traj: Trajectory, out_dir: str | Path, formats: Sequence[str] = 
         plant = DoublePendulumCart(Params.from_dict(traj.inputs["params"]))
     if plant is not None and is_passive(traj):
         figures["energy"] = plot_energy(traj, plant)
+    times = traj.inputs.get("controller", {}).get("solve_times")
+    if times:  # an optimising controller recorded its per-step solve times
+        figures["solve_time"] = plot_solve_times(times["t"], times["seconds"],
+                                                 traj.inputs["controller"]["sample_time"])
     return [path for name, fig in figures.items()
             for path in save_figure(fig, out / name, formats, dpi)]
 

@@ -19,12 +19,15 @@ from dipcontrol.presets import CONTROLLER_PRESETS
 from dipcontrol.scenario import controller_table, read_toml
 from dipcontrol.serialization import dumps
 
-__all__ = ["FIGURE_FORMATS", "add_controller_arguments", "add_format_argument",
+__all__ = ["FIGURE_FORMATS", "NMPC_NAME", "add_controller_arguments", "add_format_argument",
            "add_plant_arguments", "command_line", "controller_from_args", "dumps", "fmt_num",
            "format_matrix", "params_from_args", "signal_table"]
 
 #: Image formats of ``--format``.
 FIGURE_FORMATS = ("png", "svg")
+#: ``--controller nmpc``: the nonlinear MPC with its defaults (:class:`dipcontrol.nmpc.NMPC`; its
+#: options through ``--controller-file`` with a ``type = "nmpc"`` table).
+NMPC_NAME = "nmpc"
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,25 +51,29 @@ def add_controller_arguments(parser: argparse.ArgumentParser, default: str | Non
     group = parser.add_mutually_exclusive_group()
     shown = f" (default {default})" if default else " (default: the scenario's, else report)"
     group.add_argument("--controller", metavar="NAME", type=_controller_name,
-                       help=f"controller preset: {', '.join(CONTROLLER_PRESETS)}{shown}")
+                       help=f"controller preset: {', '.join(CONTROLLER_PRESETS)}, or {NMPC_NAME} "
+                            f"(nonlinear MPC, limits from --u-max/--x-max){shown}")
     group.add_argument("--controller-file", metavar="FILE",
                        help="TOML file with a [controller] table (e.g. tune's tuned.toml)")
     parser.set_defaults(controller_default=default)
 
 
 def _controller_name(name: str) -> str:
-    if name not in CONTROLLER_PRESETS:
+    if name not in CONTROLLER_PRESETS and name != NMPC_NAME:
         raise argparse.ArgumentTypeError(f"unknown controller {name!r}; known: "
-                                         f"{', '.join(CONTROLLER_PRESETS)}")
+                                         f"{', '.join(CONTROLLER_PRESETS)}, {NMPC_NAME}")
     return name
 
 
 def controller_from_args(args: argparse.Namespace) -> dict[str, Any] | None:
     """The ``[controller]`` table the flags select: the table of ``--controller-file``,
-    ``{"preset": NAME}`` for ``--controller NAME``, else the command's default (None if none)."""
+    ``{"preset": NAME}`` for ``--controller NAME`` (``{"type": "nmpc"}`` for nmpc), else the
+    command's default (None if none)."""
     if args.controller_file:
         return controller_table(read_toml(args.controller_file, "controller file"))
     name = args.controller or args.controller_default
+    if name == NMPC_NAME:
+        return {"type": "nmpc", "name": NMPC_NAME}
     return None if name is None else {"preset": name}
 
 

@@ -19,6 +19,7 @@ from dipcontrol.cli.common import (
     signal_table,
 )
 from dipcontrol.errors import ConfigError
+from dipcontrol.nmpc import NMPC
 from dipcontrol.runner import RunResult, run_scenario
 from dipcontrol.scenario import Scenario, rig_from_dict
 from dipcontrol.staging import default_out_dir
@@ -118,11 +119,19 @@ def run(args: argparse.Namespace) -> int:
 
 def summary(result: RunResult) -> str:
     """The human-readable table ``dipcontrol run`` prints."""
-    m, s = result.metrics, result.scenario
-    lines = [f"scenario {s.name!r}: {s.plant} plant, controller {result.controller.name}, "
+    m, s, ctrl = result.metrics, result.scenario, result.controller
+    if isinstance(ctrl, NMPC):
+        st = m["solve_time"]
+        design = (f"NMPC: horizon {ctrl.horizon} x {ctrl.sample_time * 1e3:g} ms, solver {ctrl.solver}, "
+                  f"{ctrl.max_iter} SQP iteration(s) per step; solve time median {st['median_ms']:.2f} ms, "
+                  f"p95 {st['p95_ms']:.2f} ms, max {st['max_ms']:.2f} ms ({st['over_period']} of "
+                  f"{st['steps']} steps over the period, {st['fallbacks']} fallbacks)")
+    else:
+        design = format_matrix("K", ctrl.K)
+    lines = [f"scenario {s.name!r}: {s.plant} plant, controller {ctrl.name}, "
              f"x0 = {[round(v, 4) for v in s.x0]}, set-point {s.setpoint} m, {s.t_final} s"
              + (f", |u| <= {s.u_max} N" if s.u_max else ""),
-             format_matrix("K", result.controller.K),
+             design,
              "closed-loop poles: " + ", ".join(f"{re:.3f}{im:+.3f}j" if im else f"{re:.3f}"
                                                for re, im in m["closed_loop_poles"]),
              f"status: {m['status']} ({m['message']})", "", *signal_table(m["signals"])]
