@@ -208,3 +208,32 @@ def test_scenario_nmpc_table_errors(tmp_path):
         build_controller({"type": "nmpc", "horizons": 3}, PLANT.linearize())
     with pytest.raises(ConfigError, match="solver"):
         build_controller({"type": "nmpc", "solver": "acados"}, PLANT.linearize())
+
+
+@pytest.mark.slow
+def test_equal_tilt_by_bisection_agrees_with_the_bracketed_search():
+    """The exact-only bisection (used for the NMPC) finds what max_equal_tilt finds for an LQR."""
+    from dipcontrol.recovery import equal_tilt_by_bisection, max_equal_tilt
+
+    lqr = controller_preset("report", PLANT.linearize())
+    tilts = np.deg2rad([0.0, 2.0, 4.0, 6.0, 8.0])
+    ok = np.array([True, True, True, False, False])  # a cheap guess; both check it exactly
+    expected = max_equal_tilt(Params(), lqr, tilts, ok, 10.0, U_MAX, X_MAX, tol_deg=0.05)
+    got, runs = equal_tilt_by_bisection(Params(), lqr, 10.0, U_MAX, X_MAX, bracket_deg=(4.0, 6.0),
+                                        tol_deg=0.05)
+    assert abs(got - expected) <= 0.05 and 4.5 <= expected <= 6.0 and runs >= 3  # issue: 5.1
+
+
+@pytest.mark.slow
+def test_analyze_roa_nmpc_bisects_with_the_exact_simulator(capsys, tmp_path):
+    import json
+
+    from dipcontrol import cli
+
+    code = cli.main(["analyze", "roa", "--controller", "nmpc", "--u-max", "20", "--x-max", "0.5",
+                     "--t-final", "3", "--json", "--out", str(tmp_path / "roa")])
+    result = json.loads(capsys.readouterr().out)
+    assert code == 0 and result["runs"] >= 3 and "exact bisection" in result["method"]
+    assert result["max_equal_tilt_deg"] > 6.0  # beyond every LQR preset (5-6 deg)
+    assert (tmp_path / "roa" / "roa-nmpc.json").is_file()
+    assert cli.main(["analyze", "robustness", "--controller", "nmpc"]) == 2

@@ -80,6 +80,33 @@ def max_equal_tilt(params: Params, controller: Controller, tilts: NDArray, ok: N
     def exact(a: float) -> bool:
         return exact_recovers(params, controller, a, t_final, u_max, x_max)
 
+    return _bisect_exact(exact, lo, hi, tol_deg)
+
+
+def equal_tilt_by_bisection(params: Params, controller: Controller, t_final: float,
+                            u_max: float | None, x_max: float | None,
+                            bracket_deg: tuple[float, float] = (6.0, 18.0),
+                            tol_deg: float = 0.05) -> tuple[float, int]:
+    """Largest recovered equal tilt (deg, to ``tol_deg``) by exact runs only, and their number.
+
+    For a controller the batch kernel cannot run (one that solves an optimisation per sample,
+    :class:`dipcontrol.nmpc.NMPC`): the bracket ``bracket_deg`` is checked on the exact
+    simulator (and moved until its low end recovers and its high end fails), then bisected.
+    The cost is one closed loop of ``t_final`` seconds per tested tilt.
+    """
+    runs = 0
+
+    def exact(a: float) -> bool:
+        nonlocal runs
+        runs += 1
+        return exact_recovers(params, controller, a, t_final, u_max, x_max)
+
+    lo, hi = np.deg2rad(bracket_deg[0]), np.deg2rad(bracket_deg[1])
+    return _bisect_exact(exact, float(lo), float(hi), tol_deg), runs
+
+
+def _bisect_exact(exact: Callable[[float], bool], lo: float, hi: float, tol_deg: float) -> float:
+    """Move ``[lo, hi]`` (rad) until ``exact(lo)`` and not ``exact(hi)``, then bisect (deg)."""
     while lo > 0 and not exact(lo):
         lo, hi = max(0.0, lo - (hi - lo)), lo
     if lo == 0.0 and not exact(lo):

@@ -1,9 +1,17 @@
-"""``dipcontrol analyze roa|robustness``: region of attraction and Monte Carlo robustness."""
+"""``dipcontrol analyze roa|robustness``: region of attraction and Monte Carlo robustness.
+
+``analyze roa --controller nmpc`` cannot use the batch grid (the compiled kernel runs linear
+feedback laws, not a controller that solves an optimisation each sample): it bisects the largest
+recovered equal tilt with the exact simulator, one NMPC closed loop per tested tilt, and says
+how many runs and seconds that took.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+from pathlib import Path
 
 from dipcontrol.cli.common import (
     add_controller_arguments,
@@ -14,6 +22,8 @@ from dipcontrol.cli.common import (
 )
 from dipcontrol.errors import ConfigError
 from dipcontrol.model import DoublePendulumCart
+from dipcontrol.nmpc import NMPC
+from dipcontrol.params import Params
 from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT
 from dipcontrol.scenario import build_controller
 from dipcontrol.staging import check_out_dir, staged_folder
@@ -59,7 +69,7 @@ def _controllers(args: argparse.Namespace, lin, x_ref):
             raise ConfigError(f"unknown controller(s) {', '.join(unknown) or '(none)'} in --compare; "
                               f"known: {', '.join(CONTROLLER_PRESETS)}")
         return [build_controller({"preset": n}, lin, x_ref=x_ref) for n in names]
-    ctrl = build_controller(controller_from_args(args), lin, x_ref=x_ref)
+    ctrl = build_controller(controller_from_args(args), lin, x_ref=x_ref, limits=(args.u_max, args.x_max))
     if ctrl.estimator is not None:
         raise ConfigError("analyze needs a state-feedback controller (not an LQG)")
     return [ctrl]
@@ -75,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     x_ref = [0.0] * 6 if args.kind == "roa" else [PAPER_SETPOINT, 0, 0, 0, 0, 0]
     ctrls = _controllers(args, lin, x_ref)
     out = check_out_dir(args.out, args.force) if args.out else None
+    if isinstance(ctrls[0], NMPC):
+        return _nmpc_roa(args, params, ctrls[0], out)
     results, figures = [], []
     for ctrl in ctrls:
         if args.kind == "roa":
@@ -123,4 +135,41 @@ def run(args: argparse.Namespace) -> int:
                   f"({r['seconds']:.1f} s)")
     if out is not None:
         print(f"wrote images and JSON to {out}", file=sys.stderr)
+    return 0
+
+
+#: Tolerance (deg) of the NMPC's equal-tilt bisection (each step is one closed loop).
+NMPC_TILT_TOL_DEG = 0.05
+
+
+def _nmpc_roa(args: argparse.Namespace, params: Params, ctrl: NMPC, out: Path | None) -> int:
+    """``analyze roa`` of an NMPC: exact bisection of the largest equal tilt (module docstring)."""
+    from dipcontrol.recovery import equal_tilt_by_bisection
+
+    if args.kind != "roa":
+        raise ConfigError("analyze robustness runs the batch kernel, which cannot run an NMPC; "
+                          "use analyze roa --controller nmpc, or dipcontrol run with [rig] effects")
+    t_final = args.t_final or 10.0
+    clock = time.perf_counter()
+    tilt, runs = equal_tilt_by_bisection(params, ctrl, t_final, args.u_max, args.x_max,
+                                         tol_deg=NMPC_TILT_TOL_DEG)
+    seconds = time.perf_counter() - clock
+    result = {"controller": ctrl.name, "u_max": args.u_max, "x_max": args.x_max,
+              "max_equal_tilt_deg": tilt, "method": "exact bisection (DOP853, one NMPC closed loop "
+              "per tilt; the batch grid does not apply)", "tol_deg": NMPC_TILT_TOL_DEG, "runs": runs,
+              "t_final": t_final, "seconds": seconds, "nmpc": ctrl.describe()}
+    result["nmpc"].pop("solve_times", None)
+    if out is not None:
+        with staged_folder(out) as tmp:
+            (tmp / f"roa-{ctrl.name}.json").write_text(dumps(result), encoding="utf-8")
+    if args.json:
+        print(dumps(result))
+        return 0
+    limit = "none" if args.u_max is None else f"{args.u_max:g} N"
+    track = "none" if args.x_max is None else f"{args.x_max:g} m"
+    print(f"{ctrl.name:<12} force limit {limit:<8} track {track:<7} largest equal tilt {tilt:6.2f} deg "
+          f"(exact bisection to {NMPC_TILT_TOL_DEG:g} deg: {runs} closed loops of {t_final:g} s, "
+          f"{seconds:.1f} s; horizon {ctrl.horizon} x {ctrl.sample_time * 1e3:g} ms, solver {ctrl.solver})")
+    if out is not None:
+        print(f"wrote JSON to {out}", file=sys.stderr)
     return 0
