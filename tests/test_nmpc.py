@@ -158,18 +158,22 @@ def test_bad_options_are_one_line_errors():
 
 
 @pytest.mark.slow
-def test_tracks_a_swingup_plan_inside_the_limits():
-    """A 2.5 s swing-up plan from down-down, tracked at 50 Hz (horizon 0.5 s, RTI), caught."""
-    from dipcontrol.planning import plan_swingup
+def test_swingup_cli_tracks_the_plan_with_nmpc_inside_the_limits(tmp_path, capsys):
+    """``dipcontrol swingup --tracker nmpc``: a 2.5 s plan from down-down tracked at 50 Hz
+    (horizon 0.5 s, real-time iteration) and caught, inside |u| <= 20 N and |x| <= 0.5 m."""
+    import json
 
-    plan = plan_swingup(Params(), T=2.5, N=50, starts=1, u_max=U_MAX, x_max=X_MAX)
-    ctrl = nmpc.NMPC(plan.params, horizon=25, plan=plan)
-    assert np.array_equal(ctrl.x_ref, plan.x_goal)
-    traj = plan.simulate(t_final=plan.T + 2.0, controller=ctrl, max_wall_time=120)
-    assert traj.status == "stabilized"
-    assert np.abs(traj.u).max() <= U_MAX + 1e-12 and np.abs(traj.x[:, 0]).max() <= X_MAX
-    assert np.abs(traj.x[-1] - plan.x_goal)[[0, 2, 4]].max() < 1e-2
-    assert ctrl.statistics().fallbacks == 0
+    from dipcontrol import cli
+
+    out = tmp_path / "swingup"
+    code = cli.main(["swingup", "--tracker", "nmpc", "--T", "2.5", "--starts", "1", "--no-animation",
+                     "--out", str(out), "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0 and summary["status"] == "stabilized" and summary["tracker"]["type"] == "nmpc"
+    assert summary["max_abs_u"] <= U_MAX + 1e-12 and summary["max_abs_x"] <= X_MAX
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["solve_time"]["fallbacks"] == 0 and metrics["solve_time"]["steps"] == round(5.5 / 0.02)
+    assert (out / "solve_time.png").is_file() and 'tracker = "nmpc"' in (out / "scenario.toml").read_text()
 
 
 def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):

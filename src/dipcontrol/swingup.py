@@ -2,9 +2,11 @@
 
 :func:`swing_up` is the one call behind ``dipcontrol swingup``: it plans with
 :func:`dipcontrol.planning.plan_swingup`, designs the tracking controller
-(:func:`dipcontrol.tvlqr.tvlqr`) and simulates the closed loop on the nonlinear plant (DOP853,
-or the sampled rig loop with :class:`~dipcontrol.sim.RigEffects`), saturated at ``u_max``, on
-the track ``|x| <= x_max``, with no fall angle (the swing passes through the bottom).
+(:func:`dipcontrol.tvlqr.tvlqr`, or with ``tracker="nmpc"`` a :class:`dipcontrol.nmpc.NMPC`
+tracking the plan under the same limits as hard constraints) and simulates the closed loop on
+the nonlinear plant (DOP853, or the sampled rig loop with :class:`~dipcontrol.sim.RigEffects`),
+saturated at ``u_max``, on the track ``|x| <= x_max``, with no fall angle (the swing passes
+through the bottom).
 
 :func:`robustness_cases` runs the issue's ten perturbations with the controller designed on the
 nominal plant and the simulated plant (or loop) perturbed; a case succeeds when the run ends
@@ -20,8 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from dipcontrol.contract import Controller
 from dipcontrol.controllers import TimeVaryingFeedback
+from dipcontrol.errors import ConfigError
 from dipcontrol.model import DoublePendulumCart
+from dipcontrol.nmpc import NMPC
 from dipcontrol.params import Params
 from dipcontrol.planning import Plan, plan_swingup
 from dipcontrol.sim import RigEffects, simulate
@@ -33,12 +38,13 @@ class SwingUp:
     """A planned, tracked and simulated swing-up.
 
     Attributes: ``plan`` (:class:`~dipcontrol.planning.Plan`), ``controller`` (the TVLQR
-    :class:`~dipcontrol.controllers.TimeVaryingFeedback`), ``trajectory`` (the closed loop),
+    :class:`~dipcontrol.controllers.TimeVaryingFeedback` or the :class:`~dipcontrol.nmpc.NMPC`
+    tracking the plan), ``trajectory`` (the closed loop),
     ``seconds`` (wall time of plan + design + simulation, s).
     """
 
     plan: Plan
-    controller: TimeVaryingFeedback
+    controller: Controller
     trajectory: Trajectory
     seconds: float
 
@@ -72,16 +78,28 @@ class SwingUp:
 def swing_up(params: Params | None = None, x0: Any = "down-down", u_max: float = 20.0,
              x_max: float | None = 0.5, T: float | None = None, t_final: float | None = None,
              effects: RigEffects | None = None, Q: Any = None, R: Any = None,
+             tracker: str = "tvlqr", nmpc_options: dict[str, Any] | None = None,
              **plan_options: Any) -> SwingUp:
     """Plan, track and simulate a swing-up (see the module docstring).
 
     ``t_final`` default ``T + 3`` s; other keywords go to :func:`~dipcontrol.planning.plan_swingup`
-    (``N``, ``starts``, ``seed``, ``u_margin``, ``x_margin``, ...) and ``Q``, ``R`` to the TVLQR.
+    (``N``, ``starts``, ``seed``, ``u_margin``, ``x_margin``, ...) and ``Q``, ``R`` to the tracker.
+    ``tracker``: "tvlqr" or "nmpc" (``nmpc_options`` go to :class:`~dipcontrol.nmpc.NMPC`; its
+    period is the rig's ``sample_time`` when ``effects`` give one, else its own 20 ms).
     """
+    if tracker not in ("tvlqr", "nmpc"):
+        raise ConfigError(f"unknown tracker {tracker!r}; use tvlqr or nmpc")
     clock = time.perf_counter()
     params = params if params is not None else Params()
     plan = plan_swingup(params, x0=x0, u_max=u_max, x_max=x_max, T=T, **plan_options)
-    ctrl = plan.controller(Q=Q, R=R)
+    if tracker == "nmpc":
+        options = {"Q": Q, "R": R, **(nmpc_options or {})}
+        if effects is not None and effects.sample_time is not None:
+            options.setdefault("sample_time", effects.sample_time)
+        ctrl: Controller = NMPC(params, plan=plan, u_max=u_max, x_max=x_max, name="swingup-nmpc",
+                                **options)
+    else:
+        ctrl = plan.controller(Q=Q, R=R)
     traj = plan.simulate(t_final=t_final, controller=ctrl, effects=effects)
     return SwingUp(plan, ctrl, traj, time.perf_counter() - clock)
 

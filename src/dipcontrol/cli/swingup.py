@@ -20,7 +20,7 @@ from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
 #: Options of a swing-up scenario (scenario.toml's [swingup] table) and their defaults.
 DEFAULTS: dict[str, Any] = {"from": "down-down", "u_max": 20.0, "x_max": 0.5, "T": None, "starts": 3,
                             "seed": 0, "N": 50, "t_final": None, "sample_time": None, "delay": 0.0,
-                            "noise_std": None}
+                            "noise_std": None, "tracker": "tvlqr"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -41,6 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="seed of the initial guesses and the noise (default 0)")
     p.add_argument("--N", type=int, metavar="N", help="collocation intervals (default 50)")
     p.add_argument("--t-final", type=float, metavar="S", help="simulated time (default T + 3 s)")
+    p.add_argument("--tracker", choices=("tvlqr", "nmpc"),
+                   help="tracking controller: TVLQR (default) or the nonlinear MPC (50 Hz, 0.5 s "
+                        "horizon, the limits as hard constraints)")
     r = p.add_argument_group("rig effects (off by default)")
     r.add_argument("--sample-time", type=float, metavar="S", help="controller period (ZOH), s")
     r.add_argument("--delay", type=float, metavar="S", help="computation delay, s")
@@ -79,7 +82,7 @@ def options_from_args(args: argparse.Namespace) -> tuple[Params, dict[str, Any]]
                 raise ConfigError("--from takes a state name or 6 numbers") from None
         else:
             raise ConfigError(f"--from takes a state name or 6 numbers, got {len(args.start)} values")
-    for key in ("u_max", "x_max", "T", "starts", "seed", "N", "t_final", "sample_time", "delay"):
+    for key in ("u_max", "x_max", "T", "starts", "seed", "N", "t_final", "sample_time", "delay", "tracker"):
         value = getattr(args, key)
         if value is not None:
             opts[key] = value
@@ -93,7 +96,8 @@ def _effects(opts: dict[str, Any]) -> Any:
 
     if opts["sample_time"] is None and not opts["delay"] and opts["noise_std"] is None:
         return None
-    return RigEffects(sample_time=opts["sample_time"] or 0.005, delay=float(opts["delay"]),
+    default_period = 0.02 if opts["tracker"] == "nmpc" else 0.005  # the NMPC's own period
+    return RigEffects(sample_time=opts["sample_time"] or default_period, delay=float(opts["delay"]),
                       noise_std=None if opts["noise_std"] is None else tuple(opts["noise_std"]),
                       seed=int(opts["seed"]))
 
@@ -119,13 +123,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = swing_up(params, x0=opts["from"], u_max=opts["u_max"], x_max=opts["x_max"], T=opts["T"],
                           t_final=opts["t_final"], effects=_effects(opts), N=opts["N"],
-                          starts=opts["starts"], seed=opts["seed"])
+                          starts=opts["starts"], seed=opts["seed"], tracker=opts["tracker"])
     except PlanningError as exc:
         raise ConfigError(str(exc)) from None
     plan, traj = result.plan, result.trajectory
     summary = {**result.to_dict(), "seconds": time.perf_counter() - clock, "out_dir": str(out)}
     metrics = {**summary, "closed_loop": evaluate(traj), "command": command_line(args),
                "params": params.to_dict()}
+    solve = traj.inputs["controller"].get("solve_stats")
+    if solve is not None:  # the NMPC tracker's per-step solve times
+        metrics["solve_time"] = solve
     with staged_folder(out) as tmp:
         table = np.column_stack([plan.t, plan.x, plan.u])
         np.savetxt(tmp / "plan.csv", table, delimiter=",", comments="",
@@ -138,6 +145,12 @@ def run(args: argparse.Namespace) -> int:
         dense = np.linspace(0.0, plan.T, 4 * plan.N + 1)
         save_figure(plot_plan_tracking(dense, plan.state_at(dense), plan.force_at(dense), traj,
                                        plan.u_max, plan.x_max), tmp / "swingup")
+        if solve is not None:
+            from dipcontrol.viz import plot_solve_times
+
+            times = traj.inputs["controller"]["solve_times"]
+            save_figure(plot_solve_times(times["t"], times["seconds"], solve["sample_time_ms"] / 1e3),
+                        tmp / "solve_time")
         if not args.no_animation:
             from dipcontrol.animation import Animator
             from dipcontrol.model import DoublePendulumCart
@@ -157,6 +170,11 @@ def run(args: argparse.Namespace) -> int:
         when = "never" if math.isnan(caught) else f"{caught:.2f} s"
         print(f"status: {summary['status']} ({traj.message}); caught at {when}; "
               f"max |u| = {summary['max_abs_u']:.2f} N, max |x| = {summary['max_abs_x']:.3f} m")
+        if solve is not None:
+            print(f"tracker nmpc: solve time median {solve['median_ms']:.2f} ms, "
+                  f"p95 {solve['p95_ms']:.2f} ms, max {solve['max_ms']:.2f} ms "
+                  f"per {solve['sample_time_ms']:g} ms step, "
+                  f"{solve['fallbacks']} fallbacks")
         print(f"wrote plan.csv, trajectory.csv, metrics.json, scenario.toml, plots"
               f"{'' if args.no_animation else ', animation.gif'} and report.html to {out}")
     return 0
