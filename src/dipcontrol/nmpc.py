@@ -23,16 +23,18 @@ keeps the cart's path between nodes inside.
 
 **Solvers** (``solver``):
 
-- ``"daqp"`` (default), ``"qpoases"``, ``"qrqp"``, ``"osqp"``: Gauss-Newton SQP on the multiple-shooting
-  problem, condensed to a dense QP in the N forces and the slack. One CasADi Function call (an
-  SX Function of one node mapped over the horizon, built once and cached) evaluates RK4 and its
-  Jacobians at every node; NumPy condenses (:func:`condense`, N small matrix products) and the
-  named CasADi ``conic`` plugin solves the QP. ``max_iter = 1`` is the real-time iteration
-  (one QP per sample, warm-started by shifting the last solution); more iterations stop when the
-  largest force step is below ``tol`` (N).
-- ``"sqpmethod"``, ``"ipopt"``, ``"fatrop"``: CasADi's ``nlpsol`` on the same multiple-shooting
-  NLP, warm-started by shifting (the reference solvers of the benchmark; ``max_iter`` goes to
-  the solver).
+- ``"daqp"`` (default), ``"qpoases"``, ``"qrqp"``, ``"osqp"``: Gauss-Newton SQP on the
+  multiple-shooting problem, condensed to a dense QP in the N forces and the slack. One CasADi
+  Function call (an SX Function of one node mapped over the horizon, built once and cached,
+  compiled to machine code with ``jit``) evaluates RK4 and its Jacobians at every node; NumPy
+  condenses (:func:`condense`, N small matrix products) and the named CasADi ``conic`` plugin
+  solves the QP. ``max_iter = 1`` is the real-time iteration (one QP per sample, warm-started
+  by shifting the last solution); more iterations stop when the largest force step is below
+  ``tol`` (N).
+- ``"sqpmethod"`` (exact Hessian, qrqp), ``"ipopt"``: CasADi's ``nlpsol`` on the same
+  multiple-shooting NLP (one track slack per node), warm-started by shifting (the reference
+  solvers of the benchmark; ``max_iter`` goes to the solver). fatrop was tried and refused the
+  problem's structure (its automatic structure detection does not accept the slack).
 
 **Warm start and determinism.** The previous solution, shifted by the samples elapsed, is the
 next linearisation point. A call at a time not after the previous call's (a new run from
@@ -147,6 +149,8 @@ class NMPC:
     max_iter_cold : iterations at a cold start (t = 0 of a run)
     tol : stop the SQP when the largest force step is below tol (N)
     rho1, rho2 : L1 and quadratic penalty of the track slack (per m, per m^2)
+    jit : compile the linearisation with the system's C compiler (QP solvers; falls back to
+        CasADi's virtual machine when that fails; ``describe()["compiled"]`` says which ran)
     name : label
     """
 
@@ -155,7 +159,7 @@ class NMPC:
                  x_max: float | None = 0.5, x_margin: float = 0.005, plan: Plan | None = None,
                  x_ref: Any = None, substeps: int = 2, solver: str = "daqp", max_iter: int = 1,
                  max_iter_cold: int = 20, tol: float = 1e-6, rho1: float = 1e4, rho2: float = 1e4,
-                 name: str = "nmpc") -> None:
+                 jit: bool = True, name: str = "nmpc") -> None:
         self.params = params if params is not None else Params()
         self.horizon = check.count("horizon", horizon, minimum=1)
         if self.horizon > MAX_HORIZON:
@@ -178,6 +182,9 @@ class NMPC:
         self.tol = float(check.positive("tol", tol, unit="N"))
         self.rho1 = float(check.positive("rho1", rho1))
         self.rho2 = float(check.positive("rho2", rho2))
+        if not isinstance(jit, bool):
+            raise ConfigError(f"jit must be true or false, got {jit!r}")
+        self.jit = jit
         self.name = str(name)
         self.plan = plan
         if plan is not None and plan.params != self.params:
@@ -237,7 +244,8 @@ class NMPC:
             return self
         return NMPC(self.params, self.horizon, self._Ts, self.Q, self.R, self.P, self.u_max,
                     self.x_max, self.x_margin, self.plan, target, self.substeps, self.solver,
-                    self.max_iter, self.max_iter_cold, self.tol, self.rho1, self.rho2, self.name)
+                    self.max_iter, self.max_iter_cold, self.tol, self.rho1, self.rho2, self.jit,
+                    self.name)
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: design, solver and the statistics of the last run."""
@@ -247,6 +255,8 @@ class NMPC:
             "max_iter_cold": self.max_iter_cold, "tol": self.tol,
             "Q": self.Q.tolist(), "R": self.R, "P": self.P.tolist(), "u_max": self.u_max,
             "x_max": self.x_max, "x_margin": self.x_margin, "rho1": self.rho1, "rho2": self.rho2,
+            "jit": self.jit, "compiled": self.solver in QP_SOLVERS and self.jit
+            and _functions(self.horizon, self.substeps, self._Ts, True)["jit"],
             "x_ref": self._x_ref.tolist(), "tracks_plan": self.plan is not None,
         }
         if self.stats.t:
@@ -371,7 +381,7 @@ class NMPC:
             self._X, self._U = Xr.copy(), Ur.copy()
             self._X[0] = x
             return
-        X, U = _functions(self.horizon, self.substeps, self._Ts)["lqr_rollout"](
+        X, U = _functions(self.horizon, self.substeps, self._Ts, self.jit)["lqr_rollout"](
             x, self._p, self.lqr.K[0], self._x_ref, self.u_max if self.u_max is not None else 1e9)
         self._X, self._U = np.array(X).T, np.array(U).ravel()
 
@@ -380,7 +390,7 @@ class NMPC:
     def _sqp(self, x: np.ndarray, Xr: np.ndarray, Ur: np.ndarray, iters: int) -> tuple[bool, str, int, int]:
         """Gauss-Newton SQP on the condensed QP (``iters`` iterations at most)."""
         N = self.horizon
-        lin_map = _functions(N, self.substeps, self._Ts)["lin_map"]
+        lin_map = _functions(N, self.substeps, self._Ts, self.jit)["lin_map"]
         track = self.x_max is not None
         if self._qp is None:
             self._qp = _qp_solver(N, self.solver, track)
@@ -485,8 +495,14 @@ def _rk4(f: Any, x: Any, u: Any, p: Any, h: Any, substeps: int) -> Any:
 
 
 @functools.lru_cache(maxsize=16)
-def _stage_functions(substeps: int) -> dict[str, Any]:
-    """RK4 map Phi(x, u, p, Ts) and its Jacobians (SX Functions, cached)."""
+def _stage_functions(substeps: int, jit: bool = False) -> dict[str, Any]:
+    """RK4 map Phi(x, u, p, Ts) and its Jacobians (SX Functions, cached).
+
+    With ``jit`` the linearisation is compiled to machine code by the system's C compiler (once
+    per process, about 1 s; 9x faster than CasADi's virtual machine: 0.12 ms instead of 1.1 ms
+    for 25 nodes). ``"jit"`` in the result says whether that worked; without a compiler the
+    virtual machine serves.
+    """
     import casadi as ca
 
     from dipcontrol.casadi_model import N_PARAMS, dynamics_function
@@ -496,12 +512,22 @@ def _stage_functions(substeps: int) -> dict[str, Any]:
     p, Ts = ca.SX.sym("p", N_PARAMS), ca.SX.sym("Ts")
     xn = _rk4(f, x, u, p, Ts / substeps, substeps)
     phi = ca.Function("dip_rk4", [x, u, p, Ts], [xn])
-    lin = ca.Function("dip_rk4_lin", [x, u, p, Ts], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)])
-    return {"phi": phi, "lin": lin}
+    outputs = [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)]
+    lin = ca.Function("dip_rk4_lin", [x, u, p, Ts], outputs)
+    compiled = False
+    if jit:
+        try:
+            lin = ca.Function("dip_rk4_lin_jit", [x, u, p, Ts], outputs,
+                              {"jit": True, "compiler": "shell", "jit_cleanup": True,
+                               "jit_options": {"flags": ["-O1"], "verbose": False}})
+            compiled = True
+        except RuntimeError:  # no working C compiler: the virtual machine
+            pass
+    return {"phi": phi, "lin": lin, "jit": compiled}
 
 
 @functools.lru_cache(maxsize=16)
-def _functions(N: int, substeps: int, Ts: float) -> dict[str, Any]:
+def _functions(N: int, substeps: int, Ts: float, jit: bool = False) -> dict[str, Any]:
     """CasADi Functions of horizon N at period Ts (built once, cached).
 
     ``lin_map(X (6, N), U (1, N), p, Ts) -> (F (6, N), A (6, 6 N), B (6, N))``: ``Phi`` and its
@@ -512,7 +538,7 @@ def _functions(N: int, substeps: int, Ts: float) -> dict[str, Any]:
 
     from dipcontrol.casadi_model import N_PARAMS
 
-    st = _stage_functions(substeps)
+    st = _stage_functions(substeps, jit)
     lin_map = st["lin"].map("nmpc_lin_map", "serial", N, [2, 3], [])
     x0, p = ca.SX.sym("x0", 6), ca.SX.sym("p", N_PARAMS)
     K, xr, umax = ca.SX.sym("K", 6), ca.SX.sym("xr", 6), ca.SX.sym("umax")
@@ -523,7 +549,7 @@ def _functions(N: int, substeps: int, Ts: float) -> dict[str, Any]:
         xs.append(st["phi"](xs[-1], uk, p, Ts))
     rollout = ca.Function("nmpc_lqr_rollout", [x0, p, K, xr, umax],
                           [ca.horzcat(*xs), ca.vertcat(*us)])
-    return {"lin_map": lin_map, "lqr_rollout": rollout}
+    return {"lin_map": lin_map, "lqr_rollout": rollout, "jit": st["jit"]}
 
 
 def condense(x0: np.ndarray, Xb: np.ndarray, Ub: np.ndarray, F: np.ndarray, A: np.ndarray,

@@ -65,7 +65,7 @@ _CONTROLLER_KEYS = {
     "gain": {"type", "name", "K", "sample_time"},
     "lqg": {"type", "name", "Q", "R", "W", "V", "sample_time"},
     "nmpc": {"type", "name", "Q", "R", "P", "horizon", "sample_time", "substeps", "solver", "max_iter",
-             "max_iter_cold", "tol", "u_max", "x_max", "x_margin", "rho1", "rho2"},
+             "max_iter_cold", "tol", "u_max", "x_max", "x_margin", "rho1", "rho2", "jit"},
 }
 
 
