@@ -241,3 +241,11 @@ def test_analyze_roa_nmpc_bisects_with_the_exact_simulator(capsys, tmp_path):
     assert result["max_equal_tilt_deg"] > 6.0  # beyond every LQR preset (5-6 deg)
     assert (tmp_path / "roa" / "roa-nmpc.json").is_file()
     assert cli.main(["analyze", "robustness", "--controller", "nmpc"]) == 2
+
+
+def test_compiled_linearisation_equals_the_virtual_machine():
+    x = tilt(7.0)
+    compiled, interpreted = nmpc.NMPC(horizon=20), nmpc.NMPC(horizon=20, jit=False)
+    assert compiled.describe()["compiled"] and not interpreted.describe()["compiled"]
+    for t in (0.0, 0.02, 0.04):
+        assert compiled(t, x) == pytest.approx(interpreted(t, x), rel=1e-10, abs=1e-10)
