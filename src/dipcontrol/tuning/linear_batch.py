@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, NamedTuple, TypeVar
 
@@ -122,6 +123,34 @@ def _batch_kernel(func: Callable[..., _Result]) -> Callable[..., _Result]:
     return wrapper
 
 
+#: Below this many candidates the eigen-decompositions run on one thread.
+_SPLIT_ROWS = 32
+
+
+@functools.cache
+def _helper_thread() -> ThreadPoolExecutor:
+    """One worker thread beside the caller's: LAPACK releases the GIL, so two cores work."""
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="dipcontrol-eig")
+
+
+def _eig_rows(H: NDArray) -> tuple[NDArray, NDArray]:
+    """``np.linalg.eig`` of a stack (n, m, m), its two halves on two threads for large n.
+
+    The stacked eigen-decompositions are most of a CARE batch; on this 2-core machine two
+    halves on two threads take about 55 % of the time of one call (3.4 ms -> 1.9 ms for 100
+    Hamiltonians of 12 x 12, ``benchmarks/bench_tuning.py``). The results are the same
+    numbers: each matrix is decomposed alone either way.
+    """
+    n = len(H)
+    if n < _SPLIT_ROWS:
+        return np.linalg.eig(H)
+    half = n // 2
+    future = _helper_thread().submit(np.linalg.eig, H[half:])
+    w1, V1 = np.linalg.eig(H[:half])
+    w2, V2 = future.result()
+    return np.concatenate((w1, w2)), np.concatenate((V1, V2))
+
+
 @functools.cache
 def _blas_threads() -> ThreadpoolController:
     """The process's BLAS thread pools, inspected once (a fresh inspection costs ~0.2 ms)."""
@@ -168,7 +197,7 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
     ok &= _finite_rows(H)
     # Placeholder for bad rows: a Hamiltonian whose stable subspace is [I; 0] (S = 0).
     H = _where_rows(ok, H, np.diag(np.r_[-np.ones(nx), np.ones(nx)]))
-    w, V = np.linalg.eig(H)
+    w, V = _eig_rows(H)
     # Sorted by real part, then imaginary (np.sort's order): the first nx are the stable ones.
     stable = np.argsort(w, axis=1)[:, :nx]
     poles = np.take_along_axis(w, stable, axis=1).astype(complex)  # of A - B K, the solution's

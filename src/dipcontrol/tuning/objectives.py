@@ -82,6 +82,7 @@ Requirements and failures, as one number any optimiser can rank (``Scores.value`
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -242,6 +243,12 @@ class Objective:
             raise ConfigError("x_ref must be an equilibrium of the upright linearisation "
                               "(a cart position with zero angles and velocities)")
         object.__setattr__(self, "linear", linear)
+
+    def warm_up(self) -> None:
+        """Load the compiled batch kernel (from Numba's cache, or compile it) before a timed
+        search: score two candidates over two steps. The linear plant needs nothing."""
+        if self.plant == "nonlinear":
+            dataclasses.replace(self, t_final=2 * self.dt)(np.ones((2, 6)), np.ones(2))
 
     @property
     def needs_response(self) -> bool:

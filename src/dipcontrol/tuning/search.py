@@ -405,6 +405,7 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
         evaluations += len(Y)
         return score(*search_space.weights(Y)).value
 
+    score.warm_up()  # one-time kernel load: setup, not search (``seconds`` times the search)
     start = time.perf_counter()
     history: list[tuple[int, float]] = []
     stop_reason = "generations"
