@@ -36,17 +36,23 @@ def main() -> None:
         simulate(plant, ctrl, x, 5.0, u_max=20.0, dt_out=0.5)
     base = (time.perf_counter() - t0) / n_base * 10_000
     print(f"ROA grid 100 x 100, 5 s at 1 ms, |u| <= 20 N: {grid:.2f} s (target < 3 s)")
-    print(f"plain loop of simulate (DOP853), {n_base} states scaled to 10,000: {base:.0f} s "
-          f"-> speed-up x{base / grid:.0f}")
+    print(
+        f"plain loop of simulate (DOP853), {n_base} states scaled to 10,000: {base:.0f} s "
+        f"-> speed-up x{base / grid:.0f}"
+    )
     t0 = time.perf_counter()
     res = region_of_attraction(params, ctrl, grid=101, t_final=5.0, u_max=20.0)
-    print(f"region_of_attraction 101 x 101 with exact bisection: {time.perf_counter() - t0:.2f} s "
-          f"(largest equal tilt {res.max_equal_tilt_deg:.2f} deg)")
+    print(
+        f"region_of_attraction 101 x 101 with exact bisection: {time.perf_counter() - t0:.2f} s "
+        f"(largest equal tilt {res.max_equal_tilt_deg:.2f} deg)"
+    )
     sp = ctrl.with_setpoint([0.1, 0, 0, 0, 0, 0])
     t0 = time.perf_counter()
     mc = monte_carlo(params, sp, samples=1000, spread=0.05)
-    print(f"Monte Carlo 1,000 plants (+-5 %), 5 s at 1 ms: {time.perf_counter() - t0:.2f} s "
-          f"(target < 5 s; {mc.success_rate:.1%} recovered)")
+    print(
+        f"Monte Carlo 1,000 plants (+-5 %), 5 s at 1 ms: {time.perf_counter() - t0:.2f} s "
+        f"(target < 5 s; {mc.success_rate:.1%} recovered)"
+    )
 
 
 if __name__ == "__main__":

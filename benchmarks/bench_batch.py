@@ -38,8 +38,7 @@ from dipcontrol.tuning.linear_batch import care_batch
 from dipcontrol.tuning.objectives import SETTLE_TOL
 from dipcontrol.tuning.search import SearchSpace
 
-REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
-                         "bench-reference")
+REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bench-reference")
 ROWS, T_FINAL, DT, REPEATS = 100, 10.0, 1e-3, 5
 
 
@@ -100,12 +99,14 @@ def reference_kernel():
 
 def block_kernel(run):
     """``run`` with every row on the block kernel (the ideal-loop kernel switched off)."""
+
     def blocked():
         ideal, batch_module._ideal_kernel = batch_module._ideal_kernel, None
         try:
             return run()
         finally:
             batch_module._ideal_kernel = ideal
+
     return blocked
 
 
@@ -113,19 +114,35 @@ def pso_search(repeats: int = 3) -> None:
     """``dipcontrol tune`` (PSO 100 x 50, nonlinear) against ``ref_pso.py``, interleaved."""
     src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src")
     env = dict(os.environ, PYTHONPATH=src)
-    tune = [sys.executable, "-m", "dipcontrol", "tune", "--method", "pso", "--plant", "nonlinear",
-            "--out", "/tmp/bench_batch_tune", "--force", "--json"]
+    tune = [
+        sys.executable,
+        "-m",
+        "dipcontrol",
+        "tune",
+        "--method",
+        "pso",
+        "--plant",
+        "nonlinear",
+        "--out",
+        "/tmp/bench_batch_tune",
+        "--force",
+        "--json",
+    ]
     ours, ref = np.inf, np.inf
     for _ in range(repeats):
         out = subprocess.run(tune, env=env, capture_output=True, text=True, check=True).stdout
         ours = min(ours, json.loads(out)["seconds"])
         if os.path.isdir(REFERENCE):
-            out = subprocess.run([sys.executable, "ref_pso.py"], cwd=REFERENCE,
-                                 capture_output=True, text=True, check=True).stdout
+            out = subprocess.run(
+                [sys.executable, "ref_pso.py"], cwd=REFERENCE, capture_output=True, text=True, check=True
+            ).stdout
             ref = min(ref, json.loads(out)["nonlinear"])
     print(f"PSO 100 x 50 on the nonlinear plant (best of {repeats}): dipcontrol tune {ours:.2f} s", end="")
-    print(f", reference {ref:.2f} s -> tune / reference = {ours / ref:.2f}" if np.isfinite(ref)
-          else ", reference not found")
+    print(
+        f", reference {ref:.2f} s -> tune / reference = {ours / ref:.2f}"
+        if np.isfinite(ref)
+        else ", reference not found"
+    )
 
 
 def main() -> None:
@@ -134,11 +151,12 @@ def main() -> None:
     reference = reference_kernel()
     lin = DoublePendulumCart(Params()).linearize()
     K_one = np.tile(care_batch(lin.A, lin.B, np.ones((1, 6)), np.ones(1)).K[0, 0], (ROWS, 1))
-    runs = {"numpy": lambda: numpy_rk4(K, 1.0),
-            "batch": lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw),
-            "block": block_kernel(lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT,
-                                                         **kw)),
-            "batch_full": lambda: simulate_batch(Params(), K_one, PAPER_X0, T_FINAL, dt=DT, **kw)}
+    runs = {
+        "numpy": lambda: numpy_rk4(K, 1.0),
+        "batch": lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw),
+        "block": block_kernel(lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw)),
+        "batch_full": lambda: simulate_batch(Params(), K_one, PAPER_X0, T_FINAL, dt=DT, **kw),
+    }
     if reference is not None:
         runs["reference"] = reference
     with np.errstate(all="ignore"):
@@ -155,18 +173,23 @@ def main() -> None:
     batch = best["batch"]
     print(f"one PSO generation, {ROWS} rows x {T_FINAL:g} s at {DT * 1e3:g} ms (best of {REPEATS})")
     print(f"  plain NumPy RK4 over the rows, 1 s scaled to {T_FINAL:g} s: {base:.2f} s")
-    print(f"  simulate_batch (settle_tol {SETTLE_TOL:g}): {batch * 1e3:.1f} ms "
-          f"-> speed-up x{base / batch:.0f}")
-    print(f"  the same on the block kernel (rig-effects path): {best['block'] * 1e3:.1f} ms "
-          f"-> block / ideal-loop kernel = {best['block'] / batch:.2f}")
+    print(
+        f"  simulate_batch (settle_tol {SETTLE_TOL:g}): {batch * 1e3:.1f} ms -> speed-up x{base / batch:.0f}"
+    )
+    print(
+        f"  the same on the block kernel (rig-effects path): {best['block'] * 1e3:.1f} ms "
+        f"-> block / ideal-loop kernel = {best['block'] / batch:.2f}"
+    )
     if reference is None:
         print(f"  reference kernel: {REFERENCE} not found, skipped")
     else:
         ref = best["reference"]
         full = best["batch_full"]
-        print(f"  full-length rows (Q = I, R = 1 x {ROWS}): simulate_batch {full * 1e3:.1f} ms, "
-              f"reference SIMD kernel (its plant, J only) {ref * 1e3:.1f} ms "
-              f"-> simulate_batch / reference = {full / ref:.2f}")
+        print(
+            f"  full-length rows (Q = I, R = 1 x {ROWS}): simulate_batch {full * 1e3:.1f} ms, "
+            f"reference SIMD kernel (its plant, J only) {ref * 1e3:.1f} ms "
+            f"-> simulate_batch / reference = {full / ref:.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -15,8 +15,7 @@ import time
 
 def wall(args: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "dipcontrol", *args], check=True,
-                   stdout=subprocess.DEVNULL)
+    subprocess.run([sys.executable, "-m", "dipcontrol", *args], check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
 
@@ -25,8 +24,11 @@ def main() -> None:
     print(f"baseline: dipcontrol --version {base:.2f} s")
     with tempfile.TemporaryDirectory() as tmp:
         rows = [
-            ("run (no plots, animation, report)", ["run", "--no-plots", "--no-animation",
-                                                   "--no-report", "--out", f"{tmp}/a"], 3.0),
+            (
+                "run (no plots, animation, report)",
+                ["run", "--no-plots", "--no-animation", "--no-report", "--out", f"{tmp}/a"],
+                3.0,
+            ),
             ("compare", ["compare"], 10.0),
             ("run (everything)", ["run", "--out", f"{tmp}/b"], 15.0),
         ]

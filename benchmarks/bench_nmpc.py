@@ -53,13 +53,17 @@ def _row(label: str, ctrl: NMPC, status: str, max_x: float, max_u: float) -> str
     ms = np.array(ctrl.stats.seconds) * 1e3
     steady = ms[1:]
     fb = sum(1 for f in ctrl.stats.fallback if f)
-    return (f"  {label:36s} {np.median(steady):7.2f} {np.percentile(steady, 95):7.2f} "
-            f"{steady.max():7.1f} {ms[0]:7.1f} {fb:4d}  {status:<11s} {max_u:5.1f} {max_x:5.3f}")
+    return (
+        f"  {label:36s} {np.median(steady):7.2f} {np.percentile(steady, 95):7.2f} "
+        f"{steady.max():7.1f} {ms[0]:7.1f} {fb:4d}  {status:<11s} {max_u:5.1f} {max_x:5.3f}"
+    )
 
 
 def _header() -> str:
-    return (f"  {'solver choice':36s} {'median':>7} {'p95':>7} {'max':>7} {'cold':>7} {'fb':>4}  "
-            f"{'status':<11s} {'|u|':>5} {'|x|':>5}   (ms; fb = fallback steps; max |u| N, |x| m)")
+    return (
+        f"  {'solver choice':36s} {'median':>7} {'p95':>7} {'max':>7} {'cold':>7} {'fb':>4}  "
+        f"{'status':<11s} {'|u|':>5} {'|x|':>5}   (ms; fb = fallback steps; max |u| N, |x| m)"
+    )
 
 
 def balancing(choices: list[tuple[str, dict]]) -> None:
@@ -72,21 +76,21 @@ def balancing(choices: list[tuple[str, dict]]) -> None:
         ctrl = NMPC(horizon=25, u_max=U_MAX, x_max=X_MAX, **kwargs)
         simulate(plant, ctrl, x0, 0.5, u_max=U_MAX, x_max=X_MAX, max_wall_time=300)  # warm-up
         traj = simulate(plant, ctrl, x0, 6.0, u_max=U_MAX, x_max=X_MAX, max_wall_time=300)
-        print(_row(label, ctrl, traj.status, np.abs(traj.x[:, 0]).max(), np.abs(traj.u).max()),
-              flush=True)
+        print(_row(label, ctrl, traj.status, np.abs(traj.x[:, 0]).max(), np.abs(traj.u).max()), flush=True)
 
 
 def tracking(choices: list[tuple[str, dict]]) -> None:
     plan = plan_swingup(Params(), T=2.5, N=50, starts=1, u_max=U_MAX, x_max=X_MAX)
-    print(f"\ntracking a {plan.T} s swing-up plan from down-down, {plan.T + 3:g} s "
-          f"({round((plan.T + 3) / 0.02)} steps):")
+    print(
+        f"\ntracking a {plan.T} s swing-up plan from down-down, {plan.T + 3:g} s "
+        f"({round((plan.T + 3) / 0.02)} steps):"
+    )
     print(_header())
     for label, kwargs in choices:
         ctrl = NMPC(plan.params, horizon=25, plan=plan, u_max=U_MAX, x_max=X_MAX, **kwargs)
         plan.simulate(t_final=0.5, controller=ctrl, max_wall_time=300)  # warm-up
         traj = plan.simulate(controller=ctrl, max_wall_time=300)
-        print(_row(label, ctrl, traj.status, np.abs(traj.x[:, 0]).max(), np.abs(traj.u).max()),
-              flush=True)
+        print(_row(label, ctrl, traj.status, np.abs(traj.x[:, 0]).max(), np.abs(traj.u).max()), flush=True)
 
 
 def horizon_scan() -> None:
@@ -97,35 +101,52 @@ def horizon_scan() -> None:
     for N in (10, 25, 50, 75):
         ctrl = NMPC(horizon=N, u_max=U_MAX, x_max=X_MAX)
         simulate(plant, ctrl, [0, 0, a, 0, a, 0], 0.2, u_max=U_MAX, x_max=X_MAX)
-        traj = simulate(plant, ctrl, [0, 0, a, 0, a, 0], 6.0, u_max=U_MAX, x_max=X_MAX,
-                        max_wall_time=300)
-        print(_row(f"N = {N} ({N * 0.02:.2f} s)", ctrl, traj.status, np.abs(traj.x[:, 0]).max(),
-                   np.abs(traj.u).max()), flush=True)
+        traj = simulate(plant, ctrl, [0, 0, a, 0, a, 0], 6.0, u_max=U_MAX, x_max=X_MAX, max_wall_time=300)
+        print(
+            _row(
+                f"N = {N} ({N * 0.02:.2f} s)",
+                ctrl,
+                traj.status,
+                np.abs(traj.x[:, 0]).max(),
+                np.abs(traj.u).max(),
+            ),
+            flush=True,
+        )
 
 
 def swingup_without_plan() -> None:
     """Stretch goal: from down-down to upright with no plan, the set-point cost only."""
     plant = DoublePendulumCart(Params())
     x0 = [0.0, 0.0, np.pi, 0.0, np.pi, 0.0]
-    print("\nstretch: swing-up from down-down without a plan (set-point upright at 2 pi turns "
-          "chosen by the solver's own path; cold start iterates up to 50 times), 8 s:")
+    print(
+        "\nstretch: swing-up from down-down without a plan (set-point upright at 2 pi turns "
+        "chosen by the solver's own path; cold start iterates up to 50 times), 8 s:"
+    )
     for N, Ts, iters in ((50, 0.02, 1), (75, 0.02, 1), (100, 0.02, 1), (100, 0.02, 3)):
         clock = time.perf_counter()
-        ctrl = NMPC(horizon=N, sample_time=Ts, u_max=U_MAX, x_max=X_MAX, max_iter=iters,
-                    max_iter_cold=50, Q=[20, 1, 50, 1, 50, 1], R=0.01)
-        traj = simulate(plant, ctrl, x0, 8.0, u_max=U_MAX, x_max=X_MAX, fall_angle=None,
-                        max_wall_time=300)
+        ctrl = NMPC(
+            horizon=N,
+            sample_time=Ts,
+            u_max=U_MAX,
+            x_max=X_MAX,
+            max_iter=iters,
+            max_iter_cold=50,
+            Q=[20, 1, 50, 1, 50, 1],
+            R=0.01,
+        )
+        traj = simulate(plant, ctrl, x0, 8.0, u_max=U_MAX, x_max=X_MAX, fall_angle=None, max_wall_time=300)
         ms = np.array(ctrl.stats.seconds) * 1e3
         up = np.abs(traj.x[-1, [2, 4]]).max()
-        print(f"  N = {N} ({N * Ts:.1f} s), {iters} it.: {traj.status:<11s} final max|theta| "
-              f"{np.rad2deg(up):7.1f} deg, median {np.median(ms[1:]):6.2f} ms, p95 "
-              f"{np.percentile(ms[1:], 95):6.2f} ms, wall {time.perf_counter() - clock:5.1f} s",
-              flush=True)
+        print(
+            f"  N = {N} ({N * Ts:.1f} s), {iters} it.: {traj.status:<11s} final max|theta| "
+            f"{np.rad2deg(up):7.1f} deg, median {np.median(ms[1:]):6.2f} ms, p95 "
+            f"{np.percentile(ms[1:], 95):6.2f} ms, wall {time.perf_counter() - clock:5.1f} s",
+            flush=True,
+        )
 
 
 def main() -> None:
-    print(f"load average at start: {', '.join(f'{v:.2f}' for v in os.getloadavg())} "
-          f"({os.cpu_count()} cores)")
+    print(f"load average at start: {', '.join(f'{v:.2f}' for v in os.getloadavg())} ({os.cpu_count()} cores)")
     print("anchors:")
     for line in ANCHORS:
         print("  " + line)

@@ -47,8 +47,11 @@ from dipcontrol.tuning.search import SearchSpace, _batch_problem, _ParticleSwarm
 
 POP, GENS, SEED = 100, 50, 0
 X_REF = paper_setpoint()
-REFERENCE = Path(os.environ.get("DIPCONTROL_BENCH_REFERENCE",
-                             Path(__file__).resolve().parents[2] / "shared" / "bench-reference"))
+REFERENCE = Path(
+    os.environ.get(
+        "DIPCONTROL_BENCH_REFERENCE", Path(__file__).resolve().parents[2] / "shared" / "bench-reference"
+    )
+)
 WIDTH = 58
 
 
@@ -67,13 +70,14 @@ def fmt(seconds: float) -> str:
 
 def row(label: str, seconds: float, baseline: float, baseline_label: str) -> None:
     """One figure: dipcontrol's time, the baseline's, their ratio (baseline / dipcontrol)."""
-    print(f"  {label:<{WIDTH}}{fmt(seconds)}  {baseline_label:<22}{fmt(baseline)}"
-          f"  ratio {baseline / seconds:7.2f}")
+    print(
+        f"  {label:<{WIDTH}}{fmt(seconds)}  {baseline_label:<22}{fmt(baseline)}"
+        f"  ratio {baseline / seconds:7.2f}"
+    )
 
 
 def header(title: str) -> None:
-    print(f"\n{title}\n  {'':<{WIDTH}}{'dipcontrol':>12}  {'baseline':<22}{'':>12}  "
-          "(baseline / dipcontrol)")
+    print(f"\n{title}\n  {'':<{WIDTH}}{'dipcontrol':>12}  {'baseline':<22}{'':>12}  (baseline / dipcontrol)")
 
 
 def population(n: int, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -99,8 +103,7 @@ def baseline(Q: np.ndarray, R: np.ndarray, nonlinear: bool) -> list[float]:
             return np.concatenate((dx, [0.5 * r * u * u, t * (W * e) @ e]))
 
         z0 = np.concatenate((PAPER_X0, [0.0, 0.0]))
-        sol = solve_ivp(rhs, (0.0, 10.0 if nonlinear else 30.0), z0, method="DOP853",
-                        rtol=1e-9, atol=1e-11)
+        sol = solve_ivp(rhs, (0.0, 10.0 if nonlinear else 30.0), z0, method="DOP853", rtol=1e-9, atol=1e-11)
         values.append(float(sol.y[6, -1] + sol.y[7, -1]))
     return values
 
@@ -141,9 +144,11 @@ def bookkeeping() -> dict[str, float]:
         for _ in range(GENS):
             swarm.step()
 
-    return {"pymoo PSO": best_of(lambda: pymoo_run(PSO(pop_size=POP)), 3),
-            "pymoo GA": best_of(lambda: pymoo_run(GA(pop_size=POP, eliminate_duplicates=True)), 3),
-            "own PSO": best_of(own, 3)}
+    return {
+        "pymoo PSO": best_of(lambda: pymoo_run(PSO(pop_size=POP)), 3),
+        "pymoo GA": best_of(lambda: pymoo_run(GA(pop_size=POP, eliminate_duplicates=True)), 3),
+        "own PSO": best_of(own, 3),
+    }
 
 
 def pymoo_pso_end_to_end() -> tuple[float, float, float]:
@@ -183,11 +188,17 @@ def scoring() -> dict[str, tuple[float, float]]:
         obj(Q[:2], R[:2])  # load and compile (the Numba kernel on the nonlinear plant)
         rel = np.abs(base - obj(Q10, R10).value) / np.abs(base)
         t_batch = best_of(lambda obj=obj: obj(Q, R), 5 if plant == "linear" else 3) / POP
-        row(f"{plant}, batch of {POP} (rel. diff. median {np.median(rel):.0e}, max "
-            f"{rel.max():.0e})", t_batch, t_base, "loop")
+        row(
+            f"{plant}, batch of {POP} (rel. diff. median {np.median(rel):.0e}, max {rel.max():.0e})",
+            t_batch,
+            t_base,
+            "loop",
+        )
         out[plant] = (t_base, t_batch)
-    print("  (linear: exact vs DOP853 over 30 s; nonlinear: 1 ms RK4 with zero-order hold vs "
-          "DOP853 with the continuous law)")
+    print(
+        "  (linear: exact vs DOP853 over 30 s; nonlinear: 1 ms RK4 with zero-order hold vs "
+        "DOP853 with the continuous law)"
+    )
     return out
 
 
@@ -208,14 +219,14 @@ def kernels() -> None:
         with threadpool_limits(limits=1, user_api="blas"):
             t_care = best_of(lambda Q=Q, R=R: care_batch(A, B, Q, R), repeats)
             t_both = best_of(batch, repeats)
-            t_plain = best_of(lambda Q=Q, R=R: j_optim_terms(
-                A, B, care_batch(A, B, Q, R).K, R, z0, E), repeats)
+            t_plain = best_of(
+                lambda Q=Q, R=R: j_optim_terms(A, B, care_batch(A, B, Q, R).K, R, z0, E), repeats
+            )
             loop = best_of(lambda Q=Q, R=R: scipy_care_loop(A, B, Q, R, False), 1)
             loop_cost = best_of(lambda Q=Q, R=R: scipy_care_loop(A, B, Q, R, True), 1)
         row(f"care_batch, batch {n}", t_care, loop, "solve_continuous_are")
         row(f"care_batch + j_optim_terms, batch {n}", t_both, loop_cost, "CARE + 3 Lyapunov")
-        row("  the same vs j_optim_terms computing the poles again", t_both, t_plain,
-            "poles again")
+        row("  the same vs j_optim_terms computing the poles again", t_both, t_plain, "poles again")
 
     header("3. sampled linear response, 100 candidates, 10 s at 1 ms (baseline: BLAS threads)")
     Q, R = population(POP)
@@ -232,28 +243,39 @@ def end_to_end(scored: dict[str, tuple[float, float]]) -> dict[tuple[str, str], 
     header("4. optimiser bookkeeping alone, 100 x 50 (objective costs nothing)")
     book = bookkeeping()
     row("hand-written PSO", book["own PSO"], book["pymoo PSO"], "pymoo PSO")
-    row("pymoo GA (kept: the standard operators)", book["pymoo GA"], book["pymoo PSO"],
-        "pymoo PSO")
+    row("pymoo GA (kept: the standard operators)", book["pymoo GA"], book["pymoo PSO"], "pymoo PSO")
 
     header("5. end to end, 100 x 50, search time (baseline: 5000 x the loop's candidate)")
     best: dict[tuple[str, str], float] = {}
-    for method, plant, repeats in (("pso", "linear", 3), ("ga", "linear", 1),
-                                   ("pso", "nonlinear", 2), ("ga", "nonlinear", 1)):
-        results = [tune(method, population=POP, generations=GENS, seed=SEED, plant=plant)
-                   for _ in range(repeats)]
+    for method, plant, repeats in (
+        ("pso", "linear", 3),
+        ("ga", "linear", 1),
+        ("pso", "nonlinear", 2),
+        ("ga", "nonlinear", 1),
+    ):
+        results = [
+            tune(method, population=POP, generations=GENS, seed=SEED, plant=plant) for _ in range(repeats)
+        ]
         res = min(results, key=lambda r: r.seconds)
         best[method, plant] = res.seconds
-        row(f"{method.upper()} {plant} (best of {repeats}; checks {res.check_seconds:.2f} s)",
-            res.seconds, POP * GENS * scored[plant][0], "5000 x loop")
-        print(f"  {'':<4}J = {res.value:.10g}, R = {res.R:.6g}, {res.evaluations} evaluations, "
-              f"nonlinear check {res.nonlinear_status}")
+        row(
+            f"{method.upper()} {plant} (best of {repeats}; checks {res.check_seconds:.2f} s)",
+            res.seconds,
+            POP * GENS * scored[plant][0],
+            "5000 x loop",
+        )
+        print(
+            f"  {'':<4}J = {res.value:.10g}, R = {res.R:.6g}, {res.evaluations} evaluations, "
+            f"nonlinear check {res.nonlinear_status}"
+        )
     seconds, value, r_best = pymoo_pso_end_to_end()
-    row("PSO linear vs pymoo's PSO on the same objective", best["pso", "linear"], seconds,
-        "pymoo PSO")
+    row("PSO linear vs pymoo's PSO on the same objective", best["pso", "linear"], seconds, "pymoo PSO")
     print(f"  {'':<4}pymoo: J = {value:.10g}, R / lower bound - 1 = {r_best / 1e-3 - 1:.1e}")
-    print(f"  scoring 50 batches of {POP} random candidates alone (section 1): "
-          f"{POP * GENS * scored['linear'][1]:.2f} s linear, "
-          f"{POP * GENS * scored['nonlinear'][1]:.2f} s nonlinear")
+    print(
+        f"  scoring 50 batches of {POP} random candidates alone (section 1): "
+        f"{POP * GENS * scored['linear'][1]:.2f} s linear, "
+        f"{POP * GENS * scored['nonlinear'][1]:.2f} s nonlinear"
+    )
     return best
 
 
@@ -265,8 +287,9 @@ def reference(best: dict[tuple[str, str], float]) -> None:
         print("  not found: skipped (set DIPCONTROL_BENCH_REFERENCE to its folder)")
         return
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          cwd=REFERENCE, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, cwd=REFERENCE, timeout=600
+    )
     if proc.returncode:
         print(f"  ref_pso.py failed ({proc.returncode}): {proc.stderr.strip()[-300:]}")
         return
@@ -274,16 +297,37 @@ def reference(best: dict[tuple[str, str], float]) -> None:
     print(f"  ref_pso.py ran {time.perf_counter() - t0:.1f} s (its own best of 2 after a warm-up)")
     with tempfile.TemporaryDirectory() as tmp:
         cli = subprocess.run(
-            [sys.executable, "-m", "dipcontrol", "tune", "--method", "pso", "--population",
-             str(POP), "--generations", str(GENS), "--seed", str(SEED), "--json",
-             "--out", str(Path(tmp) / "tune")], capture_output=True, text=True, timeout=600)
+            [
+                sys.executable,
+                "-m",
+                "dipcontrol",
+                "tune",
+                "--method",
+                "pso",
+                "--population",
+                str(POP),
+                "--generations",
+                str(GENS),
+                "--seed",
+                str(SEED),
+                "--json",
+                "--out",
+                str(Path(tmp) / "tune"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
     cli_seconds = json.loads(cli.stdout)["seconds"] if cli.returncode == 0 else float("nan")
     header("  dipcontrol vs the reference (baseline: the reference's time)")
     for plant in ("linear", "nonlinear"):
-        row(f"PSO {plant}, tune() (J {ref['J_' + plant]:.8g} in the reference)",
-            best["pso", plant], ref[plant], "reference")
-    row("PSO linear, one `dipcontrol tune --json` run (its seconds)", cli_seconds,
-        ref["linear"], "reference")
+        row(
+            f"PSO {plant}, tune() (J {ref['J_' + plant]:.8g} in the reference)",
+            best["pso", plant],
+            ref[plant],
+            "reference",
+        )
+    row("PSO linear, one `dipcontrol tune --json` run (its seconds)", cli_seconds, ref["linear"], "reference")
 
 
 def main() -> None:

@@ -37,8 +37,7 @@ def _state_at(run, t):
     return np.array([np.interp(t, run.t, run.x[:, i]) for i in range(6)])
 
 
-@pytest.mark.parametrize(("fps", "speed", "expected"),
-                         [(15, 1.0, 31), (10, 2.0, 11), (30, 0.5, 121)])
+@pytest.mark.parametrize(("fps", "speed", "expected"), [(15, 1.0, 31), (10, 2.0, 11), (30, 0.5, 121)])
 def test_frame_count_and_times(lqr_run, paper_plant, fps, speed, expected):
     anim = Animator(lqr_run, paper_plant, fps=fps, speed=speed)
     # 2 s of simulation, one frame every speed / fps simulated seconds, plus the frame at t = 0.
@@ -93,8 +92,7 @@ def test_force_arrow_points_along_u(lqr_run, fall_run, paper_plant):
         cart_x = paper_plant.positions(_state_at(lqr_run, k / 15))["cart"][0]
         assert np.sign(head[0] - cart_x) == np.sign(u) != 0
     u_peak = np.abs(lqr_run.u).max()
-    lengths = [abs(anim.frame_data(k)["arrow"][0, 0] - anim.frame_data(k)["link1"][0, 0])
-               for k in (0, 10)]
+    lengths = [abs(anim.frame_data(k)["arrow"][0, 0] - anim.frame_data(k)["link1"][0, 0]) for k in (0, 10)]
     u_k = [abs(np.interp(k / 15, lqr_run.t, lqr_run.u)) for k in (0, 10)]
     assert lengths[0] / lengths[1] == pytest.approx(u_k[0] / u_k[1], rel=1e-9)
     assert u_k[0] == pytest.approx(u_peak)  # the largest force draws the longest arrow
@@ -157,8 +155,7 @@ def test_mp4_without_the_extra_names_it(monkeypatch, lqr_run, paper_plant, tmp_p
 
 
 def test_mp4_frames_and_size(tmp_path, fall_run, paper_plant):
-    ffmpeg = pytest.importorskip("imageio_ffmpeg",
-                                 reason="the mp4 extra (imageio-ffmpeg) is not installed")
+    ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the mp4 extra (imageio-ffmpeg) is not installed")
     anim = Animator(fall_run, paper_plant, fps=30, dpi=50)
     path = anim.save_mp4(tmp_path / "run.mp4")
     reader = ffmpeg.read_frames(str(path))
@@ -175,8 +172,14 @@ def test_track_limits_are_drawn_when_the_run_had_one(paper_plant, paper_linear):
     anim = Animator(run, paper_plant)
     stops = [line for line in anim.ax.lines if line.get_label().startswith("track |x| <=")]
     assert len(stops) == 1 and stops[0].get_label() == "track |x| <= 0.7 m"
-    xs = sorted({float(x) for line in anim.ax.lines for x in line.get_xdata()
-                 if line.get_color() == "tab:red" and len(line.get_xdata()) == 2})
+    xs = sorted(
+        {
+            float(x)
+            for line in anim.ax.lines
+            for x in line.get_xdata()
+            if line.get_color() == "tab:red" and len(line.get_xdata()) == 2
+        }
+    )
     assert xs == [-0.7, 0.7]
     lo, hi = anim.ax.get_xlim()
     assert lo < -0.7 and hi > 0.7

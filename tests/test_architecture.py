@@ -30,8 +30,7 @@ def _runtime_nodes(tree: ast.AST):
     stack = [tree]
     while stack:
         node = stack.pop()
-        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) \
-                and node.test.id == "TYPE_CHECKING":
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
             stack.extend(node.orelse)
             continue
         yield node
@@ -111,14 +110,26 @@ def test_no_import_cycle():
 def test_simulation_stages_import_only_to_their_left():
     """model -> linearisation -> controllers -> sim -> metrics; sim does not import the CLI,
     the runner, tuning or the robustness analyses."""
-    later = ("dipcontrol.cli", "dipcontrol.runner", "dipcontrol.tuning", "dipcontrol.robustness",
-             "dipcontrol.report", "dipcontrol.scenario")
+    later = (
+        "dipcontrol.cli",
+        "dipcontrol.runner",
+        "dipcontrol.tuning",
+        "dipcontrol.robustness",
+        "dipcontrol.report",
+        "dipcontrol.scenario",
+    )
     for name, deps in GRAPH.items():
-        if name.startswith(("dipcontrol.sim", "dipcontrol.controllers", "dipcontrol.model",
-                            "dipcontrol.metrics", "dipcontrol.estimation")):
+        if name.startswith(
+            (
+                "dipcontrol.sim",
+                "dipcontrol.controllers",
+                "dipcontrol.model",
+                "dipcontrol.metrics",
+                "dipcontrol.estimation",
+            )
+        ):
             assert not [d for d in deps if d.startswith(later)], name
-    assert not [d for d in GRAPH["dipcontrol.tuning.objectives"]
-                if d in ("dipcontrol.robustness",)]
+    assert not [d for d in GRAPH["dipcontrol.tuning.objectives"] if d in ("dipcontrol.robustness",)]
 
 
 @pytest.mark.parametrize("name", sorted(MODULES))
@@ -126,6 +137,9 @@ def test_no_private_name_is_imported_across_modules(name):
     tree = ast.parse(MODULES[name].read_text(encoding="utf-8"))
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dipcontrol"):
-            private = [a.name for a in node.names if a.name.startswith("_")
-                       and node.module != "dipcontrol" and a.name != "__version__"]
+            private = [
+                a.name
+                for a in node.names
+                if a.name.startswith("_") and node.module != "dipcontrol" and a.name != "__version__"
+            ]
             assert not private, f"{name} imports {private} from {node.module}"

@@ -62,11 +62,11 @@ def zoh_reference(plant, K, x0, t_final, dt, q_diag, r):
 
         def rhs(t, y, u=u):
             e = y[:6]
-            return np.concatenate([plant.dynamics(y[:6], u),
-                                   [u * u, t * e @ (W_DEFAULT * e), e @ (q_diag * e) + r * u * u]])
+            return np.concatenate(
+                [plant.dynamics(y[:6], u), [u * u, t * e @ (W_DEFAULT * e), e @ (q_diag * e) + r * u * u]]
+            )
 
-        y = solve_ivp(rhs, (k * dt, (k + 1) * dt), y, method="DOP853", rtol=1e-12,
-                      atol=1e-14).y[:, -1]
+        y = solve_ivp(rhs, (k * dt, (k + 1) * dt), y, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
     return y
 
 
@@ -133,9 +133,15 @@ def test_last_outside_is_the_interpolated_band_entry(plant, K_lqr):
         # Exact crossing of the piecewise-smooth trajectory inside step k (DOP853 + event).
         edge = np.sign(states[k, i]) * band[i]
         u = float(-K_lqr @ states[k])
-        sol = solve_ivp(lambda s, x, u=u: plant.dynamics(x, u), (t[k], t[k + 1]), states[k],
-                        method="DOP853", rtol=1e-12, atol=1e-14,
-                        events=lambda s, x, i=i, edge=edge: x[i] - edge)
+        sol = solve_ivp(
+            lambda s, x, u=u: plant.dynamics(x, u),
+            (t[k], t[k + 1]),
+            states[k],
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-14,
+            events=lambda s, x, i=i, edge=edge: x[i] - edge,
+        )
         t_cross = sol.t_events[0][0]
         # Linear interpolation between step ends: error O(dt^2), far below dt.
         assert abs(res.last_outside[0, i] - t_cross) < 0.02 * dt
@@ -166,10 +172,17 @@ def test_rows_are_independent_of_each_other_and_of_threads(K_lqr):
     finally:
         numba.set_num_threads(threads)
     for i in range(n):
-        alone = simulate_batch(params[i], K[i], x0[i], x_ref=x_ref[i], q_diag=q_diag[i],
-                               r=r[i], **kw)
-        for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "quadratic",
-                     "last_outside"):
+        alone = simulate_batch(params[i], K[i], x0[i], x_ref=x_ref[i], q_diag=q_diag[i], r=r[i], **kw)
+        for name in (
+            "status",
+            "t_end",
+            "x_final",
+            "max_abs_u",
+            "effort",
+            "itse",
+            "quadratic",
+            "last_outside",
+        ):
             np.testing.assert_array_equal(getattr(batch, name)[i], getattr(alone, name)[0])
             np.testing.assert_array_equal(getattr(batch, name)[i], getattr(serial, name)[i])
 
@@ -226,8 +239,7 @@ def test_settle_tol_stops_at_the_first_settled_step(plant, K_lqr):
     tol, dt = 2e-3, 1e-3
     res = simulate_batch(Params(), K_lqr, X0, 20.0, dt=dt, x_ref=x_ref, settle_tol=tol)
     states, _ = numpy_rk4(plant, K_lqr, X0, [dt] * round(res.t_end[0] / dt + 5), x_ref=x_ref)
-    settled = ((np.abs(states - x_ref).max(axis=1) < tol)
-               & (np.abs(states[:, [1, 3, 5]]).max(axis=1) < tol))
+    settled = (np.abs(states - x_ref).max(axis=1) < tol) & (np.abs(states[:, [1, 3, 5]]).max(axis=1) < tol)
     assert res.status[0] == COMPLETED and 1.0 < res.t_end[0] < 20.0
     assert res.t_end[0] == pytest.approx(dt * np.argmax(settled), abs=1e-9)
     full = simulate_batch(Params(), K_lqr, X0, res.t_end[0] + 1.0, dt=dt, x_ref=x_ref)
@@ -249,7 +261,6 @@ def test_gain_in_batched_care_layout(K_lqr):
     a = simulate_batch(Params(), K[:, None, :], X0, 0.2)
     b = simulate_batch(Params(), K, X0, 0.2)
     np.testing.assert_array_equal(a.x_final, b.x_final)
-
 
 
 # ------------------------------------------------------------------ the ideal-loop kernel
@@ -275,9 +286,16 @@ def test_ideal_kernel_matches_the_block_kernel(K_lqr, monkeypatch):
     params = np.array(Params().as_tuple()) * rng.uniform(0.9, 1.1, (n, 13))
     x_ref = np.zeros((n, 6))
     x_ref[:, 0] = rng.uniform(-0.1, 0.1, n)
-    kw = dict(t_final=1.2005, x_ref=x_ref, x_max=0.6, q_diag=rng.uniform(0, 2, (n, 6)),
-              r=rng.uniform(0.1, 1, n), band=np.array([0.01, np.inf, 0.02, np.inf, 0.02, 0.5]),
-              settle_tol=5e-3, u_eq=rng.uniform(-0.1, 0.1, n))
+    kw = dict(
+        t_final=1.2005,
+        x_ref=x_ref,
+        x_max=0.6,
+        q_diag=rng.uniform(0, 2, (n, 6)),
+        r=rng.uniform(0.1, 1, n),
+        band=np.array([0.01, np.inf, 0.02, np.inf, 0.02, 0.5]),
+        settle_tol=5e-3,
+        u_eq=rng.uniform(-0.1, 0.1, n),
+    )
     for p, u_max in ((Params(), None), (params, None), (Params(), 40.0)):
         ideal = simulate_batch(p, K, x0, u_max=u_max, **kw)
         monkeypatch.setattr(batch_module, "_ideal_kernel", None)  # every row: the block kernel
@@ -290,8 +308,9 @@ def test_ideal_kernel_matches_the_block_kernel(K_lqr, monkeypatch):
         np.testing.assert_array_equal(ideal.status, block.status)
         np.testing.assert_array_equal(ideal.t_end, block.t_end)
         for name in ("x_final", "max_abs_u", "effort", "itse", "quadratic", "last_outside"):
-            np.testing.assert_allclose(getattr(ideal, name), getattr(block, name), rtol=1e-12,
-                                       atol=1e-15, err_msg=name)
+            np.testing.assert_allclose(
+                getattr(ideal, name), getattr(block, name), rtol=1e-12, atol=1e-15, err_msg=name
+            )
 
 
 def test_ideal_rows_refilled_and_packed_are_each_row_alone(K_lqr):
@@ -327,48 +346,51 @@ def test_rows_with_and_without_effects_in_one_batch(K_lqr):
 
 
 # ------------------------------------------------------------------ validation
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(K=np.zeros(5)), "K must have shape"),
-    (dict(x0=np.zeros((2, 3))), "x0 must have shape"),
-    (dict(x0=np.array([np.nan, 0, 0, 0, 0, 0])), "x0 contains NaN"),
-    (dict(K=np.zeros((3, 6)), x0=np.zeros((4, 6))), "row counts differ"),
-    (dict(t_final=0.0), "t_final must be > 0 s"),
-    (dict(t_final=np.inf), r"t_final must be > 0 s \(a finite number\)"),
-    (dict(dt=-1e-3), "dt must be"),
-    (dict(t_final=1e6, dt=1e-3), "increase dt"),
-    (dict(u_max=0.0), "u_max must be"),
-    (dict(x_max=np.nan), "x_max must be"),
-    (dict(fall_angle=-1.0), "fall_angle must be"),
-    (dict(settle_tol=0.0), "settle_tol must be"),
-    (dict(error_weight=(1, 0, 1)), "error_weight must be 6 numbers"),
-    (dict(error_weight=(1, 0, -1, 0, 1, 0)), "error_weight must be 6 numbers"),
-    (dict(q_diag=-np.ones(6)), "q_diag must be >= 0"),
-    (dict(r=np.ones((2, 2))), "r must have shape"),
-    (dict(band=np.full(5, 0.1)), "band must be 6 numbers"),
-    (dict(params=np.ones(12)), "params must have shape"),
-    (dict(q_diag=-np.ones((3, 6))), "q_diag must be >= 0 .* got -1$"),
-    (dict(sample_time=0.0), "sample_time must be > 0 s"),
-    (dict(sample_time=-5e-3), "sample_time must be > 0 s"),
-    (dict(delay=-1e-3), "delay must be >= 0 s"),
-    (dict(delay=[0.0, 1.0], x0=np.zeros((2, 6))), "delay 1 s is not shorter than t_final 1 s"),
-    (dict(delay=np.ones((2, 2))), "delay must have shape"),
-    (dict(actuator_tau=-0.01), "actuator_tau must be >= 0 s"),
-    (dict(actuator_tau=np.nan), "actuator_tau contains NaN"),
-    (dict(counts_per_rev=100.5), "counts_per_rev must be a whole number"),
-    (dict(cart_resolution=-1e-4), "cart_resolution must be >= 0 m"),
-    (dict(noise=np.zeros((1, 10, 3))), r"noise must have shape \(n, 1000, 3\)"),
-    (dict(noise=np.zeros((1, 1000, 3)), sample_time=5e-3), r"noise must have shape \(n, 200, 3"),
-    (dict(noise=np.zeros((1000, 3))), "noise must be a finite array"),
-    (dict(noise=np.full((1, 1000, 3), np.nan)), "noise must be a finite array"),
-    (dict(noise=np.zeros((3, 1000, 3)), x0=np.zeros((2, 6))), "row counts differ"),
-    (dict(noise=np.zeros((1, 1000, 3)), seeds=1), "either noise"),
-    (dict(noise_std=(1e-3, 0, 0)), "noise_std and seeds go together"),
-    (dict(seeds=[1, 2]), "noise_std and seeds go together"),
-    (dict(noise_std=(1e-3, 0, 0), seeds=1.5), "seeds must be whole numbers"),
-    (dict(noise_std=(1e-3, 0, 0), seeds=-1), "seeds must be whole numbers"),
-    (dict(noise_std=(-1e-3, 0, 0), seeds=1), "noise_std must be >= 0"),
-    (dict(noise_std=(1e-3, 0), seeds=1), "noise_std must have shape"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(K=np.zeros(5)), "K must have shape"),
+        (dict(x0=np.zeros((2, 3))), "x0 must have shape"),
+        (dict(x0=np.array([np.nan, 0, 0, 0, 0, 0])), "x0 contains NaN"),
+        (dict(K=np.zeros((3, 6)), x0=np.zeros((4, 6))), "row counts differ"),
+        (dict(t_final=0.0), "t_final must be > 0 s"),
+        (dict(t_final=np.inf), r"t_final must be > 0 s \(a finite number\)"),
+        (dict(dt=-1e-3), "dt must be"),
+        (dict(t_final=1e6, dt=1e-3), "increase dt"),
+        (dict(u_max=0.0), "u_max must be"),
+        (dict(x_max=np.nan), "x_max must be"),
+        (dict(fall_angle=-1.0), "fall_angle must be"),
+        (dict(settle_tol=0.0), "settle_tol must be"),
+        (dict(error_weight=(1, 0, 1)), "error_weight must be 6 numbers"),
+        (dict(error_weight=(1, 0, -1, 0, 1, 0)), "error_weight must be 6 numbers"),
+        (dict(q_diag=-np.ones(6)), "q_diag must be >= 0"),
+        (dict(r=np.ones((2, 2))), "r must have shape"),
+        (dict(band=np.full(5, 0.1)), "band must be 6 numbers"),
+        (dict(params=np.ones(12)), "params must have shape"),
+        (dict(q_diag=-np.ones((3, 6))), "q_diag must be >= 0 .* got -1$"),
+        (dict(sample_time=0.0), "sample_time must be > 0 s"),
+        (dict(sample_time=-5e-3), "sample_time must be > 0 s"),
+        (dict(delay=-1e-3), "delay must be >= 0 s"),
+        (dict(delay=[0.0, 1.0], x0=np.zeros((2, 6))), "delay 1 s is not shorter than t_final 1 s"),
+        (dict(delay=np.ones((2, 2))), "delay must have shape"),
+        (dict(actuator_tau=-0.01), "actuator_tau must be >= 0 s"),
+        (dict(actuator_tau=np.nan), "actuator_tau contains NaN"),
+        (dict(counts_per_rev=100.5), "counts_per_rev must be a whole number"),
+        (dict(cart_resolution=-1e-4), "cart_resolution must be >= 0 m"),
+        (dict(noise=np.zeros((1, 10, 3))), r"noise must have shape \(n, 1000, 3\)"),
+        (dict(noise=np.zeros((1, 1000, 3)), sample_time=5e-3), r"noise must have shape \(n, 200, 3"),
+        (dict(noise=np.zeros((1000, 3))), "noise must be a finite array"),
+        (dict(noise=np.full((1, 1000, 3), np.nan)), "noise must be a finite array"),
+        (dict(noise=np.zeros((3, 1000, 3)), x0=np.zeros((2, 6))), "row counts differ"),
+        (dict(noise=np.zeros((1, 1000, 3)), seeds=1), "either noise"),
+        (dict(noise_std=(1e-3, 0, 0)), "noise_std and seeds go together"),
+        (dict(seeds=[1, 2]), "noise_std and seeds go together"),
+        (dict(noise_std=(1e-3, 0, 0), seeds=1.5), "seeds must be whole numbers"),
+        (dict(noise_std=(1e-3, 0, 0), seeds=-1), "seeds must be whole numbers"),
+        (dict(noise_std=(-1e-3, 0, 0), seeds=1), "noise_std must be >= 0"),
+        (dict(noise_std=(1e-3, 0), seeds=1), "noise_std must have shape"),
+    ],
+)
 def test_bad_input_raises_value_error(kwargs, match):
     call = dict(params=Params(), K=np.zeros(6), x0=np.zeros(6), t_final=1.0)
     call.update(kwargs)
@@ -391,8 +413,9 @@ RIG_X0 = np.array([0.0, 0.0, 0.03, 0.0, -0.02, 0.1])  # first command 4.8 N, 7.3
 RIG_REF = np.array([0.1, 0, 0, 0, 0, 0])
 RIG_Q, RIG_R, RIG_U_MAX, RIG_X_MAX = np.array([1.0, 0.5, 2.0, 0.1, 3.0, 0.2]), 0.7, 10.0, 1.0
 NOISE_STD = (2e-4, 5e-4, 5e-4)
-ALL = dict(noise_std=NOISE_STD, seed=5, counts_per_rev=4096, cart_resolution=1e-4, delay=2e-3,
-           actuator_tau=0.01)
+ALL = dict(
+    noise_std=NOISE_STD, seed=5, counts_per_rev=4096, cart_resolution=1e-4, delay=2e-3, actuator_tau=0.01
+)
 RIG_CASES = {  # name: (RigEffects keywords besides sample_time, initial cart velocity)
     "sampling": ({}, 0.0),
     "noise": (dict(noise_std=NOISE_STD, seed=3), 0.0),
@@ -409,14 +432,19 @@ RIG_CASES = {  # name: (RigEffects keywords besides sample_time, initial cart ve
 
 def batch_effects(cases: list[dict]) -> dict:
     """simulate_batch's rig keywords for rows with the RigEffects keywords ``cases``."""
+
     def column(key):
         return np.array([case.get(key, 0.0) for case in cases])
 
-    return dict(sample_time=TS, delay=column("delay"), actuator_tau=column("actuator_tau"),
-                counts_per_rev=column("counts_per_rev"),
-                cart_resolution=column("cart_resolution"),
-                noise_std=np.array([case.get("noise_std", (0.0, 0.0, 0.0)) for case in cases]),
-                seeds=np.array([case.get("seed", 0) for case in cases]))
+    return dict(
+        sample_time=TS,
+        delay=column("delay"),
+        actuator_tau=column("actuator_tau"),
+        counts_per_rev=column("counts_per_rev"),
+        cart_resolution=column("cart_resolution"),
+        noise_std=np.array([case.get("noise_std", (0.0, 0.0, 0.0)) for case in cases]),
+        seeds=np.array([case.get("seed", 0) for case in cases]),
+    )
 
 
 def rig_x0(cart_velocity: float) -> np.ndarray:
@@ -427,16 +455,27 @@ def rig_x0(cart_velocity: float) -> np.ndarray:
 def rig_batch(K_lqr):
     """All RIG_CASES as the rows of one batch (mixed effects), and its keyword arguments."""
     x0 = np.stack([rig_x0(v) for _, v in RIG_CASES.values()])
-    kw = dict(params=Params(), K=K_lqr, x0=x0, t_final=RIG_T, dt=1e-3, x_ref=RIG_REF,
-              u_max=RIG_U_MAX, x_max=RIG_X_MAX, q_diag=RIG_Q, r=RIG_R,
-              **batch_effects([effects for effects, _ in RIG_CASES.values()]))
+    kw = dict(
+        params=Params(),
+        K=K_lqr,
+        x0=x0,
+        t_final=RIG_T,
+        dt=1e-3,
+        x_ref=RIG_REF,
+        u_max=RIG_U_MAX,
+        x_max=RIG_X_MAX,
+        q_diag=RIG_Q,
+        r=RIG_R,
+        **batch_effects([effects for effects, _ in RIG_CASES.values()]),
+    )
     return simulate_batch(**kw), kw
 
 
 def assert_matches_rig(row, batch, traj):
     """Row ``row`` of a BatchResult against a rig Trajectory of the same run."""
-    status = {"stabilized": COMPLETED, "not_settled": COMPLETED, "fell": FELL,
-              "left_track": LEFT_TRACK}[traj.status]
+    status = {"stabilized": COMPLETED, "not_settled": COMPLETED, "fell": FELL, "left_track": LEFT_TRACK}[
+        traj.status
+    ]
     assert batch.status[row] == status
     assert batch.t_end[row] == pytest.approx(traj.t[-1], abs=1e-12)
     np.testing.assert_allclose(batch.x_final[row], traj.x[-1], rtol=0, atol=1e-10)
@@ -450,10 +489,19 @@ def test_rig_effects_match_the_rig_loop(plant, K_lqr, rig_batch, case):
     """Each row of the mixed batch is the rig's run of its effects (final state to 1e-10)."""
     batch, _ = rig_batch
     effects, cart_velocity = RIG_CASES[case]
-    traj = simulate(plant, StateFeedback(K=K_lqr[None, :]), rig_x0(cart_velocity), RIG_T,
-                    effects=RigEffects(sample_time=TS, **effects), x_ref=RIG_REF, u_max=RIG_U_MAX,
-                    x_max=RIG_X_MAX, dt_out=1e-3, dt=1e-3,
-                    cost_weights=(np.diag(RIG_Q), RIG_R))  # dt_out = h: every force kept
+    traj = simulate(
+        plant,
+        StateFeedback(K=K_lqr[None, :]),
+        rig_x0(cart_velocity),
+        RIG_T,
+        effects=RigEffects(sample_time=TS, **effects),
+        x_ref=RIG_REF,
+        u_max=RIG_U_MAX,
+        x_max=RIG_X_MAX,
+        dt_out=1e-3,
+        dt=1e-3,
+        cost_weights=(np.diag(RIG_Q), RIG_R),
+    )  # dt_out = h: every force kept
     assert_matches_rig(list(RIG_CASES).index(case), batch, traj)
 
 
@@ -469,20 +517,28 @@ def test_rig_cases_cover_every_stop_and_saturation(rig_batch):
 def test_sample_time_not_a_multiple_of_dt_matches_the_rig(plant, K_lqr):
     """Ts = 4 ms with dt = 1.5 ms: three steps of 4/3 ms per sample, all effects on."""
     effects = {**ALL, "delay": 3.5e-3}  # 2.625 steps: rounded to 3
-    traj = simulate(plant, StateFeedback(K=K_lqr[None, :]), RIG_X0, RIG_T,
-                    effects=RigEffects(sample_time=4e-3, **effects), x_ref=RIG_REF,
-                    u_max=RIG_U_MAX, dt_out=4e-3 / 3, dt=1.5e-3,
-                    cost_weights=(np.diag(RIG_Q), RIG_R))
+    traj = simulate(
+        plant,
+        StateFeedback(K=K_lqr[None, :]),
+        RIG_X0,
+        RIG_T,
+        effects=RigEffects(sample_time=4e-3, **effects),
+        x_ref=RIG_REF,
+        u_max=RIG_U_MAX,
+        dt_out=4e-3 / 3,
+        dt=1.5e-3,
+        cost_weights=(np.diag(RIG_Q), RIG_R),
+    )
     kw = {**batch_effects([effects]), "sample_time": 4e-3}
-    batch = simulate_batch(Params(), K_lqr, RIG_X0, RIG_T, dt=1.5e-3, x_ref=RIG_REF,
-                           u_max=RIG_U_MAX, q_diag=RIG_Q, r=RIG_R, **kw)
+    batch = simulate_batch(
+        Params(), K_lqr, RIG_X0, RIG_T, dt=1.5e-3, x_ref=RIG_REF, u_max=RIG_U_MAX, q_diag=RIG_Q, r=RIG_R, **kw
+    )
     assert_matches_rig(0, batch, traj)
 
 
 def test_mixed_effect_rows_are_independent(rig_batch):
     batch, kw = rig_batch
-    per_row = ("x0", "delay", "actuator_tau", "counts_per_rev", "cart_resolution", "noise_std",
-               "seeds")
+    per_row = ("x0", "delay", "actuator_tau", "counts_per_rev", "cart_resolution", "noise_std", "seeds")
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
@@ -519,9 +575,20 @@ def test_seeded_noise_is_the_rigs_sequence_of_draws(K_lqr):
 def test_effects_switched_off_are_the_ideal_loop(K_lqr):
     x0 = np.stack([X0, -X0])
     ideal = simulate_batch(Params(), K_lqr, x0, 1.0, u_max=RIG_U_MAX)
-    off = simulate_batch(Params(), K_lqr, x0, 1.0, u_max=RIG_U_MAX, sample_time=1e-3, delay=0.0,
-                         actuator_tau=[0.0, 0.0], counts_per_rev=0, cart_resolution=None,
-                         noise_std=np.zeros(3), seeds=[1, 2])
+    off = simulate_batch(
+        Params(),
+        K_lqr,
+        x0,
+        1.0,
+        u_max=RIG_U_MAX,
+        sample_time=1e-3,
+        delay=0.0,
+        actuator_tau=[0.0, 0.0],
+        counts_per_rev=0,
+        cart_resolution=None,
+        noise_std=np.zeros(3),
+        seeds=[1, 2],
+    )
     for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse"):
         np.testing.assert_array_equal(getattr(off, name), getattr(ideal, name))
 
@@ -536,8 +603,15 @@ def swing_plan(plant, K_lqr):
     whose gain varies by +-40 % over the plan; knots every 50 ms (DOP853, independent)."""
     x_start = np.array([0.0, 0.0, 0.2, 0.0, -0.12, 0.0])
     t = np.linspace(0.0, 2.0, 41)
-    sol = solve_ivp(lambda s, x: plant.dynamics(x, -K_lqr @ x), (0, 2.0), x_start,
-                    method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
+    sol = solve_ivp(
+        lambda s, x: plant.dynamics(x, -K_lqr @ x),
+        (0, 2.0),
+        x_start,
+        method="DOP853",
+        rtol=1e-10,
+        atol=1e-12,
+        t_eval=t,
+    )
     x_plan = sol.y.T
     u_ff = -x_plan @ K_lqr
     K = K_lqr[None, :] * (1.0 + 0.4 * np.sin(3.0 * t))[:, None]
@@ -557,8 +631,9 @@ def test_time_varying_feedback_matches_simulate(swing_plan):
     assert np.ptp(tvf.K[:, 0, 2]) > 0.5 * abs(tvf.K[0, 0, 2]) and np.ptp(tvf.u_ff) > 10
     res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=tvf)
     for i in range(len(x0)):
-        traj = simulate(DoublePendulumCart(Params(*params[i])), tvf, x0[i], TV_T, method="rk4",
-                        dt=1e-3, dt_out=1e-3)
+        traj = simulate(
+            DoublePendulumCart(Params(*params[i])), tvf, x0[i], TV_T, method="rk4", dt=1e-3, dt_out=1e-3
+        )
         assert res.status[i] == COMPLETED and traj.status in ("stabilized", "not_settled")
         np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-9)
         assert res.effort[i] == pytest.approx(traj.integrals["effort"], rel=1e-9)
@@ -570,12 +645,18 @@ def test_time_varying_feedback_with_sampling_and_delay_matches_the_rig(swing_pla
     x_start, tvf = swing_plan
     sampled = TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, sample_time=TS)
     x0, params = perturbed_rows(x_start, 3)
-    res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=sampled, delay=2e-3,
-                         u_max=60.0)
+    res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=sampled, delay=2e-3, u_max=60.0)
     for i in range(len(x0)):
-        traj = simulate(DoublePendulumCart(Params(*params[i])), sampled, x0[i], TV_T,
-                        effects=RigEffects(sample_time=TS, delay=2e-3), u_max=60.0, dt=1e-3,
-                        dt_out=1e-3)
+        traj = simulate(
+            DoublePendulumCart(Params(*params[i])),
+            sampled,
+            x0[i],
+            TV_T,
+            effects=RigEffects(sample_time=TS, delay=2e-3),
+            u_max=60.0,
+            dt=1e-3,
+            dt_out=1e-3,
+        )
         np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-9)
         assert res.itse[i] == pytest.approx(traj.integrals["itse"], rel=1e-9)
         assert res.effort[i] == pytest.approx(traj.integrals["effort"], rel=1e-9)
@@ -597,17 +678,19 @@ def test_u_eq_is_applied(plant, K_lqr):
     u_eq = np.array([0.0, 1.5, -3.0])
     res = simulate_batch(Params(), K_lqr, X0, 1.5, u_eq=u_eq)
     for i, u in enumerate(u_eq):
-        traj = simulate(plant, StateFeedback(K=K_lqr[None, :], u_eq=float(u)), X0, 1.5,
-                        method="rk4", dt=1e-3)
+        traj = simulate(plant, StateFeedback(K=K_lqr[None, :], u_eq=float(u)), X0, 1.5, method="rk4", dt=1e-3)
         np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-11)
     assert np.abs(res.x_final[1] - res.x_final[0]).max() > 1e-3  # it matters
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(K=np.zeros(6), feedback="lqr"), "feedback must be a TimeVaryingFeedback"),
-    (dict(K=None), "give K"),
-    (dict(u_eq=np.ones((2, 2))), "u_eq must have shape"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(K=np.zeros(6), feedback="lqr"), "feedback must be a TimeVaryingFeedback"),
+        (dict(K=None), "give K"),
+        (dict(u_eq=np.ones((2, 2))), "u_eq must have shape"),
+    ],
+)
 def test_bad_law_raises(kwargs, match):
     call = dict(params=Params(), K=np.zeros(6), x0=np.zeros(6), t_final=1.0)
     call.update(kwargs)
@@ -620,8 +703,14 @@ def test_feedback_excludes_the_constant_law(swing_plan):
     with pytest.raises(ConfigError, match="either feedback or K"):
         simulate_batch(Params(), np.zeros(6), np.zeros(6), 1.0, feedback=tvf)
     with pytest.raises(ConfigError, match=r"sample_time 0\.002 s differs"):
-        simulate_batch(Params(), None, np.zeros(6), 1.0, sample_time=2e-3,
-                       feedback=TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, 5e-3))
+        simulate_batch(
+            Params(),
+            None,
+            np.zeros(6),
+            1.0,
+            sample_time=2e-3,
+            feedback=TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, 5e-3),
+        )
 
 
 # ------------------------------------------------------------------ bounds
@@ -633,5 +722,12 @@ def test_too_much_work_is_refused_before_running():
 def test_too_much_noise_memory_is_refused_before_drawing():
     n = 10_000
     with pytest.raises(ConfigError, match=r"memory.*fewer rows per call"):
-        simulate_batch(Params(), np.zeros(6), np.zeros((n, 6)), 1e3, dt=1e-3,
-                       noise_std=(1e-4, 1e-3, 1e-3), seeds=np.arange(n))
+        simulate_batch(
+            Params(),
+            np.zeros(6),
+            np.zeros((n, 6)),
+            1e3,
+            dt=1e-3,
+            noise_std=(1e-4, 1e-3, 1e-3),
+            seeds=np.arange(n),
+        )

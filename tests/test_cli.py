@@ -51,21 +51,24 @@ def test_linearize_params_file(capsys, tmp_path):
     assert code == 0 and json.loads(out)["params"]["M"] == 2.0
 
 
-@pytest.mark.parametrize(("args", "match"), [
-    (["linearize", "--preset", "nope"], "known presets: habib-ayankoso, uniform-rods"),
-    (["linearize", "--at", "sideways"], "invalid choice"),
-    (["linearize", "--bogus"], "unrecognized arguments"),
-    (["nosuch"], "invalid choice"),
-    (["run", "--controller", "nope", *NO_MEDIA], "unknown controller 'nope'"),
-    (["run", "--x0", "0", "0", "nan", "0", "0", "0", *NO_MEDIA], "x0"),
-    (["run", "--t-final", "-1", *NO_MEDIA], "t_final must be > 0"),
-    (["run", "--format", "jpg"], "--format"),
-    (["compare", "--t-final", "0"], "t-final"),
-    (["compare", "--format", "png,gif"], "--format"),
-    (["analyze", "robustness", "--samples", "1e10"], "argument --samples: invalid int value"),
-    (["tune", "--population", "1e8"], "argument --population: invalid int value"),
-    (["analyze", "roa", "--controller", "nope"], "unknown controller 'nope'"),
-])
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["linearize", "--preset", "nope"], "known presets: habib-ayankoso, uniform-rods"),
+        (["linearize", "--at", "sideways"], "invalid choice"),
+        (["linearize", "--bogus"], "unrecognized arguments"),
+        (["nosuch"], "invalid choice"),
+        (["run", "--controller", "nope", *NO_MEDIA], "unknown controller 'nope'"),
+        (["run", "--x0", "0", "0", "nan", "0", "0", "0", *NO_MEDIA], "x0"),
+        (["run", "--t-final", "-1", *NO_MEDIA], "t_final must be > 0"),
+        (["run", "--format", "jpg"], "--format"),
+        (["compare", "--t-final", "0"], "t-final"),
+        (["compare", "--format", "png,gif"], "--format"),
+        (["analyze", "robustness", "--samples", "1e10"], "argument --samples: invalid int value"),
+        (["tune", "--population", "1e8"], "argument --population: invalid int value"),
+        (["analyze", "roa", "--controller", "nope"], "unknown controller 'nope'"),
+    ],
+)
 def test_bad_input_one_line_exit_2(capsys, args, match):
     code, _out, err = run_cli(capsys, *args)
     assert code == 2
@@ -81,8 +84,9 @@ def test_bad_files_exit_2(capsys, tmp_path):
     assert not (tmp_path / "o").exists()
     ctl = tmp_path / "c.toml"
     ctl.write_text("[controller]\ntype = 'lqr'\nQ = [1, 1, 1, 1, 1, -1]\nR = 1\n")
-    code, _, err = run_cli(capsys, "run", "--controller-file", str(ctl), *NO_MEDIA,
-                           "--out", str(tmp_path / "o"))
+    code, _, err = run_cli(
+        capsys, "run", "--controller-file", str(ctl), *NO_MEDIA, "--out", str(tmp_path / "o")
+    )
     assert code == 2 and "Q is not positive semidefinite" in err
     assert not (tmp_path / "o").exists()
     code, _, err = run_cli(capsys, "run", *NO_MEDIA, "--out", "/proc/no/such/dir")
@@ -100,8 +104,9 @@ def test_run_writes_reproducible_results(capsys, tmp_path):
     assert m["controller"]["name"] == "report"
     # the resolved scenario reproduces the run
     again = tmp_path / "run2"
-    code, _, _ = run_cli(capsys, "run", "--config", str(out / "scenario.toml"), *NO_MEDIA,
-                         "--out", str(again))
+    code, _, _ = run_cli(
+        capsys, "run", "--config", str(out / "scenario.toml"), *NO_MEDIA, "--out", str(again)
+    )
     m2 = json.loads((again / "metrics.json").read_text())
     assert m2["signals"] == m["signals"] and m2["controller"]["K"] == m["controller"]["K"]
     # refuses a non-empty folder, then --force
@@ -111,9 +116,22 @@ def test_run_writes_reproducible_results(capsys, tmp_path):
 
 
 def test_run_json_and_flags(capsys, tmp_path):
-    code, out, _ = run_cli(capsys, "run", *NO_MEDIA, "--json", "--out", str(tmp_path / "r"),
-                           "--controller", "paper-poles", "--plant", "linear", "--t-final", "5",
-                           "--u-max", "100")
+    code, out, _ = run_cli(
+        capsys,
+        "run",
+        *NO_MEDIA,
+        "--json",
+        "--out",
+        str(tmp_path / "r"),
+        "--controller",
+        "paper-poles",
+        "--plant",
+        "linear",
+        "--t-final",
+        "5",
+        "--u-max",
+        "100",
+    )
     d = json.loads(out)
     assert code == 0 and d["plant"] == "linear" and d["controller"]["type"] == "poles"
     assert d["max_abs_u"] <= 100 + 1e-9
@@ -138,8 +156,17 @@ def test_compare_json_rows_and_paper_peaks(capsys):
     code, out, _ = run_cli(capsys, "compare", "--json")
     rows = json.loads(out)
     assert code == 0 and len(rows) == 7 * 3 * 2
-    assert set(rows[0]) >= {"controller", "signal", "plant", "status", "rise_time", "settling_time",
-                            "peak", "steady_state_error", "paper"}
+    assert set(rows[0]) >= {
+        "controller",
+        "signal",
+        "plant",
+        "status",
+        "rise_time",
+        "settling_time",
+        "peak",
+        "steady_state_error",
+        "paper",
+    }
     lin = {(r["controller"], r["signal"]): r for r in rows if r["plant"] == "linear"}
     for name in ("paper-poles", "paper-q1", "paper-q2", "paper-q4", "paper-pso"):
         for sig in ("cart", "theta1", "theta2"):
@@ -164,22 +191,28 @@ def test_q1_settling_times_on_the_paper_horizon():
 
 @pytest.mark.slow
 def test_version_and_help():
-    out = subprocess.run([sys.executable, "-m", "dipcontrol", "--version"], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "dipcontrol", "--version"], capture_output=True, text=True, check=True
+    ).stdout
     assert out.startswith("dipcontrol ")
-    out = subprocess.run([sys.executable, "-m", "dipcontrol", "--help"], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "dipcontrol", "--help"], capture_output=True, text=True, check=True
+    ).stdout
     assert "linearize" in out and "run" in out and "compare" in out
 
 
 @pytest.mark.slow
 def test_full_run_writes_media_and_report_rebuilds(capsys, tmp_path):
     out = tmp_path / "full"
-    code, _, _ = run_cli(capsys, "run", "--out", str(out), "--t-final", "2", "--fps", "10",
-                         "--format", "png,svg")
+    code, _, _ = run_cli(
+        capsys, "run", "--out", str(out), "--t-final", "2", "--fps", "10", "--format", "png,svg"
+    )
     names = {p.name for p in out.iterdir()}
-    assert code == 0 and {"states.png", "states.svg", "control.png", "velocities.png",
-                          "animation.gif", "report.html"} <= names
+    assert (
+        code == 0
+        and {"states.png", "states.svg", "control.png", "velocities.png", "animation.gif", "report.html"}
+        <= names
+    )
     first = (out / "report.html").read_text()
     (out / "report.html").unlink()
     code, _text, _ = run_cli(capsys, "report", str(out))
@@ -197,8 +230,19 @@ def test_compare_plot(capsys, tmp_path):
 
 def test_run_mp4(capsys, tmp_path):
     pytest.importorskip("imageio_ffmpeg", reason="the mp4 extra (imageio-ffmpeg) is not installed")
-    code, _, _ = run_cli(capsys, "run", "--mp4", "--no-report", "--no-plots", "--t-final", "1",
-                         "--fps", "10", "--out", str(tmp_path / "m"))
+    code, _, _ = run_cli(
+        capsys,
+        "run",
+        "--mp4",
+        "--no-report",
+        "--no-plots",
+        "--t-final",
+        "1",
+        "--fps",
+        "10",
+        "--out",
+        str(tmp_path / "m"),
+    )
     data = (tmp_path / "m" / "animation.mp4").read_bytes()
     assert code == 0 and data[4:8] == b"ftyp"
     code, _, err = run_cli(capsys, "run", "--mp4", "--no-animation", "--out", str(tmp_path / "n"))
@@ -210,8 +254,18 @@ def test_rig_run_report_shows_effects(capsys, tmp_path):
 
     example = Path(__file__).parents[1] / "examples" / "lqg-rig.toml"
     out = tmp_path / "rig"
-    code, _text, _ = run_cli(capsys, "run", "--config", str(example), "--no-animation", "--no-plots",
-                            "--t-final", "2", "--out", str(out))
+    code, _text, _ = run_cli(
+        capsys,
+        "run",
+        "--config",
+        str(example),
+        "--no-animation",
+        "--no-plots",
+        "--t-final",
+        "2",
+        "--out",
+        str(out),
+    )
     html = (out / "report.html").read_text()
     assert code == 0 and "Limits and rig effects" in html and "counts_per_rev" in html
     m = json.loads((out / "metrics.json").read_text())
@@ -221,18 +275,18 @@ def test_rig_run_report_shows_effects(capsys, tmp_path):
 def test_design_params_mismatch(capsys, tmp_path):
     """[design_params]: the controller is designed on another model than the simulated plant."""
     cfg = tmp_path / "mismatch.toml"
-    cfg.write_text('name = "mismatch"\nt_final = 3.0\n[params]\nM = 0.9\n'
-                   '[design_params]\nM = 0.7\n[controller]\npreset = "paper-q2"\n')
+    cfg.write_text(
+        'name = "mismatch"\nt_final = 3.0\n[params]\nM = 0.9\n'
+        '[design_params]\nM = 0.7\n[controller]\npreset = "paper-q2"\n'
+    )
     code, _, _ = run_cli(capsys, "run", "--config", str(cfg), *NO_MEDIA, "--out", str(tmp_path / "a"))
     m = json.loads((tmp_path / "a" / "metrics.json").read_text())
     nominal = build_controller({"preset": "paper-q2"}, DoublePendulumCart(Params()).linearize())
-    heavier = build_controller({"preset": "paper-q2"},
-                               DoublePendulumCart(Params(M=0.9)).linearize())
+    heavier = build_controller({"preset": "paper-q2"}, DoublePendulumCart(Params(M=0.9)).linearize())
     assert code == 0
     np.testing.assert_allclose(m["controller"]["K"], nominal.K[0], rtol=1e-10)
     assert not np.allclose(m["controller"]["K"], heavier.K[0], rtol=1e-3)
-    assert m["linear_model"]["A"][1][2] == pytest.approx(
-        DoublePendulumCart(Params()).linearize().A[1, 2])
+    assert m["linear_model"]["A"][1][2] == pytest.approx(DoublePendulumCart(Params()).linearize().A[1, 2])
     s = Scenario.from_toml(tmp_path / "a" / "scenario.toml")
     assert s.params.M == 0.9 and s.design_params.M == 0.7
 
@@ -240,8 +294,10 @@ def test_design_params_mismatch(capsys, tmp_path):
 def test_bad_controller_tables_and_values(capsys, tmp_path):
     bad = tmp_path / "c.toml"
     bad.write_text("controller = 3\n")
-    for args in (["run", "--controller-file", str(bad), *NO_MEDIA, "--out", str(tmp_path / "o")],
-                 ["analyze", "roa", "--controller-file", str(bad), "--grid", "3"]):
+    for args in (
+        ["run", "--controller-file", str(bad), *NO_MEDIA, "--out", str(tmp_path / "o")],
+        ["analyze", "roa", "--controller-file", str(bad), "--grid", "3"],
+    ):
         code, _, err = run_cli(capsys, *args)
         assert code == 2 and "controller must be a table" in err and err.count("\n") == 1
     cfg = tmp_path / "s.toml"
@@ -283,6 +339,7 @@ def test_recorded_command_is_mains_argv_not_sys_argv(capsys, tmp_path, monkeypat
 def _raise(exc):
     def handler(args):
         raise exc
+
     return handler
 
 
@@ -355,17 +412,20 @@ posix_only = pytest.mark.skipif(sys.platform == "win32", reason="needs /dev/zero
 
 
 @posix_only
-@pytest.mark.parametrize("command", [
-    ["run", "--config", "{dir}"],
-    ["run", "--config", "/dev/zero"],
-    ["run", "--config", "{fifo}"],
-    ["run", "--config", "{big}"],
-    ["run", "--params", "/dev/zero"],
-    ["run", "--controller-file", "/dev/zero"],
-    ["run", "--controller-file", "{fifo}"],
-    ["linearize", "--params", "{fifo}"],
-    ["analyze", "roa", "--controller-file", "/dev/zero", "--grid", "3"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run", "--config", "{dir}"],
+        ["run", "--config", "/dev/zero"],
+        ["run", "--config", "{fifo}"],
+        ["run", "--config", "{big}"],
+        ["run", "--params", "/dev/zero"],
+        ["run", "--controller-file", "/dev/zero"],
+        ["run", "--controller-file", "{fifo}"],
+        ["linearize", "--params", "{fifo}"],
+        ["analyze", "roa", "--controller-file", "/dev/zero", "--grid", "3"],
+    ],
+)
 def test_files_that_are_not_regular_or_too_large_exit_2(capsys, tmp_path, command):
     """No read that never ends: one error line, exit 2, nothing written."""
     (tmp_path / "dir").mkdir()
@@ -373,8 +433,9 @@ def test_files_that_are_not_regular_or_too_large_exit_2(capsys, tmp_path, comman
     with open(tmp_path / "big.toml", "wb") as f:  # sparse: 11 MiB on paper, no disk used
         f.truncate(11 << 20)
     before = sorted(p.name for p in tmp_path.iterdir())
-    args = [a.format(dir=tmp_path / "dir", fifo=tmp_path / "fifo", big=tmp_path / "big.toml")
-            for a in command]
+    args = [
+        a.format(dir=tmp_path / "dir", fifo=tmp_path / "fifo", big=tmp_path / "big.toml") for a in command
+    ]
     extra = [*NO_MEDIA, "--out", str(tmp_path / "o")] if command[0] == "run" else []
     code, out, err = run_cli(capsys, *args, *extra)
     assert code == 2 and out == "" and err.startswith("error: ") and err.count("\n") == 1
@@ -396,29 +457,45 @@ def new_user(tmp_path, *args, stdin=subprocess.DEVNULL, timeout=180):
 
         resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(Path(__file__).parents[1] / "src"), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.run([sys.executable, "-m", "dipcontrol", *args], cwd=tmp_path, env=env,
-                          stdin=stdin, capture_output=True, text=True, timeout=timeout,
-                          preexec_fn=cap_memory if os.name == "posix" else None)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(
+            [str(Path(__file__).parents[1] / "src"), os.environ.get("PYTHONPATH", "")]
+        ),
+    }
+    proc = subprocess.run(
+        [sys.executable, "-m", "dipcontrol", *args],
+        cwd=tmp_path,
+        env=env,
+        stdin=stdin,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=cap_memory if os.name == "posix" else None,
+    )
     return proc.returncode, proc.stdout, proc.stderr
 
 
 @posix_only
 def test_params_from_a_pipe_on_stdin_exit_2(tmp_path):
     """``--params /dev/stdin`` with an open pipe that never ends: refused at once."""
-    code, out, err = new_user(tmp_path, "linearize", "--params", "/dev/stdin",
-                              stdin=subprocess.PIPE, timeout=60)
+    code, out, err = new_user(
+        tmp_path, "linearize", "--params", "/dev/stdin", stdin=subprocess.PIPE, timeout=60
+    )
     assert code == 2 and out == "" and err.startswith("error: ") and err.count("\n") == 1
     assert "not a regular file" in err
 
 
-@pytest.mark.parametrize("args", [
-    ["run", "--t-final", "1e12", *NO_MEDIA, "--out", "o"],
-    ["analyze", "roa", "--grid", "100000", "--out", "o"],
-    ["analyze", "robustness", "--samples", "10000000000", "--out", "o"],
-    ["tune", "--population", "100000000", "--out", "o"],
-], ids=["run-t-final", "roa-grid", "robustness-samples", "tune-population"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "--t-final", "1e12", *NO_MEDIA, "--out", "o"],
+        ["analyze", "roa", "--grid", "100000", "--out", "o"],
+        ["analyze", "robustness", "--samples", "10000000000", "--out", "o"],
+        ["tune", "--population", "100000000", "--out", "o"],
+    ],
+    ids=["run-t-final", "roa-grid", "robustness-samples", "tune-population"],
+)
 @pytest.mark.slow
 def test_inputs_beyond_the_machine_exit_2_one_line_nothing_written(tmp_path, args):
     code, out, err = new_user(tmp_path, *args)

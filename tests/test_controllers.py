@@ -83,8 +83,7 @@ def test_pole_placement_paper_repeated_poles(paper_linear):
 def test_pole_placement_distinct_poles(paper_linear, method):
     poles = [-2, -3, -4 + 1j, -4 - 1j, -5, -6]
     c = PolePlacement(paper_linear, poles, method=method)
-    np.testing.assert_allclose(np.sort_complex(c.poles), np.sort_complex(np.array(poles, complex)),
-                               rtol=1e-6)
+    np.testing.assert_allclose(np.sort_complex(c.poles), np.sort_complex(np.array(poles, complex)), rtol=1e-6)
 
 
 def test_place_refuses_repeated_poles(paper_linear):
@@ -92,16 +91,19 @@ def test_place_refuses_repeated_poles(paper_linear):
         PolePlacement(paper_linear, PAPER_POLES, method="place")
 
 
-@pytest.mark.parametrize(("Q", "R", "match"), [
-    (np.diag([1, 1, 1, 1, 1, -1.0]), 1.0, "Q is not positive semidefinite"),
-    (np.triu(np.ones((6, 6))), 1.0, "Q is not symmetric"),
-    (np.eye(6), 0.0, "R is not positive definite"),
-    (np.eye(6), -1.0, "R is not positive definite"),
-    (np.eye(5), 1.0, "Q must be a 6x6"),
-    (np.eye(6), [[1.0, 0.0]], "R must be a 1x1"),
-    (np.full(6, np.nan), 1.0, "NaN"),
-    (np.zeros(6), 1.0, "not detectable"),
-])
+@pytest.mark.parametrize(
+    ("Q", "R", "match"),
+    [
+        (np.diag([1, 1, 1, 1, 1, -1.0]), 1.0, "Q is not positive semidefinite"),
+        (np.triu(np.ones((6, 6))), 1.0, "Q is not symmetric"),
+        (np.eye(6), 0.0, "R is not positive definite"),
+        (np.eye(6), -1.0, "R is not positive definite"),
+        (np.eye(5), 1.0, "Q must be a 6x6"),
+        (np.eye(6), [[1.0, 0.0]], "R must be a 1x1"),
+        (np.full(6, np.nan), 1.0, "NaN"),
+        (np.zeros(6), 1.0, "not detectable"),
+    ],
+)
 def test_bad_weights(paper_linear, Q, R, match):
     with pytest.raises(DesignError, match=match) as info:
         LQR(paper_linear, Q, R)

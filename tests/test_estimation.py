@@ -34,15 +34,17 @@ REF = np.array([0.1, 0, 0, 0, 0, 0])
 
 def _model(A, B, C) -> LinearModel:
     A, B, C = np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C)
-    return LinearModel(A=A, B=B, C=C, D=np.zeros((C.shape[0], B.shape[1])),
-                       x_eq=np.zeros(A.shape[0]))
+    return LinearModel(A=A, B=B, C=C, D=np.zeros((C.shape[0], B.shape[1])), x_eq=np.zeros(A.shape[0]))
 
 
 def _random_system(rng, n=6, p=3):
     """A generic (hence observable) system, rank-2 PSD W, positive definite V."""
     G, H = rng.normal(size=(n, 2)), rng.normal(size=(p, p))
-    return (_model(rng.normal(size=(n, n)), rng.normal(size=(n, 1)), rng.normal(size=(p, n))),
-            G @ G.T, H @ H.T + 0.1 * np.eye(p))
+    return (
+        _model(rng.normal(size=(n, n)), rng.normal(size=(n, 1)), rng.normal(size=(p, n))),
+        G @ G.T,
+        H @ H.T + 0.1 * np.eye(p),
+    )
 
 
 def _riccati_residual(terms) -> float:
@@ -84,8 +86,13 @@ def test_discrete_random_walk_analytic():
 def test_van_loan_matches_quadrature(paper_linear):
     A, dt = paper_linear.A, DT
     Wc = np.diag(W_DIP)
-    want, _ = quad_vec(lambda s: scipy.linalg.expm(A * s) @ Wc @ scipy.linalg.expm(A.T * s),
-                       0.0, dt, epsabs=1e-16, epsrel=1e-12)
+    want, _ = quad_vec(
+        lambda s: scipy.linalg.expm(A * s) @ Wc @ scipy.linalg.expm(A.T * s),
+        0.0,
+        dt,
+        epsabs=1e-16,
+        epsrel=1e-12,
+    )
     got = process_noise_covariance(A, W_DIP, dt)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
     assert np.all(np.linalg.eigvalsh(got) > 0)  # noise on the velocities reaches every state
@@ -120,8 +127,7 @@ def _check_discrete(kf, Ad, C, W, V):
     L_ref, P_ref, E_ref = control.dlqe(Ad, np.eye(len(Ad)), C, W, V)
     M_ref = P_ref @ C.T @ np.linalg.inv(C @ P_ref @ C.T + V)
     np.testing.assert_allclose(Ad @ M_ref, L_ref, rtol=1e-9, atol=1e-12 * np.abs(L_ref).max())
-    for got, want in ((kf.L, L_ref), (kf.P, P_ref), (kf.M, M_ref),
-                      (kf.Z, P_ref - M_ref @ C @ P_ref)):
+    for got, want in ((kf.L, L_ref), (kf.P, P_ref), (kf.M, M_ref), (kf.Z, P_ref - M_ref @ C @ P_ref)):
         np.testing.assert_allclose(got, want, rtol=5e-8, atol=1e-12 * np.abs(want).max())  # two DARE solvers
     _assert_same_eigenvalues(kf.poles, E_ref, 1e-8)
     P = kf.P
@@ -162,8 +168,9 @@ def test_separation_continuous(paper_linear):
 
 
 def test_separation_discrete(paper_linear):
-    lqg = LQG(DLQR(paper_linear, Q_REPORT, R_REPORT, DT),
-              DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, DT))
+    lqg = LQG(
+        DLQR(paper_linear, Q_REPORT, R_REPORT, DT), DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, DT)
+    )
     Ad, Bd = zoh(paper_linear.A, paper_linear.B, DT)
     _, _, E_ctrl = control.dlqr(Ad, Bd, Q_REPORT, R_REPORT)
     _, _, E_est = control.dlqe(Ad, np.eye(6), paper_linear.C, np.diag(W_STEP), np.diag(V_DIP))
@@ -173,8 +180,9 @@ def test_separation_discrete(paper_linear):
 def test_continuous_lqg_ode_matches_matrix_exponential(paper_linear):
     """[x, xhat] integrated with estimator_rhs and control vs expm of the matrix from control."""
     A, B, C = paper_linear.A, paper_linear.B, paper_linear.C
-    lqg = LQG(LQR(paper_linear, Q_REPORT, R_REPORT),
-              KalmanFilter(paper_linear, W_DIP, V_DIP)).with_setpoint(REF)
+    lqg = LQG(LQR(paper_linear, Q_REPORT, R_REPORT), KalmanFilter(paper_linear, W_DIP, V_DIP)).with_setpoint(
+        REF
+    )
     K, _, _ = control.lqr(A, B, Q_REPORT, R_REPORT)
     L, _, _ = control.lqe(A, np.eye(6), C, np.diag(W_DIP), np.diag(V_DIP))
     acl = np.block([[A, -B @ K], [L @ C, A - B @ K - L @ C]])
@@ -182,8 +190,7 @@ def test_continuous_lqg_ode_matches_matrix_exponential(paper_linear):
     def rhs(t, z):
         x, xhat = z[:6], z[6:]
         u = lqg(0.0, xhat)
-        return np.concatenate([paper_linear.dynamics(x, u),
-                               lqg.estimator.estimator_rhs(xhat, u, C @ x)])
+        return np.concatenate([paper_linear.dynamics(x, u), lqg.estimator.estimator_rhs(xhat, u, C @ x)])
 
     z0 = np.array([0.0, 0, 0.05, 0, -0.03, 0, 0, 0, 0, 0, 0, 0])  # xhat(0) = 0 != x(0)
     ts = np.linspace(0, 2, 21)
@@ -194,8 +201,9 @@ def test_continuous_lqg_ode_matches_matrix_exponential(paper_linear):
 
 
 def _discrete_lqg(paper_linear):
-    return LQG(DLQR(paper_linear, Q_REPORT, R_REPORT, DT),
-               DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, DT)).with_setpoint(REF)
+    return LQG(
+        DLQR(paper_linear, Q_REPORT, R_REPORT, DT), DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, DT)
+    ).with_setpoint(REF)
 
 
 def _run_loop(lqg, Ad, Bd, C, x0, xhat0, n_steps, w=None, v=None):
@@ -247,8 +255,7 @@ def test_discrete_estimation_error_decays_at_estimator_rate(paper_linear):
     z = [np.concatenate([x0, x0 - e0]) - np.tile(REF, 2)]
     for _ in range(n - 1):
         z.append(lqg.closed_loop_matrix() @ z[-1])
-    np.testing.assert_allclose(np.array(z) + np.tile(REF, 2), np.hstack([xs, preds]),
-                               rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.array(z) + np.tile(REF, 2), np.hstack([xs, preds]), rtol=0, atol=1e-10)
 
 
 def test_monte_carlo_covariances_match_the_filter(paper_linear):
@@ -293,8 +300,10 @@ def test_batched_calls_match_single_calls(paper_linear, rng):
     lqg_d = _discrete_lqg(paper_linear)
     xh, u, y = rng.normal(size=(5, 6)), rng.normal(size=5), rng.normal(size=(5, 3))
     for batched, single in (
-        (lqg_c.estimator.estimator_rhs(xh, u, y),
-         [lqg_c.estimator.estimator_rhs(a, b, c) for a, b, c in zip(xh, u, y, strict=True)]),
+        (
+            lqg_c.estimator.estimator_rhs(xh, u, y),
+            [lqg_c.estimator.estimator_rhs(a, b, c) for a, b, c in zip(xh, u, y, strict=True)],
+        ),
         (lqg_d.estimator.update(xh, y), [lqg_d.estimator.update(a, c) for a, c in zip(xh, y, strict=True)]),
         (lqg_d.estimator.predict(xh, u), [lqg_d.estimator.predict(a, b) for a, b in zip(xh, u, strict=True)]),
         (lqg_d(0.0, xh), [lqg_d(0.0, a) for a in xh]),
@@ -329,15 +338,19 @@ def test_describe_frozen_and_setpoint(paper_linear):
 
 def _flat_model(**changes):
     """A = diag(1, -1): the unstable first state, measured by C = [1, 0] unless changed."""
-    base = {"A": np.diag([1.0, -1.0]), "B": np.array([[1.0], [1.0]]), "C": np.array([[1.0, 0]]),
-            "D": np.zeros((1, 1)), "x_eq": np.zeros(2)}
+    base = {
+        "A": np.diag([1.0, -1.0]),
+        "B": np.array([[1.0], [1.0]]),
+        "C": np.array([[1.0, 0]]),
+        "D": np.zeros((1, 1)),
+        "x_eq": np.zeros(2),
+    }
     return LinearModel(**{**base, **changes})
 
 
 BAD = [
     (lambda m: KalmanFilter(m, [-1e-3, 1, 1, 1, 1, 1], V_DIP), "W is not positive semidefinite"),
-    (lambda m: KalmanFilter(m, W_DIP, [[1, 2, 0], [2, 1, 0], [0, 0, 1]]),
-     "V is not positive definite"),
+    (lambda m: KalmanFilter(m, W_DIP, [[1, 2, 0], [2, 1, 0], [0, 0, 1]]), "V is not positive definite"),
     (lambda m: KalmanFilter(m, W_DIP, [1e-6, 0.0, 1e-6]), "V is not positive definite"),
     (lambda m: KalmanFilter(m, W_DIP, [1e-6, -1e-6, 1e-6]), "V is not positive definite"),
     (lambda m: KalmanFilter(m, W_DIP[:5], V_DIP), "W must be a 6x6 matrix"),
@@ -350,22 +363,23 @@ BAD = [
     (lambda m: DiscreteKalmanFilter(m, W_STEP, V_DIP, "0.01"), "dt must be > 0"),
     (lambda m: process_noise_covariance(m.A, W_DIP, -1.0), "dt must be > 0"),
     (lambda m: process_noise_covariance(m.A, -np.eye(6), DT), "W is not positive semidefinite"),
-    (lambda m: KalmanFilter(_flat_model(C=np.array([[0.0, 1]])), [1, 1], [1]),
-     "not detectable"),
+    (lambda m: KalmanFilter(_flat_model(C=np.array([[0.0, 1]])), [1, 1], [1]), "not detectable"),
     (lambda m: KalmanFilter(_flat_model(), [0, 1], [1]), "not stabilisable"),
     (lambda m: DiscreteKalmanFilter(_flat_model(), [0, 1], [1], 0.1), "not stabilisable"),
     (lambda m: KalmanFilter(m, 1e-24 * W_STEP, V_DIP), "too small against V|ill-conditioned"),
     (lambda m: KalmanFilter(_flat_model(D=np.ones((1, 1))), [1, 1], [1]), "nonzero D"),
-    (lambda m: LQG(LQR(m, Q_REPORT, R_REPORT), DiscreteKalmanFilter(m, W_STEP, V_DIP, DT)),
-     "samples every"),
-    (lambda m: LQG(DLQR(m, Q_REPORT, R_REPORT, DT), DiscreteKalmanFilter(m, W_STEP, V_DIP, 0.02)),
-     "samples every"),
+    (lambda m: LQG(LQR(m, Q_REPORT, R_REPORT), DiscreteKalmanFilter(m, W_STEP, V_DIP, DT)), "samples every"),
+    (
+        lambda m: LQG(DLQR(m, Q_REPORT, R_REPORT, DT), DiscreteKalmanFilter(m, W_STEP, V_DIP, 0.02)),
+        "samples every",
+    ),
     (lambda m: LQG(lambda t, x: 0.0, KalmanFilter(m, W_DIP, V_DIP)), "must be a StateFeedback"),
     (lambda m: LQG(LQR(m, Q_REPORT, R_REPORT), "kalman"), "estimator must be"),
-    (lambda m: LQG(StateFeedback(K=np.ones((1, 2)), x_ref=np.zeros(2)),
-                   KalmanFilter(m, W_DIP, V_DIP)), "has shape"),
-    (lambda m: LQG(StateFeedback(K=np.ones((1, 6)), u_eq=1.0), KalmanFilter(m, W_DIP, V_DIP)),
-     "u_eq"),
+    (
+        lambda m: LQG(StateFeedback(K=np.ones((1, 2)), x_ref=np.zeros(2)), KalmanFilter(m, W_DIP, V_DIP)),
+        "has shape",
+    ),
+    (lambda m: LQG(StateFeedback(K=np.ones((1, 6)), u_eq=1.0), KalmanFilter(m, W_DIP, V_DIP)), "u_eq"),
 ]
 
 
@@ -387,8 +401,10 @@ def test_unstable_solver_output_is_refused():
 
 def test_gain_depends_only_on_the_noise_ratio(paper_linear):
     """Scaling W and V together scales P and leaves L: tiny covariances are not taken for zero."""
-    for make in (lambda W, V: KalmanFilter(paper_linear, W, V),
-                 lambda W, V: DiscreteKalmanFilter(paper_linear, W, V, DT)):
+    for make in (
+        lambda W, V: KalmanFilter(paper_linear, W, V),
+        lambda W, V: DiscreteKalmanFilter(paper_linear, W, V, DT),
+    ):
         ref = make(W_DIP, V_DIP)
         # 1e-14: W^1/2 ~ 1e-8 against entries of A ~ 50, below a 1e-9 relative rank tolerance
         for s in (1e-14, 1e-6, 1e6):

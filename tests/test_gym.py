@@ -30,9 +30,14 @@ from dipcontrol.gym import (  # noqa: E402
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "gym_inverted_double_pendulum.py"
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"observation": "output",
-                                         "rig": RigEffects(noise_std=(1e-3, 1e-3, 1e-3))},
-                                    {"render_mode": "rgb_array", "preset": "uniform-rods"}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"observation": "output", "rig": RigEffects(noise_std=(1e-3, 1e-3, 1e-3))},
+        {"render_mode": "rgb_array", "preset": "uniform-rods"},
+    ],
+)
 def test_check_env_passes(kwargs):
     env = gym.make(ENV_ID, **kwargs)
     with warnings.catch_warnings():
@@ -94,8 +99,7 @@ def test_termination_and_reward_terms():
     with pytest.raises(ConfigError, match="sensor effects only"):
         DoublePendulumCartEnv(rig=RigEffects(delay=0.01))
     with pytest.raises(ConfigError, match=r"designed for a 0\.01 s period"):
-        ControllerPolicy(DLQR(DoublePendulumCart().linearize(), [1] * 6, 1, 0.01),
-                         StateObservation(), 0.02)
+        ControllerPolicy(DLQR(DoublePendulumCart().linearize(), [1] * 6, 1, 0.01), StateObservation(), 0.02)
 
 
 def test_render_draws_the_plant():
@@ -114,8 +118,7 @@ def test_render_draws_the_plant():
 def test_a_dipcontrol_dlqr_balances_its_own_env():
     env = gym.make(ENV_ID, dt=0.02, u_max=30.0)
     lin = DoublePendulumCart(Params()).linearize()
-    policy = ControllerPolicy(DLQR(lin, [10, 1, 100, 1, 100, 1], 0.01, 0.02),
-                              StateObservation(30.0), 0.02)
+    policy = ControllerPolicy(DLQR(lin, [10, 1, 100, 1, 100, 1], 0.01, 0.02), StateObservation(30.0), 0.02)
     obs, _ = env.reset(seed=0)
     for steps in range(1, 1001):  # noqa: B007
         obs, _, terminated, truncated, _ = env.step(policy(obs))

@@ -342,8 +342,7 @@ def test_given_poles_give_the_same_terms(population):
     given = j_optim_terms(A_DIP, B_DIP, care.K, R, Z0, E_PAPER, poles=care.poles)
     for got, ref in zip(given, plain, strict=True):
         np.testing.assert_array_equal(got, ref)
-    unstable = j_optim_terms(A_DIP, B_DIP, care.K[:3], R[:3], Z0, E_PAPER,
-                             poles=-care.poles[:3])
+    unstable = j_optim_terms(A_DIP, B_DIP, care.K[:3], R[:3], Z0, E_PAPER, poles=-care.poles[:3])
     assert np.isinf(unstable.effort).all() and np.isinf(unstable.itse).all()
 
 
@@ -374,8 +373,7 @@ GOOD_Q, GOOD_R = np.ones((2, 6)), np.ones(2)
         lambda: quadratic_integrals(-np.eye(6)[None], np.zeros(5), np.eye(6)),
         lambda: quadratic_integrals(-np.eye(6)[None], Z0, np.eye(5)),
         lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 6)), GOOD_R, Z0, E_PAPER),
-        lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 1, 6)), GOOD_R, Z0, E_PAPER,
-                              poles=np.ones(6)),
+        lambda: j_optim_terms(A_DIP, B_DIP, np.zeros((2, 1, 6)), GOOD_R, Z0, E_PAPER, poles=np.ones(6)),
         lambda: lqr_cost(A_DIP, B_DIP, np.zeros((2, 1, 6)), np.ones((3, 6)), GOOD_R, Z0),
     ],
 )

@@ -50,10 +50,11 @@ def test_underdamped_second_order_closed_forms():
     assert s.peak_time == pytest.approx(math.pi / wd, abs=DT)
     # After rising past 0.9 the lowest point is the first trough, at t = 2 pi / wd.
     assert s.settling_min == pytest.approx(1 - decay**2, rel=1e-6)
+
     # Settling: the last crossing of the 2 % band, refined on the closed form.
     def f(x):
-        return 1 - math.exp(-zeta * wn * x) / math.sqrt(1 - zeta**2) * math.sin(
-            wd * x + math.acos(zeta))
+        return 1 - math.exp(-zeta * wn * x) / math.sqrt(1 - zeta**2) * math.sin(wd * x + math.acos(zeta))
+
     k = np.nonzero(np.abs(y - 1) > 0.02)[0][-1]
     edge = 1 + 0.02 * np.sign(y[k] - 1)
     ts = brentq(lambda x: f(x) - edge, t[k], t[k + 1], xtol=1e-12)
@@ -116,7 +117,8 @@ def test_definitions_differ_on_an_initial_offset():
         return -math.log((1 - level) / 0.5)
 
     assert classic.rise_time == pytest.approx(
-        t_of(0.5 + 0.9 * (yf - 0.5)) - t_of(0.5 + 0.1 * (yf - 0.5)), abs=1e-6)
+        t_of(0.5 + 0.9 * (yf - 0.5)) - t_of(0.5 + 0.1 * (yf - 0.5)), abs=1e-6
+    )
     assert classic.settling_time == pytest.approx(t_of(yf - 0.02 * (yf - 0.5)), abs=1e-6)
     # R2021b: 10 % of the way from 0 is already passed at t = 0; band 2 % of yf - 0.
     assert new.rise_time == pytest.approx(t_of(0.9 * yf), abs=1e-6)
@@ -187,14 +189,34 @@ def test_result_dicts():
     assert isinstance(s, StepInfo)
     d = s.to_dict()
     assert set(d) == {
-        "rise_time", "transient_time", "settling_time", "settling_min", "settling_max",
-        "overshoot", "undershoot", "peak", "peak_time", "yinit", "yfinal", "definition",
-        "settling_band"}
+        "rise_time",
+        "transient_time",
+        "settling_time",
+        "settling_min",
+        "settling_max",
+        "overshoot",
+        "undershoot",
+        "peak",
+        "peak_time",
+        "yinit",
+        "yfinal",
+        "definition",
+        "settling_band",
+    }
     assert all(type(v) is float for k, v in d.items() if k != "definition")
     assert d["definition"] == "classic"
     m = s.matlab_names()
-    assert list(m) == ["RiseTime", "TransientTime", "SettlingTime", "SettlingMin",
-                       "SettlingMax", "Overshoot", "Undershoot", "Peak", "PeakTime"]
+    assert list(m) == [
+        "RiseTime",
+        "TransientTime",
+        "SettlingTime",
+        "SettlingMin",
+        "SettlingMax",
+        "Overshoot",
+        "Undershoot",
+        "Peak",
+        "PeakTime",
+    ]
     assert m["RiseTime"] == s.rise_time
     with pytest.raises(AttributeError):
         s.peak = 0.0  # frozen
@@ -265,13 +287,33 @@ def test_scalar_metric_validation(call, message):
     ("num", "den", "published"),
     [
         # MathWorks "Numeric Values of Time-Domain System Characteristics" example.
-        ([8.0, 18.0, 32.0], [1.0, 6.0, 14.0, 24.0],
-         {"RiseTime": 0.2087, "SettlingTime": 3.4972, "SettlingMin": 1.1956,
-          "SettlingMax": 1.6871, "Overshoot": 26.5302, "Peak": 1.6871, "PeakTime": 0.5987}),
+        (
+            [8.0, 18.0, 32.0],
+            [1.0, 6.0, 14.0, 24.0],
+            {
+                "RiseTime": 0.2087,
+                "SettlingTime": 3.4972,
+                "SettlingMin": 1.1956,
+                "SettlingMax": 1.6871,
+                "Overshoot": 26.5302,
+                "Peak": 1.6871,
+                "PeakTime": 0.5987,
+            },
+        ),
         # MathWorks stepinfo reference page, "Step-Response Characteristics of Dynamic System".
-        ([1.0, 5.0, 5.0], [1.0, 1.65, 5.0, 6.5, 2.0],
-         {"RiseTime": 3.8456, "SettlingTime": 27.9762, "SettlingMin": 2.0689,
-          "SettlingMax": 2.6873, "Overshoot": 7.4915, "Peak": 2.6873, "PeakTime": 8.0530}),
+        (
+            [1.0, 5.0, 5.0],
+            [1.0, 1.65, 5.0, 6.5, 2.0],
+            {
+                "RiseTime": 3.8456,
+                "SettlingTime": 27.9762,
+                "SettlingMin": 2.0689,
+                "SettlingMax": 2.6873,
+                "Overshoot": 7.4915,
+                "Peak": 2.6873,
+                "PeakTime": 8.0530,
+            },
+        ),
     ],
 )
 def test_against_matlab_published_examples(num, den, published):

@@ -19,8 +19,14 @@ from dipcontrol.model import EQUILIBRIA
 def test_paper_linear_model_entries(paper_linear):
     """Habib & Ayankoso eq. (21)-(26): p, q, r, v, e, z, k, w, n to all printed digits."""
     A, B = paper_linear.A, paper_linear.B[:, 0]
-    printed = {(1, 2): -10.3575, (1, 4): -0.1575, (3, 2): 53.0796, (3, 4): -9.9235,
-               (5, 2): -34.0234, (5, 4): 36.2736}
+    printed = {
+        (1, 2): -10.3575,
+        (1, 4): -0.1575,
+        (3, 2): 53.0796,
+        (3, 4): -9.9235,
+        (5, 2): -34.0234,
+        (5, 4): 36.2736,
+    }
     for (i, j), value in printed.items():
         assert round(A[i, j], 4) == value
     assert [round(B[i], 4) for i in (1, 3, 5)] == [1.3820, -2.9358, -0.1531]
@@ -62,16 +68,32 @@ def _paper_coefficients(p: Params, printed_r: bool = False) -> dict[str, float]:
     return {"p": pp, "q": q, "r": r, "v": v, "e": e, "z": z, "k": k, "w": w, "n": n}
 
 
-@given(st.floats(0.2, 3), st.floats(0.05, 1), st.floats(0.05, 1), st.floats(0.1, 1),
-       st.floats(0.1, 1), st.floats(1e-4, 0.05), st.floats(1e-4, 0.05))
+@given(
+    st.floats(0.2, 3),
+    st.floats(0.05, 1),
+    st.floats(0.05, 1),
+    st.floats(0.1, 1),
+    st.floats(0.1, 1),
+    st.floats(1e-4, 0.05),
+    st.floats(1e-4, 0.05),
+)
 @settings(max_examples=40, deadline=None)
 def test_paper_closed_form_coefficients(M, m1, m2, l1, l2, J1, J2):
     """The paper's closed-form p..n (with l = L) equal our exact Jacobian for any parameters."""
     p = Params(M=M, m1=m1, m2=m2, L1=l1, l1=l1, L2=l2, l2=l2, J1=J1, J2=J2)
     lin = DoublePendulumCart(p).linearize()
     c = _paper_coefficients(p)
-    got = {"p": lin.A[1, 2], "q": lin.A[1, 4], "r": lin.A[3, 2], "v": lin.A[3, 4],
-           "e": lin.A[5, 2], "z": lin.A[5, 4], "k": lin.B[1, 0], "w": lin.B[3, 0], "n": lin.B[5, 0]}
+    got = {
+        "p": lin.A[1, 2],
+        "q": lin.A[1, 4],
+        "r": lin.A[3, 2],
+        "v": lin.A[3, 4],
+        "e": lin.A[5, 2],
+        "z": lin.A[5, 4],
+        "k": lin.B[1, 0],
+        "w": lin.B[3, 0],
+        "n": lin.B[5, 0],
+    }
     for key in c:
         assert got[key] == pytest.approx(c[key], rel=1e-9, abs=1e-12), key
 
@@ -88,17 +110,24 @@ def _japanese_eq37(p: Params, x: np.ndarray, F: float) -> tuple[np.ndarray, np.n
     """Mass matrix and right-hand side of eq. (37) (half lengths l_i, hinge 2 at 2 l1)."""
     _, _, t1, w1, t2, w2 = x
     l1, l2, m1, m2 = p.l1, p.l2, p.m1, p.m2
-    mm = np.array([
-        [p.M + m1 + m2, (m1 + 2 * m2) * l1 * np.cos(t1), m2 * l2 * np.cos(t2)],
-        [(m1 + 2 * m2) * l1 * np.cos(t1), (m1 + 4 * m2) * l1**2 + p.J1,
-         2 * m2 * l1 * l2 * np.cos(t1 - t2)],
-        [m2 * l2 * np.cos(t2), 2 * m2 * l1 * l2 * np.cos(t1 - t2), m2 * l2**2 + p.J2],
-    ])
-    rhs = np.array([
-        F + (m1 + 2 * m2) * l1 * w1**2 * np.sin(t1) + m2 * l2 * w2**2 * np.sin(t2),
-        (m1 + 2 * m2) * p.g * l1 * np.sin(t1) - 2 * m2 * l1 * l2 * w2**2 * np.sin(t1 - t2),
-        m2 * p.g * l2 * np.sin(t2) + 2 * m2 * l1 * l2 * w1**2 * np.sin(t1 - t2),
-    ])
+    mm = np.array(
+        [
+            [p.M + m1 + m2, (m1 + 2 * m2) * l1 * np.cos(t1), m2 * l2 * np.cos(t2)],
+            [
+                (m1 + 2 * m2) * l1 * np.cos(t1),
+                (m1 + 4 * m2) * l1**2 + p.J1,
+                2 * m2 * l1 * l2 * np.cos(t1 - t2),
+            ],
+            [m2 * l2 * np.cos(t2), 2 * m2 * l1 * l2 * np.cos(t1 - t2), m2 * l2**2 + p.J2],
+        ]
+    )
+    rhs = np.array(
+        [
+            F + (m1 + 2 * m2) * l1 * w1**2 * np.sin(t1) + m2 * l2 * w2**2 * np.sin(t2),
+            (m1 + 2 * m2) * p.g * l1 * np.sin(t1) - 2 * m2 * l1 * l2 * w2**2 * np.sin(t1 - t2),
+            m2 * p.g * l2 * np.sin(t2) + 2 * m2 * l1 * l2 * w1**2 * np.sin(t1 - t2),
+        ]
+    )
     return mm, rhs
 
 
@@ -117,11 +146,13 @@ def test_japanese_nonlinear_eq37(rng):
 def test_japanese_linear_eq38_41():
     p = Params.uniform_rods(M=1.1, m1=0.4, m2=0.25, L1=0.6, L2=0.5)
     l1, l2, m1, m2 = p.l1, p.l2, p.m1, p.m2
-    M0 = np.array([
-        [p.M + m1 + m2, (m1 + 2 * m2) * l1, m2 * l2],
-        [(m1 + 2 * m2) * l1, (m1 + 4 * m2) * l1**2 + p.J1, 2 * m2 * l1 * l2],
-        [m2 * l2, 2 * m2 * l1 * l2, m2 * l2**2 + p.J2],
-    ])
+    M0 = np.array(
+        [
+            [p.M + m1 + m2, (m1 + 2 * m2) * l1, m2 * l2],
+            [(m1 + 2 * m2) * l1, (m1 + 4 * m2) * l1**2 + p.J1, 2 * m2 * l1 * l2],
+            [m2 * l2, 2 * m2 * l1 * l2, m2 * l2**2 + p.J2],
+        ]
+    )
     A0 = np.diag([0.0, (m1 + 2 * m2) * p.g * l1, m2 * p.g * l2])
     B0 = np.array([[1.0], [0.0], [0.0]])
     # eq. (41) in the ordering [z, zdot]; permute to [x, xdot, th1, th1dot, th2, th2dot].
@@ -137,9 +168,17 @@ def test_course_report_B_matrix():
     """The course report's B (with its typo l_1 -> I_1 mended) for general links."""
     p = Params(M=0.9, m1=0.4, m2=0.3, L1=0.5, l1=0.2, L2=0.4, l2=0.15, J1=0.01, J2=0.004)
     M0, m1, m2, L1, l1, l2, I1, I2 = p.M, p.m1, p.m2, p.L1, p.l1, p.l2, p.J1, p.J2
-    d = (I1 * I2 * (M0 + m1 + m2) + I1 * M0 * l2**2 * m2 + I1 * l2**2 * m1 * m2
-         + I2 * L1**2 * M0 * m2 + I2 * L1**2 * m1 * m2 - 2 * I2 * L1 * l1 * m1 * m2
-         + I2 * M0 * l1**2 * m1 + I2 * l1**2 * m1 * m2 + M0 * l1**2 * l2**2 * m1 * m2)
+    d = (
+        I1 * I2 * (M0 + m1 + m2)
+        + I1 * M0 * l2**2 * m2
+        + I1 * l2**2 * m1 * m2
+        + I2 * L1**2 * M0 * m2
+        + I2 * L1**2 * m1 * m2
+        - 2 * I2 * L1 * l1 * m1 * m2
+        + I2 * M0 * l1**2 * m1
+        + I2 * l1**2 * m1 * m2
+        + M0 * l1**2 * l2**2 * m1 * m2
+    )
     b_x = (I2 * m2 * L1**2 + m1 * m2 * l1**2 * l2**2 + I2 * m1 * l1**2 + I1 * m2 * l2**2 + I1 * I2) / d
     b_t1 = -(l1 * m1 * m2 * l2**2 + I2 * L1 * m2 + I2 * l1 * m1) / d
     b_t2 = -l2 * m2 * (m1 * l1**2 - L1 * m1 * l1 + I1) / d
@@ -151,8 +190,16 @@ def test_energy_conserved_frictionless(paper_plant):
     x0 = np.array([0.0, 0.5, 2.0, -1.0, -2.5, 3.0])
     e0 = paper_plant.energy(x0).total
     assert abs(e0) > 0.5
-    sol = solve_ivp(lambda t, x: paper_plant.dynamics(x), (0, 10), x0, method="DOP853",
-                    rtol=1e-13, atol=1e-13, dense_output=False, t_eval=np.linspace(0, 10, 401))
+    sol = solve_ivp(
+        lambda t, x: paper_plant.dynamics(x),
+        (0, 10),
+        x0,
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-13,
+        dense_output=False,
+        t_eval=np.linspace(0, 10, 401),
+    )
     assert sol.success
     assert np.ptp(sol.y[2]) > 2 and np.ptp(sol.y[4]) > 2  # large, irregular motion
     drift = np.abs(paper_plant.energy(sol.y.T).total - e0) / abs(e0)
@@ -162,8 +209,15 @@ def test_energy_conserved_frictionless(paper_plant):
 def test_energy_never_increases_with_friction():
     plant = DoublePendulumCart(Params(b0=0.3, b1=0.01, b2=0.02))
     x0 = np.array([0.0, 0.5, 2.0, -1.0, -2.5, 3.0])
-    sol = solve_ivp(lambda t, x: plant.dynamics(x), (0, 8), x0, method="DOP853",
-                    rtol=1e-11, atol=1e-11, t_eval=np.linspace(0, 8, 801))
+    sol = solve_ivp(
+        lambda t, x: plant.dynamics(x),
+        (0, 8),
+        x0,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-11,
+        t_eval=np.linspace(0, 8, 801),
+    )
     e = plant.energy(sol.y.T).total
     assert np.all(np.diff(e) <= 1e-9)
     assert e[-1] < e[0] - 0.1
@@ -180,8 +234,9 @@ def _fd_jacobian(plant, x, u, h=1e-6):
 
 
 @pytest.mark.parametrize("name", list(EQUILIBRIA))
-@pytest.mark.parametrize("params", [Params(), Params.preset("uniform-rods"),
-                                    Params(b0=0.2, b1=0.01, b2=0.03, l1=0.2, J1=0.02)])
+@pytest.mark.parametrize(
+    "params", [Params(), Params.preset("uniform-rods"), Params(b0=0.2, b1=0.01, b2=0.03, l1=0.2, J1=0.02)]
+)
 def test_linearize_matches_finite_differences(name, params):
     plant = DoublePendulumCart(params)
     lin = plant.linearize(name)
@@ -213,9 +268,18 @@ def _zero_or(lo, hi):
     return st.one_of(st.just(0.0), st.floats(lo, hi))
 
 
-@given(st.floats(0.1, 5), st.floats(0.01, 2), st.floats(0.01, 2), st.floats(0.05, 1.5),
-       _zero_or(0.01, 1.5), _zero_or(0.01, 1.5), _zero_or(1e-4, 0.1), _zero_or(1e-4, 0.1),
-       st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi))
+@given(
+    st.floats(0.1, 5),
+    st.floats(0.01, 2),
+    st.floats(0.01, 2),
+    st.floats(0.05, 1.5),
+    _zero_or(0.01, 1.5),
+    _zero_or(0.01, 1.5),
+    _zero_or(1e-4, 0.1),
+    _zero_or(1e-4, 0.1),
+    st.floats(-np.pi, np.pi),
+    st.floats(-np.pi, np.pi),
+)
 @settings(max_examples=200, deadline=None)
 def test_mass_matrix_symmetric_positive_definite(M, m1, m2, L1, l1, l2, J1, J2, t1, t2):
     if (J1 == 0 and l1 == 0) or (J2 == 0 and l2 == 0):
@@ -308,9 +372,21 @@ def test_upright_poles_from_mass_matrix_and_potential_hessian(paper_plant, paper
     def potential(q):
         return float(paper_plant.energy([q[0], 0, q[1], 0, q[2], 0]).potential)
 
-    H = np.array([[(potential(h * (eye[i] + eye[j])) - potential(h * (eye[i] - eye[j]))
-                    - potential(h * (eye[j] - eye[i])) + potential(-h * (eye[i] + eye[j])))
-                   / (4 * h * h) for j in range(3)] for i in range(3)])
+    H = np.array(
+        [
+            [
+                (
+                    potential(h * (eye[i] + eye[j]))
+                    - potential(h * (eye[i] - eye[j]))
+                    - potential(h * (eye[j] - eye[i]))
+                    + potential(-h * (eye[i] + eye[j]))
+                )
+                / (4 * h * h)
+                for j in range(3)
+            ]
+            for i in range(3)
+        ]
+    )
     M = paper_plant.mass_matrix([0.0, 0.0, 0.0])
     s2 = np.linalg.eigvals(-np.linalg.solve(M, H)).astype(complex)
     expected = np.concatenate([np.sqrt(s2), -np.sqrt(s2)])
@@ -324,8 +400,9 @@ def test_upright_poles_from_mass_matrix_and_potential_hessian(paper_plant, paper
 
 
 def test_uncontrollable_model_is_reported():
-    lin = LinearModel(A=np.diag([1.0, 2.0]), B=np.array([[1.0], [0.0]]), C=np.eye(2),
-                      D=np.zeros((2, 1)), x_eq=np.zeros(2))
+    lin = LinearModel(
+        A=np.diag([1.0, 2.0]), B=np.array([[1.0], [0.0]]), C=np.eye(2), D=np.zeros((2, 1)), x_eq=np.zeros(2)
+    )
     assert not lin.is_controllable() and lin.controllability_rank() == 1
 
 
@@ -362,9 +439,11 @@ def test_generated_module_matches_fresh_lambdify(rng):
 
 
 def test_import_does_not_load_sympy():
-    code = ("import sys, numpy as np, dipcontrol; "
-            "dipcontrol.DoublePendulumCart().dynamics(np.zeros((3, 6)), 1.0); "
-            "dipcontrol.DoublePendulumCart().linearize(); "
-            "print('sympy' in sys.modules, 'control' in sys.modules)")
+    code = (
+        "import sys, numpy as np, dipcontrol; "
+        "dipcontrol.DoublePendulumCart().dynamics(np.zeros((3, 6)), 1.0); "
+        "dipcontrol.DoublePendulumCart().linearize(); "
+        "print('sympy' in sys.modules, 'control' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

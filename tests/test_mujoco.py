@@ -35,14 +35,37 @@ positive = st.floats(0.05, 5.0)
 _offset = st.one_of(st.just(0.0), st.floats(0.01, 1.2))
 params_strategy = st.builds(
     lambda M, m1, m2, L1, L2, f1, f2, j1, j2, g, b0, b1, b2: Params(
-        M=M, m1=m1, m2=m2, L1=L1, L2=L2, l1=f1 * L1, l2=f2 * L2, J1=j1 * m1 * L1**2,
-        J2=j2 * m2 * L2**2, g=g, b0=b0, b1=b1, b2=b2),
-    positive, positive, positive, st.floats(0.1, 2.0), st.floats(0.1, 2.0),
+        M=M,
+        m1=m1,
+        m2=m2,
+        L1=L1,
+        L2=L2,
+        l1=f1 * L1,
+        l2=f2 * L2,
+        J1=j1 * m1 * L1**2,
+        J2=j2 * m2 * L2**2,
+        g=g,
+        b0=b0,
+        b1=b1,
+        b2=b2,
+    ),
+    positive,
+    positive,
+    positive,
+    st.floats(0.1, 2.0),
+    st.floats(0.1, 2.0),
     # centre-of-mass offsets: 0, or at least 1 % of the link. MuJoCo zeroes the effect of an
     # offset below about 1e-7 m (l2 = 6e-8 m: its theta2'' is 0 where dipcontrol's scales
     # linearly with l2 and both agree from 1e-6 m on), not a physical case.
-    _offset, _offset, st.floats(1e-3, 0.3), st.floats(1e-3, 0.3),
-    st.floats(1.0, 20.0), st.floats(0.0, 2.0), st.floats(0.0, 0.5), st.floats(0.0, 0.5))
+    _offset,
+    _offset,
+    st.floats(1e-3, 0.3),
+    st.floats(1e-3, 0.3),
+    st.floats(1.0, 20.0),
+    st.floats(0.0, 2.0),
+    st.floats(0.0, 0.5),
+    st.floats(0.0, 0.5),
+)
 
 
 def compiled(params: Params, **kwargs) -> mujoco.MjModel:
@@ -106,12 +129,15 @@ def mujoco_linearisation(params: Params, h: float = 1e-4) -> tuple[np.ndarray, n
     return P @ Am @ np.linalg.inv(P), P @ Bm
 
 
-@pytest.mark.parametrize("params", [
-    Params(),
-    Params.preset("uniform-rods"),
-    Params(b0=0.4, b1=0.03, b2=0.08, l1=0.2, J1=0.02, g=9.81),
-    Params(M=2.0, m1=0.1, m2=1.5, L1=1.2, L2=0.3, l1=0.9, l2=0.05, J1=0.3, J2=0.001, b2=0.2),
-])
+@pytest.mark.parametrize(
+    "params",
+    [
+        Params(),
+        Params.preset("uniform-rods"),
+        Params(b0=0.4, b1=0.03, b2=0.08, l1=0.2, J1=0.02, g=9.81),
+        Params(M=2.0, m1=0.1, m2=1.5, L1=1.2, L2=0.3, l1=0.9, l2=0.05, J1=0.3, J2=0.001, b2=0.2),
+    ],
+)
 def test_linearisation_equals_mujoco_finite_differences(params):
     A, B = mujoco_linearisation(params)
     lin = DoublePendulumCart(params).linearize()
@@ -138,8 +164,7 @@ def test_gymnasium_model_geometry():
     # a solid capsule about a transverse axis through its centre: cylinder + two hemispheres
     r, a = 0.045, 0.3
     m_cyl, m_hemi = rho * math.pi * r**2 * 2 * a, rho * 2 / 3 * math.pi * r**3
-    J = (m_cyl * (r**2 / 4 + (2 * a) ** 2 / 12)
-         + 2 * m_hemi * (83 / 320 * r**2 + (a + 3 * r / 8) ** 2))
+    J = m_cyl * (r**2 / 4 + (2 * a) ** 2 / 12) + 2 * m_hemi * (83 / 320 * r**2 + (a + 3 * r / 8) ** 2)
     assert math.isclose(params.J1, J, rel_tol=1e-9) and math.isclose(params.J2, J, rel_tol=1e-9)
     layout = model_layout(load_model(GYM_XML))
     assert layout.force_per_ctrl == 500.0 and layout.ctrl_range == (-1.0, 1.0)
@@ -155,8 +180,9 @@ def test_body_names_as_keywords():
 
 
 def test_a_hinge_about_minus_y_counts_backwards():
-    xml = to_mjcf(Params()).replace('name="hinge" type="hinge" axis="0 1 0"',
-                                    'name="hinge" type="hinge" axis="0 -1 0"')
+    xml = to_mjcf(Params()).replace(
+        'name="hinge" type="hinge" axis="0 1 0"', 'name="hinge" type="hinge" axis="0 -1 0"'
+    )
     model = mujoco.MjModel.from_xml_string(xml)
     layout = model_layout(model)
     assert layout.signs == (1.0, -1.0, 1.0) and params_from_model(model) == Params()
@@ -171,20 +197,25 @@ def test_a_hinge_about_minus_y_counts_backwards():
 
 
 BROKEN = [
-    ('name="hinge" type="hinge" axis="0 1 0"', 'name="hinge" type="hinge" axis="1 0 0"',
-     "hinge 1 along y"),
-    ('name="hinge2" type="hinge" axis="0 1 0"', 'name="hinge2" type="hinge" axis="0 0.6 0.8"',
-     "hinge 2 along y, parallel"),
+    ('name="hinge" type="hinge" axis="0 1 0"', 'name="hinge" type="hinge" axis="1 0 0"', "hinge 1 along y"),
+    (
+        'name="hinge2" type="hinge" axis="0 1 0"',
+        'name="hinge2" type="hinge" axis="0 0.6 0.8"',
+        "hinge 2 along y, parallel",
+    ),
     ('type="slide" axis="1 0 0"', 'type="slide" axis="0 0 1"', "slide joint along x"),
     ('gravity="0 0 -9.8"', 'gravity="1 0 -9.8"', "gravity along -z"),
     ('type="slide" axis="1 0 0"', 'type="slide" axis="1 0 0" frictionloss="0.1"', "frictionloss"),
     ('name="hinge" type="hinge"', 'name="hinge" type="hinge" armature="0.01"', "armature"),
     ('name="hinge2" type="hinge"', 'name="hinge2" type="hinge" stiffness="1"', "stiffness"),
     ('<site name="tip"', '<site name="end"', None),  # the only site is still the tip
-    ('<body name="pole2" pos="0 0 0.45">', '<body name="pole2" pos="0.01 0 0.45">',
-     "link 1 upright at qpos = 0"),
+    (
+        '<body name="pole2" pos="0 0 0.45">',
+        '<body name="pole2" pos="0.01 0 0.45">',
+        "link 1 upright at qpos = 0",
+    ),
     ('<inertial pos="0 0 0.35"', '<inertial pos="0.02 0 0.35"', "centre of mass of link 2"),
-    ('<option ', '<option density="1.2" ', "fluid forces"),
+    ("<option ", '<option density="1.2" ', "fluid forces"),
 ]
 
 
@@ -203,12 +234,16 @@ def test_each_assumption_is_checked_and_named(old, new, message):
 
 def test_extra_degrees_of_freedom_and_missing_tip():
     xml = to_mjcf(Params())
-    free = xml.replace("<worldbody>", '<worldbody><body name="ball" pos="2 0 1"><freejoint/>'
-                       '<inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>')
+    free = xml.replace(
+        "<worldbody>",
+        '<worldbody><body name="ball" pos="2 0 1"><freejoint/>'
+        '<inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>',
+    )
     with pytest.raises(ConfigError, match="exactly 3 degrees of freedom"):
         params_from_model(mujoco.MjModel.from_xml_string(free))
     no_tip = xml.replace('<site name="tip"', '<site name="a"').replace(
-        "</body>\n      </body>", '<site name="b"/></body>\n      </body>', 1)
+        "</body>\n      </body>", '<site name="b"/></body>\n      </body>', 1
+    )
     with pytest.raises(ConfigError, match="needs a site at its tip"):
         params_from_model(mujoco.MjModel.from_xml_string(no_tip))
 
@@ -267,8 +302,7 @@ def test_cli_reads_an_mjcf_file(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["params"] == params_from_model(load_model(GYM_XML)).to_dict()
     broken = tmp_path / "tilted.xml"
-    broken.write_text(to_mjcf(Params()).replace('gravity="0 0 -9.8"', 'gravity="3 0 -9.8"'),
-                      encoding="utf-8")
+    broken.write_text(to_mjcf(Params()).replace('gravity="0 0 -9.8"', 'gravity="3 0 -9.8"'), encoding="utf-8")
     for command in ("linearize", "analyze"):
         extra = ["roa"] if command == "analyze" else []
         assert cli.main([command, *extra, "--mjcf", str(broken)]) == 2
@@ -286,8 +320,17 @@ def test_cli_run_with_the_mujoco_engine(tmp_path, capsys):
 
     model = tmp_path / "model.xml"
     model.write_text(to_mjcf(Params(b0=0.1)), encoding="utf-8")
-    common = ["run", "--mjcf", str(model), "--t-final", "4", "--no-plots", "--no-animation",
-              "--no-report", "--json"]
+    common = [
+        "run",
+        "--mjcf",
+        str(model),
+        "--t-final",
+        "4",
+        "--no-plots",
+        "--no-animation",
+        "--no-report",
+        "--json",
+    ]
     assert cli.main([*common, "--engine", "mujoco", "--out", str(tmp_path / "mj")]) == 0
     mj = json.loads(capsys.readouterr().out)
     assert cli.main([*common, "--out", str(tmp_path / "ref")]) == 0
@@ -297,6 +340,5 @@ def test_cli_run_with_the_mujoco_engine(tmp_path, capsys):
     assert mj["max_abs_u"] == pytest.approx(ref["max_abs_u"], rel=1e-6)
     assert mj["signals"]["cart"]["peak"] == pytest.approx(ref["signals"]["cart"]["peak"], rel=1e-5)
     assert 'engine = "mujoco"' in (tmp_path / "mj" / "scenario.toml").read_text(encoding="utf-8")
-    assert cli.main(["run", "--engine", "mujoco", "--plant", "linear", "--out",
-                     str(tmp_path / "bad")]) == 2
+    assert cli.main(["run", "--engine", "mujoco", "--plant", "linear", "--out", str(tmp_path / "bad")]) == 2
     assert "engine = 'mujoco' simulates the nonlinear plant" in capsys.readouterr().err

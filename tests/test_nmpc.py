@@ -37,8 +37,17 @@ def test_first_move_equals_dlqr_without_active_constraints(solver):
     """Unconstrained, converged, near upright: u_0 = -K x0 of the DLQR of the same Q, R, Ts
     (the terminal cost is that DLQR's DARE solution), to 1e-4 relative."""
     Q, R, Ts = [20, 1, 50, 1, 50, 1], 0.05, 0.02
-    ctrl = nmpc.NMPC(horizon=40, sample_time=Ts, Q=Q, R=R, u_max=None, x_max=None,
-                     solver=solver, max_iter_cold=30, tol=1e-12)
+    ctrl = nmpc.NMPC(
+        horizon=40,
+        sample_time=Ts,
+        Q=Q,
+        R=R,
+        u_max=None,
+        x_max=None,
+        solver=solver,
+        max_iter_cold=30,
+        tol=1e-12,
+    )
     lqr = DLQR(PLANT.linearize(), Q, R, Ts)
     x0 = np.array([0.01, -0.02, 0.002, 0.01, -0.001, 0.005])
     u, expected = ctrl(0.0, x0), -lqr.K[0] @ x0
@@ -64,8 +73,9 @@ def test_recovers_a_tilt_no_lqr_preset_recovers_inside_the_limits(recovery_run):
     assert np.abs(traj.x[:, 0]).max() <= X_MAX
     assert np.abs(traj.u).max() > 0.99 * U_MAX  # the force limit was active
     for name in CONTROLLER_PRESETS:  # every LQR preset, saturated, from the same start
-        lqr = simulate(PLANT, controller_preset(name, PLANT.linearize()), tilt(12.0), 6.0,
-                       u_max=U_MAX, x_max=X_MAX)
+        lqr = simulate(
+            PLANT, controller_preset(name, PLANT.linearize()), tilt(12.0), 6.0, u_max=U_MAX, x_max=X_MAX
+        )
         assert lqr.status in ("left_track", "fell"), name
 
 
@@ -85,8 +95,9 @@ def test_statistics_recorded(recovery_run):
 def test_constraints_hold_where_saturated_lqr_leaves_the_track():
     """8 deg: every LQR preset leaves the 0.5 m track; the NMPC stays inside both limits."""
     start = tilt(8.0)
-    lqr = simulate(PLANT, controller_preset("report", PLANT.linearize()), start, 3.0, u_max=U_MAX,
-                   x_max=X_MAX)
+    lqr = simulate(
+        PLANT, controller_preset("report", PLANT.linearize()), start, 3.0, u_max=U_MAX, x_max=X_MAX
+    )
     assert lqr.status == "left_track"
     ctrl = nmpc.NMPC(horizon=40, u_max=U_MAX, x_max=X_MAX)
     traj = simulate(PLANT, ctrl, start, 3.0, u_max=U_MAX, x_max=X_MAX, max_wall_time=60)
@@ -111,8 +122,7 @@ def test_rig_sampling_delay_noise():
     """The sampled rig loop: 5 ms delay, encoder noise with finite-difference velocities."""
     rig = RigEffects(sample_time=0.02, delay=0.005, noise_std=(1e-4, 5e-4, 5e-4), seed=3)
     ctrl = nmpc.NMPC(horizon=25)
-    runs = [simulate(PLANT, ctrl, tilt(5.0), 3.0, u_max=U_MAX, x_max=X_MAX, effects=rig)
-            for _ in range(2)]
+    runs = [simulate(PLANT, ctrl, tilt(5.0), 3.0, u_max=U_MAX, x_max=X_MAX, effects=rig) for _ in range(2)]
     np.testing.assert_array_equal(runs[0].x, runs[1].x)  # seeded: identical
     traj = runs[0]
     assert traj.status in ("stabilized", "not_settled")
@@ -149,8 +159,13 @@ def test_solver_failure_falls_back_and_says_so(monkeypatch):
 def test_bad_options_are_one_line_errors():
     from dipcontrol.errors import ConfigError
 
-    for kwargs in ({"solver": "acados"}, {"horizon": 0}, {"sample_time": -1.0},
-                   {"x_max": 0.1, "x_margin": 0.2}, {"horizon": 10_000}):
+    for kwargs in (
+        {"solver": "acados"},
+        {"horizon": 0},
+        {"sample_time": -1.0},
+        {"x_max": 0.1, "x_margin": 0.2},
+        {"horizon": 10_000},
+    ):
         with pytest.raises(ConfigError):
             nmpc.NMPC(**kwargs)
     with pytest.raises(ConfigError, match="not vectorised"):
@@ -166,8 +181,21 @@ def test_swingup_cli_tracks_the_plan_with_nmpc_inside_the_limits(tmp_path, capsy
     from dipcontrol import cli
 
     out = tmp_path / "swingup"
-    code = cli.main(["swingup", "--tracker", "nmpc", "--T", "2.5", "--starts", "1", "--no-animation",
-                     "--out", str(out), "--json"])
+    code = cli.main(
+        [
+            "swingup",
+            "--tracker",
+            "nmpc",
+            "--T",
+            "2.5",
+            "--starts",
+            "1",
+            "--no-animation",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
     summary = json.loads(capsys.readouterr().out)
     assert code == 0 and summary["status"] == "stabilized" and summary["tracker"]["type"] == "nmpc"
     assert summary["max_abs_u"] <= U_MAX + 1e-12 and summary["max_abs_x"] <= X_MAX
@@ -185,8 +213,22 @@ def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):
     from dipcontrol.scenario import Scenario, build_controller
 
     out = tmp_path / "run"
-    code = cli.main(["run", "--controller", "nmpc", "--u-max", "20", "--x-max", "0.5", "--t-final", "1",
-                     "--no-animation", "--out", str(out)])
+    code = cli.main(
+        [
+            "run",
+            "--controller",
+            "nmpc",
+            "--u-max",
+            "20",
+            "--x-max",
+            "0.5",
+            "--t-final",
+            "1",
+            "--no-animation",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0 and "solve time median" in capsys.readouterr().out
     metrics = json.loads((out / "metrics.json").read_text())
     st = metrics["solve_time"]
@@ -198,8 +240,19 @@ def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):
     rebuilt = build_controller(scenario.controller, PLANT.linearize(), x_ref=scenario.x_ref)
     assert isinstance(rebuilt, nmpc.NMPC)
     assert (rebuilt.u_max, rebuilt.x_max, rebuilt.horizon) == (20.0, 0.5, 25)
-    code = cli.main(["run", "--config", str(out / "scenario.toml"), "--no-plots", "--no-animation",
-                     "--no-report", "--json", "--out", str(tmp_path / "again")])
+    code = cli.main(
+        [
+            "run",
+            "--config",
+            str(out / "scenario.toml"),
+            "--no-plots",
+            "--no-animation",
+            "--no-report",
+            "--json",
+            "--out",
+            str(tmp_path / "again"),
+        ]
+    )
     again = json.loads(capsys.readouterr().out)
     assert code == 0 and again["max_abs_u"] == metrics["max_abs_u"]  # deterministic rerun
 
@@ -223,8 +276,9 @@ def test_equal_tilt_by_bisection_agrees_with_the_bracketed_search():
     tilts = np.deg2rad([0.0, 2.0, 4.0, 6.0, 8.0])
     ok = np.array([True, True, True, False, False])  # a cheap guess; both check it exactly
     expected = max_equal_tilt(Params(), lqr, tilts, ok, 10.0, U_MAX, X_MAX, tol_deg=0.05)
-    got, runs = equal_tilt_by_bisection(Params(), lqr, 10.0, U_MAX, X_MAX, bracket_deg=(4.0, 6.0),
-                                        tol_deg=0.05)
+    got, runs = equal_tilt_by_bisection(
+        Params(), lqr, 10.0, U_MAX, X_MAX, bracket_deg=(4.0, 6.0), tol_deg=0.05
+    )
     assert abs(got - expected) <= 0.05 and 4.5 <= expected <= 6.0 and runs >= 3  # issue: 5.1
 
 
@@ -234,8 +288,23 @@ def test_analyze_roa_nmpc_bisects_with_the_exact_simulator(capsys, tmp_path):
 
     from dipcontrol import cli
 
-    code = cli.main(["analyze", "roa", "--controller", "nmpc", "--u-max", "20", "--x-max", "0.5",
-                     "--t-final", "3", "--json", "--out", str(tmp_path / "roa")])
+    code = cli.main(
+        [
+            "analyze",
+            "roa",
+            "--controller",
+            "nmpc",
+            "--u-max",
+            "20",
+            "--x-max",
+            "0.5",
+            "--t-final",
+            "3",
+            "--json",
+            "--out",
+            str(tmp_path / "roa"),
+        ]
+    )
     result = json.loads(capsys.readouterr().out)
     assert code == 0 and result["runs"] >= 3 and "exact bisection" in result["method"]
     assert result["max_equal_tilt_deg"] > 6.0  # beyond every LQR preset (5-6 deg)

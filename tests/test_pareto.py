@@ -28,15 +28,16 @@ def _read_csv(path):
 
 
 def _dominates(a, b):
-    return all(x <= y for x, y in zip(a, b, strict=True)) and any(
-        x < y for x, y in zip(a, b, strict=True))
+    return all(x <= y for x, y in zip(a, b, strict=True)) and any(x < y for x, y in zip(a, b, strict=True))
 
 
 @pytest.fixture(scope="module")
 def front(tmp_path_factory):
     out = tmp_path_factory.mktemp("front") / "run"
-    assert main(["tune", "--method", "nsga2", "--objectives", "settling,peak_force", *SMALL,
-                 "--out", str(out)]) == 0
+    assert (
+        main(["tune", "--method", "nsga2", "--objectives", "settling,peak_force", *SMALL, "--out", str(out)])
+        == 0
+    )
     return out
 
 
@@ -58,17 +59,21 @@ def test_objectives_and_pick_are_checked():
             check_pick(bad, ("settling", "roa"))
 
 
-@pytest.mark.parametrize("args, match", [
-    (["--objectives", "settling"], "at least two"),
-    (["--objectives", "settling,roa"], "needs a force limit"),
-    (["--objectives", "settling,peak_force", "--pick", "max:roa"], "pick must be"),
-    (["--objective", "itse"], "--objectives"),
-    (["--plant", "linear"], "nonlinear plant"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--objectives", "settling"], "at least two"),
+        (["--objectives", "settling,roa"], "needs a force limit"),
+        (["--objectives", "settling,peak_force", "--pick", "max:roa"], "pick must be"),
+        (["--objective", "itse"], "--objectives"),
+        (["--plant", "linear"], "nonlinear plant"),
+    ],
+)
 def test_bad_input_exit_2_nothing_written(capsys, tmp_path, args, match):
     out = tmp_path / "out"
-    code = main(["tune", "--method", "nsga2", *args, "--population", "4", "--generations", "1",
-                 "--out", str(out)])
+    code = main(
+        ["tune", "--method", "nsga2", *args, "--population", "4", "--generations", "1", "--out", str(out)]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: ") and match in err
     assert not out.exists() and list(tmp_path.iterdir()) == []
@@ -107,8 +112,12 @@ def test_paper_designs_against_the_front(front):
 
 def test_a_seeded_run_gives_the_same_front(front, tmp_path):
     again = tmp_path / "again"
-    assert main(["tune", "--method", "nsga2", "--objectives", "settling,peak_force", *SMALL,
-                 "--out", str(again)]) == 0
+    assert (
+        main(
+            ["tune", "--method", "nsga2", "--objectives", "settling,peak_force", *SMALL, "--out", str(again)]
+        )
+        == 0
+    )
     assert (again / "pareto.csv").read_text() == (front / "pareto.csv").read_text()
 
 
@@ -121,8 +130,21 @@ def test_three_rows_reproduced_by_dipcontrol_run(front, tmp_path):
         spec = tmp_path / f"point{i}.toml"
         spec.write_text(f'[controller]\ntype = "lqr"\nQ = {row["Q"]}\nR = {row["R"]}\n')
         out = tmp_path / f"run{i}"
-        assert main(["run", "--controller-file", str(spec), "--out", str(out), "--no-plots",
-                     "--no-animation", "--no-report"]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "--controller-file",
+                    str(spec),
+                    "--out",
+                    str(out),
+                    "--no-plots",
+                    "--no-animation",
+                    "--no-report",
+                ]
+            )
+            == 0
+        )
         m = json.loads((out / "metrics.json").read_text())
         settling = max(m["signals"][s]["band_settling_time"] for s in ("cart", "theta1", "theta2"))
         assert settling == pytest.approx(float(row["settling_s"]), rel=0.01)
@@ -132,8 +154,20 @@ def test_three_rows_reproduced_by_dipcontrol_run(front, tmp_path):
 @pytest.mark.slow
 def test_the_picked_point_runs_and_its_report_names_it(front, tmp_path):
     out = tmp_path / "run"
-    assert main(["run", "--controller-file", str(front / "tuned.toml"), "--out", str(out),
-                 "--no-plots", "--no-animation"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--controller-file",
+                str(front / "tuned.toml"),
+                "--out",
+                str(out),
+                "--no-plots",
+                "--no-animation",
+            ]
+        )
+        == 0
+    )
     doc = json.loads((front / "result.json").read_text())
     point, size = doc["pick"]["point"], doc["front_size"]
     html = (out / "report.html").read_text()
@@ -145,9 +179,33 @@ def test_the_picked_point_runs_and_its_report_names_it(front, tmp_path):
 @pytest.mark.slow
 def test_roa_front_reproduced_by_analyze_roa(tmp_path, capsys):
     out = tmp_path / "roa"
-    assert main(["tune", "--method", "nsga2", "--objectives", "settling,peak_force,roa",
-                 "--u-max", "20", "--population", "8", "--generations", "2", "--seed", "0",
-                 "--tilt-max", "30", "--tilt-step", "2", "--out", str(out), "--json"]) == 0
+    assert (
+        main(
+            [
+                "tune",
+                "--method",
+                "nsga2",
+                "--objectives",
+                "settling,peak_force,roa",
+                "--u-max",
+                "20",
+                "--population",
+                "8",
+                "--generations",
+                "2",
+                "--seed",
+                "0",
+                "--tilt-max",
+                "30",
+                "--tilt-step",
+                "2",
+                "--out",
+                str(out),
+                "--json",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     rows = _read_csv(out / "pareto.csv")
     assert "roa_deg" in rows[0] and "roa_search_deg" in rows[0]
@@ -158,8 +216,12 @@ def test_roa_front_reproduced_by_analyze_roa(tmp_path, capsys):
     for i in picks:
         spec = tmp_path / f"p{i}.toml"
         spec.write_text(f'[controller]\ntype = "lqr"\nQ = {rows[i]["Q"]}\nR = {rows[i]["R"]}\n')
-        assert main(["analyze", "roa", "--controller-file", str(spec), "--u-max", "20",
-                     "--grid", "21", "--json"]) == 0
+        assert (
+            main(
+                ["analyze", "roa", "--controller-file", str(spec), "--u-max", "20", "--grid", "21", "--json"]
+            )
+            == 0
+        )
         roa = json.loads(capsys.readouterr().out)["max_equal_tilt_deg"]
         # both are DOP853 bisections to 0.01 deg of the same boundary
         assert roa == pytest.approx(float(rows[i]["roa_deg"]), abs=0.011)

@@ -73,8 +73,9 @@ def plan():
 
 @pytest.fixture(scope="module")
 def rods_plan():
-    return plan_swingup(Params.preset("uniform-rods"), T=1.6, N=40, starts=1, windings=(0, 1),
-                        u_max=U_MAX, x_max=X_MAX)
+    return plan_swingup(
+        Params.preset("uniform-rods"), T=1.6, N=40, starts=1, windings=(0, 1), u_max=U_MAX, x_max=X_MAX
+    )
 
 
 def test_windings_and_their_mirror_pairs():
@@ -126,8 +127,9 @@ def test_riccati_of_a_resting_reference_stays_at_the_care_solution(paper_plant):
     """Integrating the Riccati ODE along upright rest must stay at its fixed point, the CARE's S."""
     from dipcontrol.tvlqr import tvlqr
 
-    ctrl = tvlqr(paper_plant.params, lambda t: np.zeros((np.size(t), 6)),
-                 lambda t: np.zeros(np.size(t)), 1.0, dt=0.01)
+    ctrl = tvlqr(
+        paper_plant.params, lambda t: np.zeros((np.size(t), 6)), lambda t: np.zeros(np.size(t)), 1.0, dt=0.01
+    )
     lqr = LQR(paper_plant.linearize(), np.diag([100.0, 1, 200, 1, 200, 1]), 0.5)
     assert np.abs(ctrl.S - lqr.S).max() < 1e-6 * np.abs(lqr.S).max()
 
@@ -163,13 +165,16 @@ def test_a_force_too_small_is_one_clear_error():
         plan_swingup(T=1.5, N=30, starts=1, windings=(0, 1), u_max=2.0)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"u_max": -1.0}, "u_max must be"),
-    ({"x0": "sideways"}, "unknown start state"),
-    ({"x_goal": [0, 1, 0, 0, 0, 0]}, "at rest"),
-    ({"u_margin": 25.0}, "u_margin must be in"),
-    ({"N": 10_000}, "collocation intervals"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"u_max": -1.0}, "u_max must be"),
+        ({"x0": "sideways"}, "unknown start state"),
+        ({"x_goal": [0, 1, 0, 0, 0, 0]}, "at rest"),
+        ({"u_margin": 25.0}, "u_margin must be in"),
+        ({"N": 10_000}, "collocation intervals"),
+    ],
+)
 def test_bad_requests_raise(kwargs, match):
     with pytest.raises(PlanningError, match=match):
         plan_swingup(**kwargs)
@@ -184,16 +189,46 @@ def test_cli_swingup_writes_its_folder_and_limits_hold_on_the_csv(tmp_path, caps
     from dipcontrol import cli
 
     out = tmp_path / "swing"
-    code = cli.main(["swingup", "--preset", "uniform-rods", "--T", "1.8", "--N", "40", "--starts", "1",
-                     "--json", "--no-animation", "--out", str(out)])
+    code = cli.main(
+        [
+            "swingup",
+            "--preset",
+            "uniform-rods",
+            "--T",
+            "1.8",
+            "--N",
+            "40",
+            "--starts",
+            "1",
+            "--json",
+            "--no-animation",
+            "--out",
+            str(out),
+        ]
+    )
     captured = capsys.readouterr()
     assert code == 0, captured.err
     d = json.loads(captured.out)
-    assert {"plan", "status", "t_caught", "max_abs_u", "max_abs_x", "final_state", "tracker", "seconds",
-            "out_dir"} <= set(d)
+    assert {
+        "plan",
+        "status",
+        "t_caught",
+        "max_abs_u",
+        "max_abs_x",
+        "final_state",
+        "tracker",
+        "seconds",
+        "out_dir",
+    } <= set(d)
     assert d["status"] == "stabilized" and d["plan"]["T"] == 1.8
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "plan.csv", "report.html",
-                                                     "scenario.toml", "swingup.png", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "metrics.json",
+        "plan.csv",
+        "report.html",
+        "scenario.toml",
+        "swingup.png",
+        "trajectory.csv",
+    ]
     traj = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
     assert np.abs(traj["u"]).max() <= 20.0 + 1e-9 and np.abs(traj["x"]).max() <= 0.5
     metrics = json.loads((out / "metrics.json").read_text())
@@ -204,8 +239,9 @@ def test_cli_swingup_infeasible_is_one_line_exit_2_nothing_written(tmp_path, cap
     from dipcontrol import cli
 
     out = tmp_path / "never"
-    code = cli.main(["swingup", "--T", "1.5", "--u-max", "2", "--N", "30", "--starts", "1",
-                     "--out", str(out)])
+    code = cli.main(
+        ["swingup", "--T", "1.5", "--u-max", "2", "--N", "30", "--starts", "1", "--out", str(out)]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: no plan of T = 1.5 s within |u| <= 1.8 N")
     assert err.count("\n") == 1 and not out.exists()

@@ -39,8 +39,8 @@ def _write_run(run: Path, plant, linear) -> dict:
     traj = simulate(plant, ctrl, [0, 0, 0.0873, 0, 0.0873, 0], 3.0, x_ref=[0.1, 0, 0, 0, 0, 0])
     run.mkdir()
     (run / "scenario.toml").write_text(
-        f'name = "{EVIL}"\nt_final = 3.0\n\n[params]\npreset = "habib-ayankoso"\nM = 0.7\n',
-        encoding="utf-8")
+        f'name = "{EVIL}"\nt_final = 3.0\n\n[params]\npreset = "habib-ayankoso"\nM = 0.7\n', encoding="utf-8"
+    )
     traj.to_csv(str(run / "trajectory.csv"))
     viz.write_plots(traj, run, formats=("png", "svg"), dpi=40)
     viz.save_figure(viz.plot_control(traj), run / "extra", formats=("png",), dpi=30)
@@ -49,24 +49,46 @@ def _write_run(run: Path, plant, linear) -> dict:
     for name, col in (("cart", 0), ("theta1", 2), ("theta2", 4)):
         info = step_info(traj.t, traj.x[:, col], yfinal=traj.x_ref[col])
         signals[name] = {
-            "rise_time": info.rise_time, "settling_time": info.settling_time, "peak": info.peak,
+            "rise_time": info.rise_time,
+            "settling_time": info.settling_time,
+            "peak": info.peak,
             "overshoot": info.overshoot,
             "steady_state_error": abs(traj.x[-1, col] - traj.x_ref[col]),
-            "paper": ({"rise_time": 0.0791, "settling_time": 1.6029, "peak": 0.2249,
-                       "steady_state_error": 0.0} if name == "cart" else None),
-            "requirements": {"settling_time < 3 s": bool(info.settling_time < 3),
-                             "rise_time <= 0.5 s": True}}
-    metrics = _clean({
-        "scenario": EVIL, "command": COMMAND, "status": traj.status,
-        "message": 'cart "within" 1 cm & <b>bold</b>', "t_event": None,
-        "controller": {"type": "lqr", "name": "report", "K": ctrl.K[0].tolist(),
-                       "Q": ctrl.Q.tolist(), "R": ctrl.R.tolist()},
-        "closed_loop_poles": [[p.real, p.imag] for p in ctrl.poles],
-        "linear_model": {"A": linear.A.tolist(), "B": linear.B.tolist(),
-                         "poles": [[p.real, p.imag] for p in np.linalg.eigvals(linear.A)]},
-        "signals": signals, "max_abs_u": float(np.abs(traj.u).max()),
-        "j_optim": {"effort": 0.06, "itse": 0.9, "total": 0.96}, "quadratic": 24.6,
-        "requirements_pass": False, "versions": {"dipcontrol": "0.1.0", "numpy": "1.0-run"}})
+            "paper": (
+                {"rise_time": 0.0791, "settling_time": 1.6029, "peak": 0.2249, "steady_state_error": 0.0}
+                if name == "cart"
+                else None
+            ),
+            "requirements": {"settling_time < 3 s": bool(info.settling_time < 3), "rise_time <= 0.5 s": True},
+        }
+    metrics = _clean(
+        {
+            "scenario": EVIL,
+            "command": COMMAND,
+            "status": traj.status,
+            "message": 'cart "within" 1 cm & <b>bold</b>',
+            "t_event": None,
+            "controller": {
+                "type": "lqr",
+                "name": "report",
+                "K": ctrl.K[0].tolist(),
+                "Q": ctrl.Q.tolist(),
+                "R": ctrl.R.tolist(),
+            },
+            "closed_loop_poles": [[p.real, p.imag] for p in ctrl.poles],
+            "linear_model": {
+                "A": linear.A.tolist(),
+                "B": linear.B.tolist(),
+                "poles": [[p.real, p.imag] for p in np.linalg.eigvals(linear.A)],
+            },
+            "signals": signals,
+            "max_abs_u": float(np.abs(traj.u).max()),
+            "j_optim": {"effort": 0.06, "itse": 0.9, "total": 0.96},
+            "quadratic": 24.6,
+            "requirements_pass": False,
+            "versions": {"dipcontrol": "0.1.0", "numpy": "1.0-run"},
+        }
+    )
     (run / "metrics.json").write_text(json.dumps(metrics), encoding="utf-8")
     return metrics
 
@@ -117,8 +139,10 @@ def test_images_are_inline_copies_of_the_run_files(run):
     folder, _, page, _ = run
     srcs = [attrs["src"] for tag, attrs in page.tags if tag == "img"]
     decoded = [base64.b64decode(s.split(",", 1)[1]) for s in srcs]
-    assert all(s.startswith(("data:image/png;base64,", "data:image/svg+xml;base64,",
-                             "data:image/gif;base64,")) for s in srcs)
+    assert all(
+        s.startswith(("data:image/png;base64,", "data:image/svg+xml;base64,", "data:image/gif;base64,"))
+        for s in srcs
+    )
     # The animation and the states plot first, then one image per other plot (SVG preferred
     # over PNG) and the extra PNG plot.
     expected = [folder / "animation.gif", folder / "states.svg"]
@@ -159,8 +183,14 @@ def test_content_sections(run):
     text = page.all_text()
     assert [d for tag, d in page.text if tag == "h2"] == ["The run", "Headline metrics", "Details"]
     assert [d for tag, d in page.text if tag == "summary"] == [
-        "Other plots", "Scenario and parameters", "Controller", "Linear model (A, B)",
-        "Trajectory", "Reproduce this run", "Versions"]
+        "Other plots",
+        "Scenario and parameters",
+        "Controller",
+        "Linear model (A, B)",
+        "Trajectory",
+        "Reproduce this run",
+        "Versions",
+    ]
     assert COMMAND in [d for tag, d in page.text if tag == "code"]
     assert (folder / "scenario.toml").read_text(encoding="utf-8") in text
     cells = [d for tag, d in page.text if tag == "td"]
@@ -182,7 +212,7 @@ def test_the_run_comes_first(run):
     """Status, then the animation and the states plot, then the metrics; the rest is folded."""
     _, path, page, _ = run
     raw = path.read_text(encoding="utf-8")
-    body = raw[raw.index("<body>"):]
+    body = raw[raw.index("<body>") :]
     status = body.index('class="status"')
     animation = body.index('alt="animation of the run"')
     states = body.index('alt="states plot"')
@@ -219,7 +249,7 @@ def test_versions_table(run):
     _, _, page, _ = run
     cells = [d for tag, d in page.text if tag == "td"]
     row = cells.index("numpy")
-    assert cells[row + 1: row + 3] == ["1.0-run", importlib.metadata.version("numpy")]
+    assert cells[row + 1 : row + 3] == ["1.0-run", importlib.metadata.version("numpy")]
     for name in ("scipy", "sympy", "control", "matplotlib"):
         assert cells[cells.index(name) + 2] == importlib.metadata.version(name)
 
@@ -247,8 +277,11 @@ def test_minimal_and_bad_run_folders(tmp_path):
 
 
 def _chromium() -> str | None:
-    return shutil.which("chromium") or shutil.which("chromium-browser") or (
-        "/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
+    return (
+        shutil.which("chromium")
+        or shutil.which("chromium-browser")
+        or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
+    )
 
 
 def _page_requests(netlog: Path) -> list[str]:
@@ -259,20 +292,35 @@ def _page_requests(netlog: Path) -> list[str]:
     """
     log = json.loads(netlog.read_text(encoding="utf-8"))
     start = log["constants"]["logEventTypes"]["URL_REQUEST_START_JOB"]
-    return [e["params"]["url"] for e in log["events"]
-            if e["type"] == start
-            and e.get("params", {}).get("url", "").startswith(("http://", "https://"))
-            and e["params"].get("initiator") != "not an origin"]
+    return [
+        e["params"]["url"]
+        for e in log["events"]
+        if e["type"] == start
+        and e.get("params", {}).get("url", "").startswith(("http://", "https://"))
+        and e["params"].get("initiator") != "not an origin"
+    ]
 
 
-def _render(page: Path, tmp: Path, size: tuple[int, int] = (1200, 2000),
-            mode: str = "L") -> tuple[np.ndarray, list[str]]:
+def _render(
+    page: Path, tmp: Path, size: tuple[int, int] = (1200, 2000), mode: str = "L"
+) -> tuple[np.ndarray, list[str]]:
     shot, netlog = tmp / f"{page.stem}-{size[1]}.png", tmp / f"{page.stem}-{size[1]}.netlog.json"
-    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", f"--user-data-dir={tmp / ('profile-' + page.stem)}",
-           f"--log-net-log={netlog}", f"--screenshot={shot}", f"--window-size={size[0]},{size[1]}",
-           page.resolve().as_uri()]
+    cmd = [
+        _chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp / ('profile-' + page.stem)}",
+        f"--log-net-log={netlog}",
+        f"--screenshot={shot}",
+        f"--window-size={size[0]},{size[1]}",
+        page.resolve().as_uri(),
+    ]
     subprocess.run(cmd, check=True, capture_output=True, timeout=60)
     with Image.open(shot) as im:
         pixels = np.asarray(im.convert(mode), dtype=float)
@@ -286,9 +334,11 @@ def test_browser_renders_without_network(run, tmp_path):
     _, path, _, _ = run
     # The detector must see a page's requests: a control page with an image and a stylesheet.
     control = tmp_path / "control.html"
-    control.write_text('<html><body><h1>x</h1><img src="http://127.0.0.1:9/a.png">'
-                       '<link rel="stylesheet" href="https://127.0.0.1:9/b.css"></body></html>',
-                       encoding="utf-8")
+    control.write_text(
+        '<html><body><h1>x</h1><img src="http://127.0.0.1:9/a.png">'
+        '<link rel="stylesheet" href="https://127.0.0.1:9/b.css"></body></html>',
+        encoding="utf-8",
+    )
     _, control_requests = _render(control, tmp_path)
     assert sorted(control_requests) == ["http://127.0.0.1:9/a.png", "https://127.0.0.1:9/b.css"]
     pixels, requests = _render(path, tmp_path)

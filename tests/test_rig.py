@@ -34,8 +34,9 @@ def test_zero_order_hold_at_the_sample_time(paper_plant, paper_linear):
 def test_delay_shifts_the_command(paper_plant, paper_linear):
     c = controller_preset("paper-poles", paper_linear, x_ref=REF)
     fast = simulate(paper_plant, c, PAPER_X0, 0.2, dt_out=0.001, effects=RigEffects(sample_time=1e-3))
-    late = simulate(paper_plant, c, PAPER_X0, 0.2, dt_out=0.001,
-                    effects=RigEffects(sample_time=1e-3, delay=0.005))
+    late = simulate(
+        paper_plant, c, PAPER_X0, 0.2, dt_out=0.001, effects=RigEffects(sample_time=1e-3, delay=0.005)
+    )
     assert np.all(late.u[:5] == 0.0)  # nothing has arrived yet
     assert late.u[5] == pytest.approx(fast.u[0], rel=1e-12)  # the first command, 5 ms late
 
@@ -43,8 +44,15 @@ def test_delay_shifts_the_command(paper_plant, paper_linear):
 def test_actuator_lag_is_first_order(paper_plant):
     push = StateFeedback(K=np.zeros((1, 6)), u_eq=1.0, name="constant 1 N")
     tau = 0.02
-    traj = simulate(paper_plant, push, np.zeros(6), 0.1, dt_out=0.001, fall_angle=None,
-                    effects=RigEffects(sample_time=1e-3, actuator_tau=tau))
+    traj = simulate(
+        paper_plant,
+        push,
+        np.zeros(6),
+        0.1,
+        dt_out=0.001,
+        fall_angle=None,
+        effects=RigEffects(sample_time=1e-3, actuator_tau=tau),
+    )
     np.testing.assert_allclose(traj.u, 1 - np.exp(-traj.t / tau), atol=1e-9)
 
 
@@ -77,13 +85,16 @@ def test_too_much_delay_makes_it_fall(paper_plant, paper_linear):
     assert traj.status == "fell"
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"sample_time": 0.0}, "sample_time must be > 0"),
-    ({"noise_std": (-1e-3, 0, 0)}, "noise_std"),
-    ({"counts_per_rev": 0}, "counts_per_rev"),
-    ({"delay": -0.1}, "delay must be >= 0"),
-    ({"actuator_tau": float("nan")}, "actuator_tau"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"sample_time": 0.0}, "sample_time must be > 0"),
+        ({"noise_std": (-1e-3, 0, 0)}, "noise_std"),
+        ({"counts_per_rev": 0}, "counts_per_rev"),
+        ({"delay": -0.1}, "delay must be >= 0"),
+        ({"actuator_tau": float("nan")}, "actuator_tau"),
+    ],
+)
 def test_bad_effects(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         RigEffects(**kwargs)
@@ -120,14 +131,13 @@ def test_lqg_with_noise_on_the_nonlinear_plant(paper_plant, paper_linear):
     raw = simulate(paper_plant, lqg.controller, PAPER_X0, 5.0, effects=eff)
     assert est.status == "stabilized"
     assert np.abs(est.u).max() < np.abs(raw.u).max() / 2
-    err = np.abs(est.x_est - est.x)[len(est.t) // 2:, [0, 2, 4]].max(axis=0)
+    err = np.abs(est.x_est - est.x)[len(est.t) // 2 :, [0, 2, 4]].max(axis=0)
     assert np.all(err < [1e-3, 5e-3, 5e-3])
 
 
 def test_lqg_sample_time_mismatch(paper_plant, paper_linear):
     with pytest.raises(ConfigError, match="design it for the loop's sample time"):
-        simulate(paper_plant, _lqg(paper_linear, 0.01), PAPER_X0, 1.0,
-                 effects=RigEffects(sample_time=0.005))
+        simulate(paper_plant, _lqg(paper_linear, 0.01), PAPER_X0, 1.0, effects=RigEffects(sample_time=0.005))
 
 
 def test_linear_plant_sampled_loop_equals_exact_discretisation(paper_linear):

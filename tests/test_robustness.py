@@ -36,8 +36,7 @@ def test_batch_grid_agrees_with_exact_simulate(roa, paper_plant, rng):
         i, j = divmod(int(k), roa.grid)
         x0 = [0, 0, roa.theta1[i], 0, roa.theta2[j], 0]
         traj = simulate(paper_plant, ctrl, x0, roa.t_final, u_max=20.0, dt_out=0.5)
-        ok = recovered(traj.x[-1:], np.array([traj.status in ("stabilized", "not_settled")]),
-                       np.zeros(6))[0]
+        ok = recovered(traj.x[-1:], np.array([traj.status in ("stabilized", "not_settled")]), np.zeros(6))[0]
         assert ok == roa.success[i, j], (np.rad2deg(roa.theta1[i]), np.rad2deg(roa.theta2[j]))
 
 
@@ -51,8 +50,7 @@ def test_largest_equal_tilt_is_a_boundary_of_the_exact_simulator(roa, paper_plan
     diag = np.rad2deg(roa.theta1)[np.diagonal(roa.success)]
     assert diag.max() <= roa.max_equal_tilt_deg + 1e-9
     d = roa.to_dict()
-    assert set(d) >= {"controller", "u_max", "max_equal_tilt_deg", "success_fraction", "grid",
-                      "seconds"}
+    assert set(d) >= {"controller", "u_max", "max_equal_tilt_deg", "success_fraction", "grid", "seconds"}
 
 
 @pytest.mark.slow
@@ -72,8 +70,7 @@ def test_monte_carlo_seeded_and_sane(paper_linear_module):
     np.testing.assert_array_equal(a.params, b.params)
     nominal = monte_carlo(Params(), ctrl, samples=3, spread=0.0, seed=1)
     assert nominal.success.all()
-    ref = simulate(DoublePendulumCart(Params()), ctrl,
-                   [0, 0, np.deg2rad(5), 0, np.deg2rad(5), 0], 5.0)
+    ref = simulate(DoublePendulumCart(Params()), ctrl, [0, 0, np.deg2rad(5), 0, np.deg2rad(5), 0], 5.0)
     assert nominal.peak_force[0] == pytest.approx(np.abs(ref.u).max(), rel=1e-3)
     assert 0 < a.success_rate <= 1
 
@@ -86,29 +83,53 @@ def test_sample_params_within_spread():
     np.testing.assert_array_equal(rows[:, 9], base[9])  # g is not perturbed
 
 
-@pytest.mark.parametrize(("call", "match"), [
-    (lambda c: region_of_attraction(Params(), c, grid=1), "grid must be"),
-    (lambda c: monte_carlo(Params(), c, samples=0), "samples"),
-    (lambda c: monte_carlo(Params(), c, spread=1.5), "spread"),
-])
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda c: region_of_attraction(Params(), c, grid=1), "grid must be"),
+        (lambda c: monte_carlo(Params(), c, samples=0), "samples"),
+        (lambda c: monte_carlo(Params(), c, spread=1.5), "spread"),
+    ],
+)
 def test_bad_input(paper_linear_module, call, match):
     with pytest.raises(ConfigError, match=match):
         call(controller_preset("paper-poles", paper_linear_module))
 
 
 def test_cli_analyze(capsys, tmp_path):
-    code = main(["analyze", "roa", "--controller", "paper-poles", "--grid", "11", "--u-max", "20",
-                 "--json", "--out", str(tmp_path)])
+    code = main(
+        [
+            "analyze",
+            "roa",
+            "--controller",
+            "paper-poles",
+            "--grid",
+            "11",
+            "--u-max",
+            "20",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     d = json.loads(capsys.readouterr().out)
-    assert code == 0 and set(d) >= {"controller", "u_max", "max_equal_tilt_deg",
-                                    "success_fraction", "grid", "seconds"}
+    assert code == 0 and set(d) >= {
+        "controller",
+        "u_max",
+        "max_equal_tilt_deg",
+        "success_fraction",
+        "grid",
+        "seconds",
+    }
     assert (tmp_path / "roa-paper-poles.png").is_file()
     code = main(["analyze", "robustness", "--controller", "paper-poles", "--samples", "20", "--json"])
     d = json.loads(capsys.readouterr().out)
     assert code == 0 and d["samples"] == 20 and 0 <= d["success_rate"] <= 1
-    for args, msg in ((["analyze", "roa", "--grid", "1"], "grid"),
-                      (["analyze", "roa", "--compare", "report,nope"], "nope"),
-                      (["analyze", "robustness", "--spread", "-5"], "spread")):
+    for args, msg in (
+        (["analyze", "roa", "--grid", "1"], "grid"),
+        (["analyze", "roa", "--compare", "report,nope"], "nope"),
+        (["analyze", "robustness", "--spread", "-5"], "spread"),
+    ):
         assert main(args) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and msg in err and err.count("\n") == 1
@@ -116,8 +137,7 @@ def test_cli_analyze(capsys, tmp_path):
 
 def test_monte_carlo_with_noise_and_delay(paper_linear_module):
     ctrl = controller_preset("paper-poles", paper_linear_module, x_ref=[0.1, 0, 0, 0, 0, 0])
-    kw = dict(samples=40, spread=0.05, seed=3, sample_time=0.005, noise_std=(1e-4, 1e-3, 1e-3),
-              delay=0.002)
+    kw = dict(samples=40, spread=0.05, seed=3, sample_time=0.005, noise_std=(1e-4, 1e-3, 1e-3), delay=0.002)
     a, b = monte_carlo(Params(), ctrl, **kw), monte_carlo(Params(), ctrl, **kw)
     np.testing.assert_array_equal(a.peak_force, b.peak_force)
     quiet = monte_carlo(Params(), ctrl, samples=40, spread=0.05, seed=3)

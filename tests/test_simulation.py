@@ -50,8 +50,15 @@ def test_integrals_match_lyapunov_on_linear_plant(paper_linear):
 def test_nonlinear_matches_independent_solve_ivp(paper_plant, paper_linear):
     c = controller_preset("report", paper_linear, x_ref=REF)
     traj = simulate(paper_plant, c, PAPER_X0, 5.0, dt_out=0.1)
-    ref = solve_ivp(lambda t, x: paper_plant.dynamics(x, float(c(t, x))), (0, 5), PAPER_X0,
-                    method="Radau", rtol=1e-10, atol=1e-12, t_eval=traj.t)
+    ref = solve_ivp(
+        lambda t, x: paper_plant.dynamics(x, float(c(t, x))),
+        (0, 5),
+        PAPER_X0,
+        method="Radau",
+        rtol=1e-10,
+        atol=1e-12,
+        t_eval=traj.t,
+    )
     np.testing.assert_allclose(traj.x, ref.y.T, atol=1e-7)
 
 
@@ -66,8 +73,7 @@ def test_fall_is_reported_at_the_right_time(paper_plant):
         return np.pi / 2 - max(abs(x[2]), abs(x[4]))
 
     ev.terminal = True
-    ref = solve_ivp(lambda t, x: paper_plant.dynamics(x), (0, 10), x0, rtol=1e-11, atol=1e-12,
-                    events=ev)
+    ref = solve_ivp(lambda t, x: paper_plant.dynamics(x), (0, 10), x0, rtol=1e-11, atol=1e-12, events=ev)
     assert traj.t_event == pytest.approx(ref.t_events[0][0], abs=1e-6)
     assert traj.t[-1] == pytest.approx(traj.t_event)
     assert max(abs(traj.x[-1, 2]), abs(traj.x[-1, 4])) == pytest.approx(np.pi / 2, abs=1e-6)
@@ -117,8 +123,7 @@ def test_sampled_rk4_is_fourth_order_and_euler_first_order(paper_plant, paper_li
     exact = simulate(paper_plant, c, PAPER_X0, 1.0, rtol=1e-13, atol=1e-14).x[-1]
 
     def error(method, dt):
-        return np.abs(simulate(paper_plant, c, PAPER_X0, 1.0, method=method, dt=dt).x[-1]
-                      - exact).max()
+        return np.abs(simulate(paper_plant, c, PAPER_X0, 1.0, method=method, dt=dt).x[-1] - exact).max()
 
     rk4 = [error("rk4", dt) for dt in (0.01, 0.005)]
     euler = [error("euler", dt) for dt in (0.0025, 0.00125)]
@@ -163,13 +168,16 @@ def test_trajectory_exports(paper_plant, paper_linear, tmp_path):
     assert traj.y.shape == (len(traj.t), 3)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"x0": [0, 0, np.nan, 0, 0, 0]}, "NaN"),
-    ({"x0": [0, 0, 0]}, "6 entries"),
-    ({"t_final": -1}, "t_final"),
-    ({"u_max": 0}, "u_max"),
-    ({"method": "magic"}, "unknown method"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"x0": [0, 0, np.nan, 0, 0, 0]}, "NaN"),
+        ({"x0": [0, 0, 0]}, "6 entries"),
+        ({"t_final": -1}, "t_final"),
+        ({"u_max": 0}, "u_max"),
+        ({"method": "magic"}, "unknown method"),
+    ],
+)
 def test_bad_input(paper_plant, paper_linear, kwargs, match):
     c = controller_preset("paper-q2", paper_linear)
     args = {"x0": PAPER_X0, "t_final": 1.0, **kwargs}
@@ -202,13 +210,16 @@ def test_final_time_is_always_an_output(paper_plant, paper_linear):
     assert a.integrals["itse"] == pytest.approx(b.integrals["itse"], rel=1e-9)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"error_weight": np.eye(6)}, "error_weight"),
-    ({"error_weight": [1, 2]}, "error_weight"),
-    ({"cost_weights": ([1, 2, 3], 1.0)}, "cost weight Q"),
-    ({"u_max": True}, "u_max"),
-    ({"method": "rk3"}, "unknown method"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"error_weight": np.eye(6)}, "error_weight"),
+        ({"error_weight": [1, 2]}, "error_weight"),
+        ({"cost_weights": ([1, 2, 3], 1.0)}, "cost weight Q"),
+        ({"u_max": True}, "u_max"),
+        ({"method": "rk3"}, "unknown method"),
+    ],
+)
 def test_bad_weights_and_steps(paper_plant, paper_linear, kwargs, match):
     c = controller_preset("paper-q2", paper_linear)
     with pytest.raises(DipcontrolError, match=match):

@@ -20,8 +20,7 @@ U_MAX, X_MAX = 20.0, 0.5
 def plan():
     from dipcontrol.planning import plan_swingup
 
-    return plan_swingup(Params.preset("habib-ayankoso"), T=2.0, N=40, starts=2,
-                        u_max=U_MAX, x_max=X_MAX)
+    return plan_swingup(Params.preset("habib-ayankoso"), T=2.0, N=40, starts=2, u_max=U_MAX, x_max=X_MAX)
 
 
 @pytest.mark.slow
@@ -38,8 +37,18 @@ def test_batch_swingup_rows_equal_the_rk4_loop_and_the_excursion_bisection(plan)
     peaks = []
     for i, row in enumerate(rows):
         p = Params(*row)
-        run = simulate(DoublePendulumCart(p), ctrl, plan.x0, t_final, method="rk4", dt=1e-3, dt_out=1e-3,
-                       u_max=U_MAX, x_max=X_MAX, fall_angle=None)
+        run = simulate(
+            DoublePendulumCart(p),
+            ctrl,
+            plan.x0,
+            t_final,
+            method="rk4",
+            dt=1e-3,
+            dt_out=1e-3,
+            u_max=U_MAX,
+            x_max=X_MAX,
+            fall_angle=None,
+        )
         assert mc.status[i] == "completed" and run.status != "left_track"
         assert abs(np.abs(run.u).max() - mc.peak_force[i]) < 1e-6
         peaks.append(np.abs(run.x[:, 0]).max())
@@ -61,11 +70,21 @@ def test_monte_carlo_swingup_final_states_equal_the_loop(plan):
 
     ctrl = plan.controller()
     rows = sample_params(plan.params, 2, 0.05, 1)
-    res = simulate_batch(rows, None, plan.x0, 1.2, dt=1e-3, u_max=U_MAX, x_max=X_MAX, fall_angle=np.inf,
-                         feedback=ctrl)
+    res = simulate_batch(
+        rows, None, plan.x0, 1.2, dt=1e-3, u_max=U_MAX, x_max=X_MAX, fall_angle=np.inf, feedback=ctrl
+    )
     for i, row in enumerate(rows):
-        run = simulate(DoublePendulumCart(Params(*row)), ctrl, plan.x0, 1.2, method="rk4", dt=1e-3,
-                       u_max=U_MAX, x_max=X_MAX, fall_angle=None)
+        run = simulate(
+            DoublePendulumCart(Params(*row)),
+            ctrl,
+            plan.x0,
+            1.2,
+            method="rk4",
+            dt=1e-3,
+            u_max=U_MAX,
+            x_max=X_MAX,
+            fall_angle=None,
+        )
         assert np.allclose(res.x_final[i], run.x[-1], rtol=0, atol=1e-9)
 
 
@@ -84,8 +103,9 @@ def test_ekf_prediction_is_the_nonlinear_flow_and_start_resets_the_covariance():
     plant = DoublePendulumCart(params)
     ekf = ExtendedKalmanFilter(params, [1e-8, 1e-6, 1e-6], 0.005)
     x = np.array([0.1, -0.5, 2.8, 4.0, 3.3, -6.0])
-    want = scipy.integrate.solve_ivp(lambda t, z: plant.dynamics(z, 7.0), (0, 0.005), x, method="DOP853",
-                                     rtol=1e-12, atol=1e-12).y[:, -1]
+    want = scipy.integrate.solve_ivp(
+        lambda t, z: plant.dynamics(z, 7.0), (0, 0.005), x, method="DOP853", rtol=1e-12, atol=1e-12
+    ).y[:, -1]
     run = ekf.start()
     assert np.allclose(run.predict(x, 7.0), want, rtol=0, atol=1e-9)
     assert not np.array_equal(run.P, ekf.P0) and np.array_equal(ekf.P, ekf.P0)
@@ -128,9 +148,27 @@ def test_cli_swingup_monte_carlo_writes_table_json_and_plot(tmp_path, capsys):
     from dipcontrol import cli
 
     out = tmp_path / "mc"
-    code = cli.main(["swingup", "--preset", "uniform-rods", "--T", "1.8", "--N", "40", "--starts", "1",
-                     "--monte-carlo", "20", "--t-final", "2.4", "--json", "--no-animation",
-                     "--out", str(out)])
+    code = cli.main(
+        [
+            "swingup",
+            "--preset",
+            "uniform-rods",
+            "--T",
+            "1.8",
+            "--N",
+            "40",
+            "--starts",
+            "1",
+            "--monte-carlo",
+            "20",
+            "--t-final",
+            "2.4",
+            "--json",
+            "--no-animation",
+            "--out",
+            str(out),
+        ]
+    )
     captured = capsys.readouterr()
     assert code == 0, captured.err
     r = json.loads(captured.out)["robustness"]

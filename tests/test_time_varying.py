@@ -46,8 +46,15 @@ def swing_schedule(seed: int = 0) -> TimeVaryingFeedback:
 
 def test_every_controller_follows_the_contract():
     lqg = LQG(LQR_Q, KalmanFilter(LIN, np.full(6, 1e-4), [1e-6, 1e-5, 1e-5]))
-    ctrls = [LQR_Q, DLQR(LIN, np.eye(6), 1.0, 0.01), PolePlacement(LIN, PAPER_POLES),
-             StateFeedback(K=np.zeros((1, 6))), lqg, swing_schedule(), OpenLoop()]
+    ctrls = [
+        LQR_Q,
+        DLQR(LIN, np.eye(6), 1.0, 0.01),
+        PolePlacement(LIN, PAPER_POLES),
+        StateFeedback(K=np.zeros((1, 6))),
+        lqg,
+        swing_schedule(),
+        OpenLoop(),
+    ]
     for c in ctrls:
         assert isinstance(c, Controller), type(c).__name__
         assert c.x_ref.shape == (6,) and isinstance(c.describe()["type"], str)
@@ -89,8 +96,15 @@ def test_dop853_follows_the_law_written_out_with_np_interp():
         ref = np.array([np.interp(t, tvf.t, tvf.x_plan[:, j]) for j in range(6)])
         return np.interp(t, tvf.t, tvf.u_ff) - K @ (x - ref)
 
-    ref = solve_ivp(lambda t, x: PLANT.dynamics(x, law(t, x)), (0, 3.0), x0, method="DOP853",
-                    rtol=1e-11, atol=1e-12, t_eval=np.linspace(0, 3, 31))
+    ref = solve_ivp(
+        lambda t, x: PLANT.dynamics(x, law(t, x)),
+        (0, 3.0),
+        x0,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-12,
+        t_eval=np.linspace(0, 3, 31),
+    )
     traj = simulate(PLANT, tvf, x0, 3.0, dt_out=0.1)
     np.testing.assert_allclose(traj.x, ref.y.T, atol=1e-7)
     assert traj.status in ("stabilized", "not_settled")
@@ -99,8 +113,15 @@ def test_dop853_follows_the_law_written_out_with_np_interp():
 def test_sampled_loop_with_rig_effects_applies_the_law_at_each_sample():
     tvf = swing_schedule()
     Ts = 0.005
-    traj = simulate(PLANT, TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, Ts),
-                    PAPER_X0 * 0.5, 2.5, dt_out=Ts, dt=1e-3, effects=RigEffects(delay=Ts))
+    traj = simulate(
+        PLANT,
+        TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, Ts),
+        PAPER_X0 * 0.5,
+        2.5,
+        dt_out=Ts,
+        dt=1e-3,
+        effects=RigEffects(delay=Ts),
+    )
     assert traj.inputs["sample_time"] == Ts and traj.status in ("stabilized", "not_settled")
     # with a one-sample delay the force applied from sample k on is the law at sample k - 1
     k = np.arange(1, len(traj.t) - 1)
@@ -111,21 +132,24 @@ def test_sampled_loop_with_rig_effects_applies_the_law_at_each_sample():
 def test_shifts_the_plant_allows_and_only_those():
     tvf = swing_schedule()
     moved = tvf.with_setpoint([0.3, 0, 2 * np.pi, 0, -2 * np.pi, 0])
-    np.testing.assert_allclose(moved.x_plan - tvf.x_plan,
-                               np.tile([0.3, 0, 2 * np.pi, 0, -2 * np.pi, 0], (tvf.t.size, 1)))
+    np.testing.assert_allclose(
+        moved.x_plan - tvf.x_plan, np.tile([0.3, 0, 2 * np.pi, 0, -2 * np.pi, 0], (tvf.t.size, 1))
+    )
     with pytest.raises(DesignError, match="whole turns"):
         tvf.with_setpoint([0, 0, 0.1, 0, 0, 0])
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"t": [0.0, 0.0]}, "strictly increasing"),
-    ({"K": np.zeros((3, 6))}, "K must be"),
-    ({"u_ff": [0.0, np.nan]}, "u_ff must be"),
-    ({"x_ref": np.zeros((2, 5))}, "x_ref must be"),
-    ({"sample_time": -1.0}, "sample_time"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"t": [0.0, 0.0]}, "strictly increasing"),
+        ({"K": np.zeros((3, 6))}, "K must be"),
+        ({"u_ff": [0.0, np.nan]}, "u_ff must be"),
+        ({"x_ref": np.zeros((2, 5))}, "x_ref must be"),
+        ({"sample_time": -1.0}, "sample_time"),
+    ],
+)
 def test_bad_tables_are_one_line_errors(kwargs, match):
-    args = {"t": [0.0, 1.0], "K": np.zeros((2, 6)), "u_ff": [0.0, 0.0], "x_ref": np.zeros(6),
-            **kwargs}
+    args = {"t": [0.0, 1.0], "K": np.zeros((2, 6)), "u_ff": [0.0, 0.0], "x_ref": np.zeros(6), **kwargs}
     with pytest.raises(DesignError, match=match):
         TimeVaryingFeedback(**args)

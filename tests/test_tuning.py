@@ -24,15 +24,27 @@ CANDIDATES = [PAPER_PSO, PAPER_GA, ([1.0] * 6, 1.0), ([300, 1, 50, 1, 2000, 1], 
 
 
 def _weights(candidates):
-    return (np.array([q for q, _ in candidates], dtype=float),
-            np.array([r for _, r in candidates], dtype=float))
+    return (
+        np.array([q for q, _ in candidates], dtype=float),
+        np.array([r for _, r in candidates], dtype=float),
+    )
 
 
 @pytest.fixture(scope="module")
 def ode_runs(paper_linear):
     """Tight DOP853 runs of the linear closed loop, integrals as extra ODE states."""
-    return [simulate(paper_linear, LQR(paper_linear, q, r, x_ref=X_REF), PAPER_X0, 30.0,
-                     rtol=1e-12, atol=1e-14, dt_out=1e-3) for q, r in CANDIDATES]
+    return [
+        simulate(
+            paper_linear,
+            LQR(paper_linear, q, r, x_ref=X_REF),
+            PAPER_X0,
+            30.0,
+            rtol=1e-12,
+            atol=1e-14,
+            dt_out=1e-3,
+        )
+        for q, r in CANDIDATES
+    ]
 
 
 @pytest.mark.slow
@@ -45,8 +57,7 @@ def test_linear_j_optim_and_quadratic_match_ode(ode_runs):
     np.testing.assert_allclose(j.terms["effort"], effort, rtol=1e-8)
     np.testing.assert_allclose(j.terms["itse"], itse, rtol=1e-8)
     np.testing.assert_allclose(j.value, effort + itse, rtol=1e-8)
-    np.testing.assert_allclose(quad.value, [run.integrals["quadratic"] for run in ode_runs],
-                               rtol=1e-8)
+    np.testing.assert_allclose(quad.value, [run.integrals["quadratic"] for run in ode_runs], rtol=1e-8)
     assert not j.failed.any() and (j.violation == 0).all()
 
 
@@ -56,9 +67,9 @@ def test_linear_response_matches_ode_samples(ode_runs):
     for i, run in enumerate(ode_runs):
         early = run.t <= 10.0 + 1e-12
         assert s.terms["settling_time"][i] == pytest.approx(
-            settling_from_samples(run.t, run.x, X_REF, 10.0).max(), abs=1e-6)
-        assert s.terms["max_angle"][i] == pytest.approx(
-            np.abs(run.x[early][:, [2, 4]]).max(), rel=1e-8)
+            settling_from_samples(run.t, run.x, X_REF, 10.0).max(), abs=1e-6
+        )
+        assert s.terms["max_angle"][i] == pytest.approx(np.abs(run.x[early][:, [2, 4]]).max(), rel=1e-8)
         assert s.terms["max_abs_u"][i] == pytest.approx(np.abs(run.u[early]).max(), rel=1e-8)
     # Q = I, R = 1 has not settled the cart by 10 s (the ODE run says 10.5 s).
     assert s.terms["settling_time"][2] == 10.0 and s.value[2] == 10.0
@@ -75,8 +86,7 @@ def test_constraints_rank_feasible_first(ode_runs):
 
 
 def test_failed_candidates_never_raise():
-    Q = np.array([[np.nan] + [1] * 5, [np.inf] + [1] * 5, [1] * 6, [1] * 6, [1] * 6, [1e300] * 6,
-                  [1] * 6])
+    Q = np.array([[np.nan] + [1] * 5, [np.inf] + [1] * 5, [1] * 6, [1] * 6, [1] * 6, [1e300] * 6, [1] * 6])
     R = np.array([1.0, 1.0, 0.0, -1.0, np.nan, 1.0, 1.0])
     for obj in (Objective("j_optim"), Objective("settling", requirements=True)):
         s = obj(Q, R)
@@ -109,8 +119,16 @@ def test_nonlinear_objective_matches_fixed_step_simulate(paper_plant, paper_line
     q, r = [22.5, 1, 1, 1, 1, 1], 1e-3
     s = Objective("settling", plant="nonlinear", u_max=40.0)(*_weights([(q, r)]))
     j = Objective("j_optim", plant="nonlinear", u_max=40.0)(*_weights([(q, r)]))
-    run = simulate(paper_plant, LQR(paper_linear, q, r, x_ref=X_REF), PAPER_X0, 10.0,
-                   u_max=40.0, method="rk4", dt=1e-3, dt_out=1e-3)  # same RK4 with ZOH
+    run = simulate(
+        paper_plant,
+        LQR(paper_linear, q, r, x_ref=X_REF),
+        PAPER_X0,
+        10.0,
+        u_max=40.0,
+        method="rk4",
+        dt=1e-3,
+        dt_out=1e-3,
+    )  # same RK4 with ZOH
     expected = 0.5 * r * run.integrals["effort"] + run.integrals["itse"]
     assert j.value[0] == pytest.approx(expected, rel=1e-7)
     assert j.terms["max_abs_u"][0] == 40.0  # saturated
@@ -134,10 +152,11 @@ def test_pso_full_budget_beats_the_paper_and_sits_on_the_bounds(full_pso):
     def f(y):
         return obj(*space.weights(y[None])).value[0]
 
-    starts = lo + (hi - lo) * np.array([[0.5, 0.5, 0.5, 0.5], [0.2, 0.8, 0.1, 0.3],
-                                        [0.9, 0.1, 0.9, 0.1]])
-    local = min(scipy.optimize.minimize(f, y0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))).fun
-                for y0 in starts)
+    starts = lo + (hi - lo) * np.array([[0.5, 0.5, 0.5, 0.5], [0.2, 0.8, 0.1, 0.3], [0.9, 0.1, 0.9, 0.1]])
+    local = min(
+        scipy.optimize.minimize(f, y0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))).fun
+        for y0 in starts
+    )
     assert full_pso.value <= local * (1 + 1e-9)
     assert full_pso.evaluations == 5000 and full_pso.generations == 50
     assert full_pso.nonlinear_status == "stabilized"
@@ -164,8 +183,7 @@ def test_same_seed_same_result(method):
 
 
 def test_nonlinear_tuning_stabilises_the_nonlinear_plant():
-    res = tune("pso", population=16, generations=6, seed=1, plant="nonlinear",
-               requirements=True)
+    res = tune("pso", population=16, generations=6, seed=1, plant="nonlinear", requirements=True)
     assert res.feasible and res.value < INFEASIBLE
     assert res.terms["settling_time"] < 3.0
     assert res.nonlinear_status == "stabilized"
@@ -206,8 +224,15 @@ def test_stopping_rules_and_progress():
 
 
 def test_spaces_and_scaling():
-    res = tune("pso", population=12, generations=3, space="diagonal", scaling="linear",
-               lower=[1] * 6 + [0.1], upper=[100] * 6 + [10])
+    res = tune(
+        "pso",
+        population=12,
+        generations=3,
+        space="diagonal",
+        scaling="linear",
+        lower=[1] * 6 + [0.1],
+        upper=[100] * 6 + [10],
+    )
     assert res.Q.shape == (6,) and res.Q.min() >= 1 and res.Q.max() <= 100 and res.R >= 0.1
     Q, R = SearchSpace("diagonal", "linear").weights([[1, 2, 3, 4, 5, 6, 0.5]])
     np.testing.assert_array_equal(Q, [[1, 2, 3, 4, 5, 6]])
@@ -217,22 +242,33 @@ def test_spaces_and_scaling():
     assert R[0] == 1e-3
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"population": 1}, "population must be a whole number >= 2"),
-    ({"generations": 0}, "generations must be a whole number >= 1"),
-    ({"method": "de"}, "unknown method 'de'"),
-    ({"objective": "ise"}, "unknown objective 'ise'"),
-    ({"plant": "real"}, "unknown plant 'real'"),
-    ({"space": "full"}, "unknown space 'full'"),
-    ({"lower": [10, 1, 1, 1e-3], "upper": [1, 1e4, 1e4, 10]}, "lower bound 10 > upper bound 1"),
-    ({"lower": [1, 1, 1]}, "need 4 finite numbers"),
-    ({"lower": [0, 1, 1, 1e-3]}, "log scaling needs bounds > 0"),
-    ({"u_max": -5.0}, "u_max must be > 0"),
-    ({"time_limit": 0}, "time_limit must be > 0 s"),
-    ({"space": "diagonal", "scaling": "linear", "lower": [0] * 6 + [1e-3],
-      "upper": [0] * 6 + [10], "population": 4, "generations": 2},
-     "admit no LQR design"),  # Q = 0: every candidate fails, the search itself does not
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"population": 1}, "population must be a whole number >= 2"),
+        ({"generations": 0}, "generations must be a whole number >= 1"),
+        ({"method": "de"}, "unknown method 'de'"),
+        ({"objective": "ise"}, "unknown objective 'ise'"),
+        ({"plant": "real"}, "unknown plant 'real'"),
+        ({"space": "full"}, "unknown space 'full'"),
+        ({"lower": [10, 1, 1, 1e-3], "upper": [1, 1e4, 1e4, 10]}, "lower bound 10 > upper bound 1"),
+        ({"lower": [1, 1, 1]}, "need 4 finite numbers"),
+        ({"lower": [0, 1, 1, 1e-3]}, "log scaling needs bounds > 0"),
+        ({"u_max": -5.0}, "u_max must be > 0"),
+        ({"time_limit": 0}, "time_limit must be > 0 s"),
+        (
+            {
+                "space": "diagonal",
+                "scaling": "linear",
+                "lower": [0] * 6 + [1e-3],
+                "upper": [0] * 6 + [10],
+                "population": 4,
+                "generations": 2,
+            },
+            "admit no LQR design",
+        ),  # Q = 0: every candidate fails, the search itself does not
+    ],
+)
 def test_bad_input_raises_config_error(kwargs, match):
     with pytest.raises(ConfigError, match=match) as info:
         tune(**kwargs)
@@ -246,43 +282,62 @@ def test_paper_weights_on_the_nonlinear_plant():
 # --- command line ---------------------------------------------------------------------
 
 
-
-
 @pytest.mark.slow
 def test_cli_json_files_and_round_trip(tune_cli, capsys, tmp_path, paper_linear):
     out_dir = tmp_path / "tuned"
-    code, out, err = tune_cli(capsys, "--method", "pso", "--population", "12",
-                              "--generations", "4", "--json", "--out", str(out_dir))
+    code, out, err = tune_cli(
+        capsys, "--method", "pso", "--population", "12", "--generations", "4", "--json", "--out", str(out_dir)
+    )
     assert code == 0 and "generation 4/4" in err
     d = json.loads(out)
-    assert list(d)[:9] == ["method", "seed", "Q", "R", "K", "objective", "evaluations",
-                           "seconds", "nonlinear_status"]
+    assert list(d)[:9] == [
+        "method",
+        "seed",
+        "Q",
+        "R",
+        "K",
+        "objective",
+        "evaluations",
+        "seconds",
+        "nonlinear_status",
+    ]
     assert d["method"] == "pso" and d["seed"] == 0 and len(d["Q"]) == 6 and d["evaluations"] == 48
     assert d["paper_weights_nonlinear_status"] == {"paper-ga": "stabilized", "paper-pso": "fell"}
-    assert sorted(p.name for p in out_dir.iterdir()) == ["convergence.png", "history.csv",
-                                                         "result.json", "tuned.toml"]
+    assert sorted(p.name for p in out_dir.iterdir()) == [
+        "convergence.png",
+        "history.csv",
+        "result.json",
+        "tuned.toml",
+    ]
     spec = read_toml(out_dir / "tuned.toml", "controller file")
     ctrl = build_controller(spec["controller"], paper_linear, x_ref=X_REF)
     np.testing.assert_allclose(ctrl.K, d["K"], rtol=1e-8)  # SciPy CARE vs the batched one
     history = np.loadtxt(out_dir / "history.csv", delimiter=",", skiprows=1)
     assert history.shape == (4, 2) and history[-1, 1] == d["objective"]["value"]
     assert json.loads((out_dir / "result.json").read_text())["Q"] == d["Q"]
-    code, _, err = tune_cli(capsys, "--method", "ga", "--population", "4", "--generations", "1",
-                            "--out", str(out_dir))
+    code, _, err = tune_cli(
+        capsys, "--method", "ga", "--population", "4", "--generations", "1", "--out", str(out_dir)
+    )
     assert code == 2 and "not empty" in err
-    code, out, _ = tune_cli(capsys, "--method", "ga", "--population", "4", "--generations", "1",
-                            "--out", str(out_dir), "--force")
+    code, out, _ = tune_cli(
+        capsys, "--method", "ga", "--population", "4", "--generations", "1", "--out", str(out_dir), "--force"
+    )
     assert code == 0 and "best Q = diag(" in out and "paper-pso fell" in out
 
 
-@pytest.mark.parametrize(("args", "match"), [
-    (["--method", "pso", "--population", "1"], "population must be a whole number >= 2"),
-    (["--method", "pso", "--generations", "0"], "generations must be a whole number >= 1"),
-    (["--method", "sa"], "unknown method 'sa'"),
-    (["--method", "pso", "--objective", "ise"], "unknown objective 'ise'"),
-    (["--method", "pso", "--lb", "10", "1", "1", "0.001", "--ub", "1", "1e4", "1e4", "10"],
-     "lower bound 10 > upper bound 1"),
-])
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--method", "pso", "--population", "1"], "population must be a whole number >= 2"),
+        (["--method", "pso", "--generations", "0"], "generations must be a whole number >= 1"),
+        (["--method", "sa"], "unknown method 'sa'"),
+        (["--method", "pso", "--objective", "ise"], "unknown objective 'ise'"),
+        (
+            ["--method", "pso", "--lb", "10", "1", "1", "0.001", "--ub", "1", "1e4", "1e4", "10"],
+            "lower bound 10 > upper bound 1",
+        ),
+    ],
+)
 def test_cli_bad_input_exit_2_one_line(tune_cli, capsys, tmp_path, args, match):
     out_dir = tmp_path / "never"
     code, out, err = tune_cli(capsys, *args, "--out", str(out_dir))

@@ -37,16 +37,27 @@ CANDIDATES = [  # the course report's weights, Q = I, and two that settle within
 
 
 def _weights(candidates):
-    return (np.array([q for q, _ in candidates], dtype=float),
-            np.array([r for _, r in candidates], dtype=float))
+    return (
+        np.array([q for q, _ in candidates], dtype=float),
+        np.array([r for _, r in candidates], dtype=float),
+    )
 
 
 @pytest.fixture(scope="module")
 def lead_roa(paper_linear):
     """The lead's ROA of each candidate: 21 x 21 grid over +-40 deg, exact bisection."""
-    return [region_of_attraction(Params(), LQR(paper_linear, q, r), grid=21, max_angle_deg=40.0,
-                                 t_final=10.0, u_max=U_MAX, tol_deg=0.05)
-            for q, r in CANDIDATES]
+    return [
+        region_of_attraction(
+            Params(),
+            LQR(paper_linear, q, r),
+            grid=21,
+            max_angle_deg=40.0,
+            t_final=10.0,
+            u_max=U_MAX,
+            tol_deg=0.05,
+        )
+        for q, r in CANDIDATES
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -59,8 +70,16 @@ def rk4_settling(paper_plant, paper_linear):
     """Settling time from the paper's start on the same RK4 with zero-order hold, s."""
     times = []
     for q, r in CANDIDATES:
-        run = simulate(paper_plant, LQR(paper_linear, q, r, x_ref=X_REF), PAPER_X0, 10.0,
-                       u_max=U_MAX, method="rk4", dt=1e-3, dt_out=1e-3)
+        run = simulate(
+            paper_plant,
+            LQR(paper_linear, q, r, x_ref=X_REF),
+            PAPER_X0,
+            10.0,
+            u_max=U_MAX,
+            method="rk4",
+            dt=1e-3,
+            dt_out=1e-3,
+        )
         times.append(settling_from_samples(run.t, run.x, X_REF, 10.0).max())
     return np.array(times)
 
@@ -81,8 +100,7 @@ def test_settling_constraint_matches_fixed_step_simulate(grid_scores, rk4_settli
 def test_grid_score_equals_the_lead_region_of_attraction(lead_roa):
     """Every candidate, feasible or not, on the lead's own diagonal."""
     # Without the settling constraint every candidate runs its tilts: take a lax start.
-    lax = Objective("roa", u_max=U_MAX, tilts=TILTS, bisections=0, x0=np.zeros(6),
-                    x_ref=np.zeros(6))
+    lax = Objective("roa", u_max=U_MAX, tilts=TILTS, bisections=0, x0=np.zeros(6), x_ref=np.zeros(6))
     scores = lax(*_weights(CANDIDATES))
     assert (scores.violation == 0).all()
     for i, roa in enumerate(lead_roa):
@@ -100,8 +118,7 @@ def test_grid_score_equals_the_lead_region_of_attraction(lead_roa):
 
 def test_bisected_score_approaches_the_exact_tilt(lead_roa):
     """Batched bisection (RK4, 1 ms hold) against the lead's DOP853 bisection."""
-    lax = Objective("roa", u_max=U_MAX, tilts=TILTS, bisections=8, x0=np.zeros(6),
-                    x_ref=np.zeros(6))
+    lax = Objective("roa", u_max=U_MAX, tilts=TILTS, bisections=8, x0=np.zeros(6), x_ref=np.zeros(6))
     tilt = lax(*_weights(CANDIDATES)).terms["max_equal_tilt_deg"]
     exact = np.array([roa.max_equal_tilt_deg for roa in lead_roa])
     # tol 0.05 deg of the exact bisection, 4/256 deg of the batched one, plus the hold
@@ -112,10 +129,17 @@ def test_bisected_score_approaches_the_exact_tilt(lead_roa):
 def test_roa_check_matches_the_lead_and_an_ode_run(lead_roa, paper_plant, paper_linear):
     q, r = CANDIDATES[3]
     check = roa_check(q, r, U_MAX, t_final=10.0, tilts=TILTS, tol_deg=0.05)
-    assert check["max_equal_tilt_deg"] == pytest.approx(lead_roa[3].max_equal_tilt_deg,
-                                                        abs=0.1)
-    run = simulate(paper_plant, LQR(paper_linear, q, r, x_ref=X_REF), PAPER_X0, 10.0,
-                   u_max=U_MAX, rtol=1e-10, atol=1e-12, dt_out=1e-3)
+    assert check["max_equal_tilt_deg"] == pytest.approx(lead_roa[3].max_equal_tilt_deg, abs=0.1)
+    run = simulate(
+        paper_plant,
+        LQR(paper_linear, q, r, x_ref=X_REF),
+        PAPER_X0,
+        10.0,
+        u_max=U_MAX,
+        rtol=1e-10,
+        atol=1e-12,
+        dt_out=1e-3,
+    )
     expected = settling_from_samples(run.t, run.x, X_REF, 10.0)
     np.testing.assert_allclose(list(check["settling_times"].values()), expected, atol=1e-4)
     assert check["settling_time"] == pytest.approx(expected.max(), abs=1e-4)
@@ -124,8 +148,16 @@ def test_roa_check_matches_the_lead_and_an_ode_run(lead_roa, paper_plant, paper_
 
 
 def test_small_seeded_search_improves_on_its_start():
-    res = tune("pso", population=8, generations=4, seed=2, objective="roa", u_max=U_MAX,
-               tilts=np.deg2rad(np.arange(2.0, 40.1, 2.0)), bisections=3)
+    res = tune(
+        "pso",
+        population=8,
+        generations=4,
+        seed=2,
+        objective="roa",
+        u_max=U_MAX,
+        tilts=np.deg2rad(np.arange(2.0, 40.1, 2.0)),
+        bisections=3,
+    )
     best = res.history[:, 1]
     assert best[-1] < best[0] and (np.diff(best) <= 0).all()
     assert res.plant == "nonlinear" and res.feasible and res.value == best[-1]
@@ -136,13 +168,16 @@ def test_small_seeded_search_improves_on_its_start():
     assert res.to_dict()["roa"] == res.roa
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({}, "objective roa needs a force limit"),
-    ({"u_max": U_MAX, "plant": "linear"}, "objective roa needs the nonlinear plant"),
-    ({"u_max": U_MAX, "tilts": [0.2, 0.1]}, "tilts must be increasing angles > 0"),
-    ({"u_max": U_MAX, "tilts": [0.0, 0.1]}, "tilts must be increasing angles > 0"),
-    ({"u_max": U_MAX, "bisections": -1}, "bisections must be a whole number"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({}, "objective roa needs a force limit"),
+        ({"u_max": U_MAX, "plant": "linear"}, "objective roa needs the nonlinear plant"),
+        ({"u_max": U_MAX, "tilts": [0.2, 0.1]}, "tilts must be increasing angles > 0"),
+        ({"u_max": U_MAX, "tilts": [0.0, 0.1]}, "tilts must be increasing angles > 0"),
+        ({"u_max": U_MAX, "bisections": -1}, "bisections must be a whole number"),
+    ],
+)
 def test_bad_roa_input_raises_config_error(kwargs, match):
     with pytest.raises(ConfigError, match=match) as info:
         tune("pso", population=2, generations=1, objective="roa", **kwargs)
@@ -152,13 +187,26 @@ def test_bad_roa_input_raises_config_error(kwargs, match):
 # --- command line ---------------------------------------------------------------------
 
 
-
-
 def test_cli_roa_json(tune_cli, capsys, tmp_path):
     out_dir = tmp_path / "roa"
-    code, out, err = tune_cli(capsys, "--method", "ga", "--population", "4", "--generations",
-                              "1", "--objective", "roa", "--u-max", "20", "--tilt-step", "5",
-                              "--json", "--out", str(out_dir))
+    code, out, err = tune_cli(
+        capsys,
+        "--method",
+        "ga",
+        "--population",
+        "4",
+        "--generations",
+        "1",
+        "--objective",
+        "roa",
+        "--u-max",
+        "20",
+        "--tilt-step",
+        "5",
+        "--json",
+        "--out",
+        str(out_dir),
+    )
     assert code == 0 and "generation 1/1" in err
     d = json.loads(out)
     assert d["plant"] == "nonlinear" and d["u_max"] == 20.0 and d["objective"]["name"] == "roa"
@@ -169,13 +217,16 @@ def test_cli_roa_json(tune_cli, capsys, tmp_path):
     assert json.loads((out_dir / "result.json").read_text())["roa"] == roa
 
 
-@pytest.mark.parametrize(("args", "match"), [
-    (["--objective", "roa"], "objective roa needs a force limit"),
-    (["--objective", "roa", "--u-max", "20", "--plant", "linear"], "needs the nonlinear plant"),
-    (["--objective", "roa", "--u-max", "20", "--tilt-step", "0"], "--tilt-step must be > 0"),
-    (["--objective", "roa", "--u-max", "20", "--tilt-max", "0.5"], "at least one step"),
-    (["--tilt-step", "2"], "--tilt-max and --tilt-step go with --objective roa"),
-])
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--objective", "roa"], "objective roa needs a force limit"),
+        (["--objective", "roa", "--u-max", "20", "--plant", "linear"], "needs the nonlinear plant"),
+        (["--objective", "roa", "--u-max", "20", "--tilt-step", "0"], "--tilt-step must be > 0"),
+        (["--objective", "roa", "--u-max", "20", "--tilt-max", "0.5"], "at least one step"),
+        (["--tilt-step", "2"], "--tilt-max and --tilt-step go with --objective roa"),
+    ],
+)
 def test_cli_roa_bad_input_exit_2_one_line(tune_cli, capsys, tmp_path, args, match):
     out_dir = tmp_path / "never"
     code, out, err = tune_cli(capsys, "--method", "pso", *args, "--out", str(out_dir))

@@ -175,7 +175,7 @@ def test_save_figure_png_and_svg(tmp_path, lqr_run):
         assert im.size == tuple(round(v * 50) for v in fig.get_size_inches())
     svg = paths[1].read_text(encoding="utf-8")
     assert "<svg" in svg and "<text" not in svg  # text drawn as paths: no font needed
-    assert "xlink:href=\"http" not in svg and "<dc:date>" not in svg
+    assert 'xlink:href="http' not in svg and "<dc:date>" not in svg
     with pytest.raises(ValueError, match="unknown figure format"):
         viz.save_figure(fig, tmp_path / "x", formats=("jpg",))
 
@@ -186,6 +186,7 @@ def test_write_plots_energy_only_for_passive_runs(tmp_path, lqr_run, passive_run
     assert sorted(p.name for p in active) == ["control.png", "states.png", "velocities.png"]
     passive = viz.write_plots(passive_run, tmp_path / "p", formats=("png", "svg"), dpi=40)
     assert sorted(p.name for p in passive) == sorted(
-        f"{n}.{f}" for n in ("states", "velocities", "control", "energy") for f in ("png", "svg"))
+        f"{n}.{f}" for n in ("states", "velocities", "control", "energy") for f in ("png", "svg")
+    )
     assert all(p.is_file() and p.stat().st_size > 0 for p in passive)
     assert viz.is_passive(passive_run) and not viz.is_passive(lqr_run)

@@ -33,21 +33,33 @@ CANDIDATE_BYTES = 64 * 1024
 
 def is_number(value: Any) -> bool:
     """A finite real number (booleans are not numbers here)."""
-    return (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-            and math.isfinite(value))
+    return (
+        isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and math.isfinite(value)
+    )
 
 
-def positive(name: str, value: Any, *, allow_none: bool = False, allow_zero: bool = False,
-             allow_inf: bool = False, unit: str = "",
-             error: type[DipcontrolError] = ConfigError) -> float | None:
+def positive(
+    name: str,
+    value: Any,
+    *,
+    allow_none: bool = False,
+    allow_zero: bool = False,
+    allow_inf: bool = False,
+    unit: str = "",
+    error: type[DipcontrolError] = ConfigError,
+) -> float | None:
     """``value`` as a float > 0 (>= 0 with ``allow_zero``); None passes with ``allow_none``.
 
     ``error`` is the DipcontrolError subclass raised (a design step raises DesignError).
     """
     if value is None and allow_none:
         return None
-    ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) \
-        and not math.isnan(value) and (allow_inf or math.isfinite(value))
+    ok = (
+        isinstance(value, numbers.Real)
+        and not isinstance(value, (bool, np.bool_))
+        and not math.isnan(value)
+        and (allow_inf or math.isfinite(value))
+    )
     if not ok or value < 0 or (value == 0 and not allow_zero):
         rule = (">= 0" if allow_zero else "> 0") + (f" {unit}" if unit else "")
         kind = "a number, inf for none" if allow_inf else "a finite number"
@@ -57,8 +69,7 @@ def positive(name: str, value: Any, *, allow_none: bool = False, allow_zero: boo
 
 def count(name: str, value: Any, minimum: int = 0) -> int:
     """``value`` as a whole number >= ``minimum`` (booleans refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) \
-            or value < minimum:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < minimum:
         raise ConfigError(f"{name} must be a whole number >= {minimum}, got {value!r}")
     return int(value)
 
@@ -81,8 +92,7 @@ def floats(name: str, value: Any) -> np.ndarray:
     try:
         return np.array(value, dtype=float, order="C")
     except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number or an array of numbers, got {value!r}"
-                          ) from None
+        raise ConfigError(f"{name} must be a number or an array of numbers, got {value!r}") from None
 
 
 def physical_memory() -> int:
@@ -97,15 +107,18 @@ def check_memory(nbytes: float, what: str, fix: str) -> None:
     """Refuse a planned allocation of ``nbytes`` beyond ``MEMORY_FRACTION`` of the machine."""
     limit = MEMORY_FRACTION * physical_memory()
     if nbytes > limit:
-        raise ConfigError(f"{what} would need {_size(nbytes)} of memory, more than the "
-                          f"{_size(limit)} allowed here; {fix}")
+        raise ConfigError(
+            f"{what} would need {_size(nbytes)} of memory, more than the {_size(limit)} allowed here; {fix}"
+        )
 
 
 def check_steps(steps: float, what: str, fix: str) -> None:
     """Refuse a planned amount of fixed-step work beyond ``MAX_WORK_STEPS``."""
     if steps > MAX_WORK_STEPS:
-        raise ConfigError(f"{what} would take {steps:.3g} integration steps, more than the "
-                          f"{MAX_WORK_STEPS:.0e} allowed; {fix}")
+        raise ConfigError(
+            f"{what} would take {steps:.3g} integration steps, more than the "
+            f"{MAX_WORK_STEPS:.0e} allowed; {fix}"
+        )
 
 
 def _size(nbytes: float) -> str:

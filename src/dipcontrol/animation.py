@@ -44,8 +44,13 @@ FIGSIZE = (6.4, 3.6)
 #: Frames sampled to build the GIF's shared 255-colour palette.
 PALETTE_SAMPLES = 6
 
-_ENDINGS = {"stabilized": "stabilized", "not_settled": "not settled", "fell": "fell",
-            "left_track": "left the track", "diverged": "diverged"}
+_ENDINGS = {
+    "stabilized": "stabilized",
+    "not_settled": "not settled",
+    "fell": "fell",
+    "left_track": "left the track",
+    "diverged": "diverged",
+}
 
 
 def status_text(traj: Trajectory) -> str:
@@ -71,8 +76,15 @@ class Animator:
     duration : simulated time covered, s
     """
 
-    def __init__(self, traj: Trajectory, plant: DoublePendulumCart, fps: float = 30,
-                 speed: float = 1.0, dpi: float = 100, trail: float = 1.0) -> None:
+    def __init__(
+        self,
+        traj: Trajectory,
+        plant: DoublePendulumCart,
+        fps: float = 30,
+        speed: float = 1.0,
+        dpi: float = 100,
+        trail: float = 1.0,
+    ) -> None:
         if not isinstance(plant, DoublePendulumCart):
             raise DipcontrolError("plant must be a DoublePendulumCart (it needs positions(x))")
         self.fps = check.positive("fps", fps)
@@ -117,8 +129,10 @@ class Animator:
         rail_y = -self._cart_h / 2
         pad = 0.08 * s
         stops = [] if self._x_max is None else [-self._x_max, self._x_max]
-        ax.set_xlim(min(xs.min(), cart_x.min() - reach, self._x_ref, *stops) - pad,
-                    max(xs.max(), cart_x.max() + reach, self._x_ref, *stops) + pad)
+        ax.set_xlim(
+            min(xs.min(), cart_x.min() - reach, self._x_ref, *stops) - pad,
+            max(xs.max(), cart_x.max() + reach, self._x_ref, *stops) + pad,
+        )
         ax.set_ylim(min(ys.min(), rail_y) - pad, max(ys.max(), rail_y) + 2.5 * pad)  # text room
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x (m)")
@@ -126,39 +140,92 @@ class Animator:
         ax.axhline(rail_y, color="0.35", lw=2, zorder=1)
         ax.axvline(self._x_ref, color="tab:green", ls="--", lw=1, zorder=1)
         for i, stop in enumerate(stops):  # the cart's centre may not pass |x| = x_max
-            ax.plot([stop, stop], [rail_y - pad / 2, rail_y + self._cart_h], color="tab:red", lw=3,
-                    solid_capstyle="butt", zorder=2, label=f"track |x| <= {self._x_max:g} m" if i else None)
-        ax.plot([self._x_ref], [rail_y], marker="^", color="tab:green", ms=9, ls="",
-                label=f"set-point x = {self._x_ref:g} m", zorder=2)
+            ax.plot(
+                [stop, stop],
+                [rail_y - pad / 2, rail_y + self._cart_h],
+                color="tab:red",
+                lw=3,
+                solid_capstyle="butt",
+                zorder=2,
+                label=f"track |x| <= {self._x_max:g} m" if i else None,
+            )
+        ax.plot(
+            [self._x_ref],
+            [rail_y],
+            marker="^",
+            color="tab:green",
+            ms=9,
+            ls="",
+            label=f"set-point x = {self._x_ref:g} m",
+            zorder=2,
+        )
         moving = {"animated": True}
-        self._cart = ax.add_patch(Rectangle((0, 0), self._cart_w, self._cart_h, fc="0.75",
-                                            ec="0.2", zorder=3, **moving))
+        self._cart = ax.add_patch(
+            Rectangle((0, 0), self._cart_w, self._cart_h, fc="0.75", ec="0.2", zorder=3, **moving)
+        )
         self._trail_line = ax.add_collection(LineCollection([], lw=1.5, zorder=4, **moving))
         n_colors = max(self._trail_len, 1)
         self._trail_colors = np.tile(np.array(to_rgba("tab:purple")), (n_colors, 1))
         self._trail_colors[:, 3] = np.linspace(0, 1, n_colors + 1)[1:]  # oldest faintest
-        (self._link1,) = ax.plot([], [], lw=4, color="tab:blue", solid_capstyle="round",
-                                 zorder=5, label="link 1", **moving)
-        (self._link2,) = ax.plot([], [], lw=4, color="tab:orange", solid_capstyle="round",
-                                 zorder=5, label="link 2", **moving)
-        self._arrow = ax.add_patch(FancyArrow(0, 0, 0, 0, width=0.02 * s, head_width=0.06 * s,
-                                              head_length=self._head_length,
-                                              length_includes_head=True,
-                                              color="tab:red", zorder=6, label="force u",
-                                              **moving))
+        (self._link1,) = ax.plot(
+            [], [], lw=4, color="tab:blue", solid_capstyle="round", zorder=5, label="link 1", **moving
+        )
+        (self._link2,) = ax.plot(
+            [], [], lw=4, color="tab:orange", solid_capstyle="round", zorder=5, label="link 2", **moving
+        )
+        self._arrow = ax.add_patch(
+            FancyArrow(
+                0,
+                0,
+                0,
+                0,
+                width=0.02 * s,
+                head_width=0.06 * s,
+                head_length=self._head_length,
+                length_includes_head=True,
+                color="tab:red",
+                zorder=6,
+                label="force u",
+                **moving,
+            )
+        )
         (self._hinges,) = ax.plot([], [], "o", ms=5, mfc="white", mec="k", zorder=7, **moving)
-        (self._coms,) = ax.plot([], [], "o", ms=6, color="k", zorder=7, label="centres of mass",
-                                **moving)
-        self._time = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top",
-                             family="monospace", fontsize="small",
-                             bbox={"fc": "white", "ec": "none", "alpha": 0.8}, **moving)
-        self._end = ax.text(0.5, 0.5, "", transform=ax.transAxes, ha="center", va="center",
-                            weight="bold", bbox={"fc": "white", "ec": "0.5", "alpha": 0.9},
-                            **moving)
+        (self._coms,) = ax.plot([], [], "o", ms=6, color="k", zorder=7, label="centres of mass", **moving)
+        self._time = ax.text(
+            0.02,
+            0.97,
+            "",
+            transform=ax.transAxes,
+            va="top",
+            family="monospace",
+            fontsize="small",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.8},
+            **moving,
+        )
+        self._end = ax.text(
+            0.5,
+            0.5,
+            "",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            weight="bold",
+            bbox={"fc": "white", "ec": "0.5", "alpha": 0.9},
+            **moving,
+        )
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="x-small")
         # Blitting draws in this order (zorder is not consulted): texts under and over the rest.
-        self._artists = (self._time, self._cart, self._trail_line, self._link1, self._link2,
-                         self._arrow, self._hinges, self._coms, self._end)
+        self._artists = (
+            self._time,
+            self._cart,
+            self._trail_line,
+            self._link1,
+            self._link2,
+            self._arrow,
+            self._hinges,
+            self._coms,
+            self._end,
+        )
         fig.canvas.draw()  # lay out once, then freeze it: every frame has the same geometry
         fig.set_layout_engine("none")
 
@@ -172,13 +239,12 @@ class Animator:
         self._hinges.set_data([cart[0], hinge2[0]], [cart[1], hinge2[1]])
         self._coms.set_data([pts["com1"][0], pts["com2"][0]], [pts["com1"][1], pts["com2"][1]])
         first = max(0, k - self._trail_len)
-        tips = self._points["tip"][first:k + 1]
+        tips = self._points["tip"][first : k + 1]
         self._trail_line.set_segments(np.stack([tips[:-1], tips[1:]], axis=1))
-        self._trail_line.set_color(self._trail_colors[len(self._trail_colors) - (k - first):])
+        self._trail_line.set_color(self._trail_colors[len(self._trail_colors) - (k - first) :])
         u = float(self._force[k])
         dx = u / self._u_scale * self._arrow_max
-        self._arrow.set_data(x=cart[0], y=cart[1], dx=dx, dy=0.0,
-                             head_length=min(self._head_length, abs(dx)))
+        self._arrow.set_data(x=cart[0], y=cart[1], dx=dx, dy=0.0, head_length=min(self._head_length, abs(dx)))
         self._arrow.set_visible(dx != 0.0)
         self._time.set_text(f"t = {self._times[k]:.{self._decimals}f} s   u = {u:.2f} N")
         last = k == self.n_frames - 1
@@ -211,10 +277,8 @@ class Animator:
         ``trail`` ((m, 2, 2) segments, oldest first) and ``trail_alpha`` ((m,) opacities),
         ``arrow`` ((v, 2) outline, tip first; empty for u = 0), ``time`` and ``status`` (texts).
         """
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not (
-                0 <= k < self.n_frames):
-            raise DipcontrolError(f"frame index must be an integer in [0, {self.n_frames}), "
-                                  f"got {k!r}")
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not (0 <= k < self.n_frames):
+            raise DipcontrolError(f"frame index must be an integer in [0, {self.n_frames}), got {k!r}")
         self._draw(int(k))
         return {
             "cart": np.array(self._cart.get_xy(), dtype=float),
@@ -226,8 +290,11 @@ class Animator:
             "coms": self._coms.get_xydata().copy(),
             "trail": np.array(self._trail_line.get_segments(), dtype=float).reshape(-1, 2, 2),
             "trail_alpha": np.asarray(self._trail_line.get_colors(), dtype=float)[:, 3].copy(),
-            "arrow": (np.asarray(self._arrow.get_xy(), dtype=float).reshape(-1, 2)
-                      if self._arrow.get_visible() else np.empty((0, 2))),
+            "arrow": (
+                np.asarray(self._arrow.get_xy(), dtype=float).reshape(-1, 2)
+                if self._arrow.get_visible()
+                else np.empty((0, 2))
+            ),
             "time": self._time.get_text(),
             "status": self._end.get_text(),
         }
@@ -238,11 +305,15 @@ class Animator:
         picks = np.unique(np.linspace(0, self.n_frames - 1, PALETTE_SAMPLES).round().astype(int))
         samples = [np.array(f[..., :3]) for f in self.frames(picks)]
         palette = Image.fromarray(np.concatenate(samples, axis=0)).quantize(
-            colors=255, method=Image.Quantize.FASTOCTREE)
-        images = [Image.fromarray(f[..., :3]).quantize(palette=palette, dither=Image.Dither.NONE)
-                  for f in self.frames()]
-        images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
-                       duration=1000.0 / self.fps, loop=0)
+            colors=255, method=Image.Quantize.FASTOCTREE
+        )
+        images = [
+            Image.fromarray(f[..., :3]).quantize(palette=palette, dither=Image.Dither.NONE)
+            for f in self.frames()
+        ]
+        images[0].save(
+            path, format="GIF", save_all=True, append_images=images[1:], duration=1000.0 / self.fps, loop=0
+        )
         return path
 
     def save_mp4(self, path: str | Path) -> Path:
@@ -253,12 +324,14 @@ class Animator:
         try:
             import imageio_ffmpeg
         except ImportError:
-            raise DipcontrolError("MP4 export needs ffmpeg from the mp4 extra: "
-                                  "pip install 'dipcontrol[mp4]' (or save a GIF)") from None
+            raise DipcontrolError(
+                "MP4 export needs ffmpeg from the mp4 extra: pip install 'dipcontrol[mp4]' (or save a GIF)"
+            ) from None
         path = Path(path)
         width, height = (int(v) // 2 * 2 for v in self.figure.canvas.get_width_height())
-        writer = imageio_ffmpeg.write_frames(str(path), (width, height), pix_fmt_in="rgba",
-                                             fps=self.fps, codec="libx264", macro_block_size=2)
+        writer = imageio_ffmpeg.write_frames(
+            str(path), (width, height), pix_fmt_in="rgba", fps=self.fps, codec="libx264", macro_block_size=2
+        )
         writer.send(None)
         try:
             for frame in self.frames():
@@ -272,7 +345,13 @@ class Animator:
 
     def to_jshtml(self) -> str:
         """HTML5 player (inline script, base64 PNG frames), through ``FuncAnimation``."""
-        anim = FuncAnimation(self.figure, self._draw, frames=self.n_frames,
-                             init_func=lambda: self._draw(0), blit=True,
-                             interval=1000.0 / self.fps, cache_frame_data=False)
+        anim = FuncAnimation(
+            self.figure,
+            self._draw,
+            frames=self.n_frames,
+            init_func=lambda: self._draw(0),
+            blit=True,
+            interval=1000.0 / self.fps,
+            cache_frame_data=False,
+        )
         return anim.to_jshtml(fps=self.fps, default_mode="once")

@@ -38,8 +38,10 @@ from {module} import cos, sin
 '''
 _BACKENDS = {
     "numpy": ("numpy", ""),
-    "casadi": ("casadi", "\nCasADi backend: imported only by the trajectory optimiser, never by "
-                         "``import dipcontrol``."),
+    "casadi": (
+        "casadi",
+        "\nCasADi backend: imported only by the trajectory optimiser, never by ``import dipcontrol``.",
+    ),
 }
 
 
@@ -53,8 +55,11 @@ class _Printer(NumPyPrinter):
 def _function(name: str, doc: str, args: list[sp.Symbol], exprs: list[sp.Expr]) -> str:
     printer = _Printer()
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), optimizations="basic")
-    lines = [f"def {name}(p, {', '.join(str(a) for a in args)}):", f'    """{doc}"""',
-             f"    {', '.join(PARAM_NAMES)} = p"]
+    lines = [
+        f"def {name}(p, {', '.join(str(a) for a in args)}):",
+        f'    """{doc}"""',
+        f"    {', '.join(PARAM_NAMES)} = p",
+    ]
     lines += [f"    {sym} = {printer.doprint(expr)}" for sym, expr in replacements]
     outs = ", ".join(printer.doprint(e) for e in reduced)
     lines.append(f"    return ({outs},)")
@@ -80,16 +85,31 @@ def generate_source(model: SymbolicModel | None = None, backend: str = "numpy") 
     dr_du = residual.diff(m.u)
     point_names = ("cart", "com1", "hinge2", "com2", "tip")
     parts = [
-        _function("mass_matrix", "Upper triangle (m11, m12, m13, m22, m23, m33) of M(q).",
-                  [th1, th2], [mm[0, 0], mm[0, 1], mm[0, 2], mm[1, 1], mm[1, 2], mm[2, 2]]),
-        _function("forcing", "Right-hand side F(q, qd, u) of M(q) qdd = F, as (F1, F2, F3).",
-                  [*state, m.u], list(m.forcing)),
+        _function(
+            "mass_matrix",
+            "Upper triangle (m11, m12, m13, m22, m23, m33) of M(q).",
+            [th1, th2],
+            [mm[0, 0], mm[0, 1], mm[0, 2], mm[1, 1], mm[1, 2], mm[2, 2]],
+        ),
+        _function(
+            "forcing",
+            "Right-hand side F(q, qd, u) of M(q) qdd = F, as (F1, F2, F3).",
+            [*state, m.u],
+            list(m.forcing),
+        ),
         _function("energy", "Kinetic and potential energy (T, V) in J.", state, [m.T, m.V]),
-        _function("points", "x, y of " + ", ".join(point_names) + " (m), flattened.",
-                  [x, th1, th2], [c for n in point_names for c in m.points[n]]),
-        _function("residual_jacobian",
-                  "Row-major dR/dq (3x3), dR/dqd (3x3), dR/du (3) of R = M(q) qdd - F.",
-                  [*state, *m.qdd, m.u], [*dr_dq, *dr_dqd, *dr_du]),
+        _function(
+            "points",
+            "x, y of " + ", ".join(point_names) + " (m), flattened.",
+            [x, th1, th2],
+            [c for n in point_names for c in m.points[n]],
+        ),
+        _function(
+            "residual_jacobian",
+            "Row-major dR/dq (3x3), dR/dqd (3x3), dR/du (3) of R = M(q) qdd - F.",
+            [*state, *m.qdd, m.u],
+            [*dr_dq, *dr_dqd, *dr_du],
+        ),
     ]
     if backend == "casadi":
         parts = parts[:2]

@@ -23,21 +23,26 @@ from dipcontrol.sim import Trajectory, simulate
 METRICS = ("rise_time", "settling_time", "peak", "steady_state_error")
 
 
-def paper_trajectories(t_final: float = 10.0, plant: str = "linear", dt_out: float = 1e-3,
-                       params: Params | None = None) -> dict[str, Trajectory]:
+def paper_trajectories(
+    t_final: float = 10.0, plant: str = "linear", dt_out: float = 1e-3, params: Params | None = None
+) -> dict[str, Trajectory]:
     """Simulated runs of every paper controller (name -> Trajectory)."""
     model = DoublePendulumCart(params or Params.preset("habib-ayankoso"))
     lin = model.linearize()
     target = lin if plant == "linear" else model
     x_ref = np.array([PAPER_SETPOINT, 0, 0, 0, 0, 0])
-    return {name: simulate(target, controller_preset(name, lin, x_ref=x_ref), PAPER_X0, t_final,
-                           dt_out=dt_out)
-            for name in PAPER_CONTROLLERS}
+    return {
+        name: simulate(target, controller_preset(name, lin, x_ref=x_ref), PAPER_X0, t_final, dt_out=dt_out)
+        for name in PAPER_CONTROLLERS
+    }
 
 
-def compare_with_paper(t_final: float = 10.0, plants: tuple[str, ...] = ("linear", "nonlinear"),
-                       dt_out: float = 1e-3,
-                       runs: dict[str, dict[str, Trajectory]] | None = None) -> list[dict[str, Any]]:
+def compare_with_paper(
+    t_final: float = 10.0,
+    plants: tuple[str, ...] = ("linear", "nonlinear"),
+    dt_out: float = 1e-3,
+    runs: dict[str, dict[str, Trajectory]] | None = None,
+) -> list[dict[str, Any]]:
     """Rows ``{controller, signal, plant, status, rise_time, ..., paper, relative_difference}``.
 
     ``runs`` (plant -> controller -> Trajectory, from :func:`paper_trajectories`) avoids
@@ -51,10 +56,22 @@ def compare_with_paper(t_final: float = 10.0, plants: tuple[str, ...] = ("linear
             for signal in SIGNALS:
                 ours = metrics["signals"][signal]
                 paper = PAPER_RESULTS[name][signal]
-                rel = {k: (ours[k] - paper[k]) / abs(paper[k]) if paper[k] and ours[k] is not None
-                       and np.isfinite(ours[k]) else None for k in METRICS}
-                rows.append({"controller": name, "signal": signal, "plant": plant,
-                             "status": traj.status, **{k: ours[k] for k in METRICS},
-                             "settling_definition": SETTLING_DEFINITIONS["stepinfo"],
-                             "paper": dict(paper), "relative_difference": rel})
+                rel = {
+                    k: (ours[k] - paper[k]) / abs(paper[k])
+                    if paper[k] and ours[k] is not None and np.isfinite(ours[k])
+                    else None
+                    for k in METRICS
+                }
+                rows.append(
+                    {
+                        "controller": name,
+                        "signal": signal,
+                        "plant": plant,
+                        "status": traj.status,
+                        **{k: ours[k] for k in METRICS},
+                        "settling_definition": SETTLING_DEFINITIONS["stepinfo"],
+                        "paper": dict(paper),
+                        "relative_difference": rel,
+                    }
+                )
     return rows

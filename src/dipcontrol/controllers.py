@@ -36,8 +36,9 @@ def square_matrix(name: str, value: Any, n: int) -> np.ndarray:
     elif arr.ndim == 1 and arr.shape == (n,):
         arr = np.diag(arr)
     if arr.shape != (n, n):
-        raise DesignError(f"{name} must be a {n}x{n} matrix or its {n} diagonal entries, "
-                          f"got shape {arr.shape}")
+        raise DesignError(
+            f"{name} must be a {n}x{n} matrix or its {n} diagonal entries, got shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise DesignError(f"{name} contains NaN or inf")
     scale = max(1.0, np.abs(arr).max())
@@ -51,17 +52,22 @@ def check_weights(Q: Any, R: Any, n: int, m: int = 1) -> tuple[np.ndarray, np.nd
     Qm, Rm = square_matrix("Q", Q, n), square_matrix("R", R, m)
     q_eig = np.linalg.eigvalsh(Qm)
     if q_eig.min() < -1e-12 * max(1.0, np.abs(q_eig).max()):
-        raise DesignError(f"Q is not positive semidefinite (smallest eigenvalue {q_eig.min():.3g}); "
-                          "state weights must be >= 0")
+        raise DesignError(
+            f"Q is not positive semidefinite (smallest eigenvalue {q_eig.min():.3g}); "
+            "state weights must be >= 0"
+        )
     r_eig = np.linalg.eigvalsh(Rm)
     if r_eig.min() <= 0:
-        raise DesignError(f"R is not positive definite (smallest eigenvalue {r_eig.min():.3g}); "
-                          "the input weight must be > 0")
+        raise DesignError(
+            f"R is not positive definite (smallest eigenvalue {r_eig.min():.3g}); "
+            "the input weight must be > 0"
+        )
     return Qm, Rm
 
 
-def unreached_unstable_modes(A: np.ndarray, other: np.ndarray, stacked_rows: bool,
-                            continuous: bool) -> list[complex]:
+def unreached_unstable_modes(
+    A: np.ndarray, other: np.ndarray, stacked_rows: bool, continuous: bool
+) -> list[complex]:
     """PBH test: eigenvalues of A in the closed unstable region that ``other`` does not reach."""
     n = A.shape[0]
     eig = np.linalg.eigvals(A)
@@ -81,22 +87,25 @@ def psd_sqrt(M: np.ndarray) -> np.ndarray:
     return (v * np.sqrt(np.clip(w, 0, None))) @ v.T
 
 
-def check_stabilizable_detectable(A: np.ndarray, B: np.ndarray, Q: np.ndarray,
-                                  continuous: bool = True) -> None:
+def check_stabilizable_detectable(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, continuous: bool = True
+) -> None:
     """Raise DesignError unless (A, B) is stabilisable and (Q^1/2, A) detectable (PBH tests)."""
     bad = unreached_unstable_modes(A, B, stacked_rows=False, continuous=continuous)
     if bad:
-        raise DesignError(f"(A, B) is not stabilisable: unstable mode(s) {format_modes(bad)} cannot be "
-                          "moved by the input")
+        raise DesignError(
+            f"(A, B) is not stabilisable: unstable mode(s) {format_modes(bad)} cannot be moved by the input"
+        )
     bad = unreached_unstable_modes(A, psd_sqrt(Q), stacked_rows=True, continuous=continuous)
     if bad:
-        raise DesignError(f"(Q^1/2, A) is not detectable: unstable mode(s) {format_modes(bad)} are not "
-                          "weighted by Q; give those states a positive weight")
+        raise DesignError(
+            f"(Q^1/2, A) is not detectable: unstable mode(s) {format_modes(bad)} are not "
+            "weighted by Q; give those states a positive weight"
+        )
 
 
 def format_modes(values: list[complex]) -> str:
-    return ", ".join(f"{v.real:.4g}{v.imag:+.4g}j" if abs(v.imag) > 0 else f"{v.real:.4g}"
-                     for v in values)
+    return ", ".join(f"{v.real:.4g}{v.imag:+.4g}j" if abs(v.imag) > 0 else f"{v.real:.4g}" for v in values)
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,8 +169,13 @@ class StateFeedback:
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (type, name, gain, set-point and design inputs)."""
-        return {"type": "gain", "name": self.name, "K": self.K[0].tolist(),
-                "x_ref": self.x_ref.tolist(), "sample_time": self.sample_time}
+        return {
+            "type": "gain",
+            "name": self.name,
+            "K": self.K[0].tolist(),
+            "x_ref": self.x_ref.tolist(),
+            "sample_time": self.sample_time,
+        }
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -177,8 +191,7 @@ class LQR(StateFeedback):
     R: np.ndarray
     poles: np.ndarray
 
-    def __init__(self, model: LinearModel, Q: Any, R: Any, x_ref: Any = None,
-                 name: str = "lqr") -> None:
+    def __init__(self, model: LinearModel, Q: Any, R: Any, x_ref: Any = None, name: str = "lqr") -> None:
         n, m = model.B.shape
         Qm, Rm = check_weights(Q, R, n, m)
         check_stabilizable_detectable(model.A, model.B, Qm)
@@ -209,8 +222,9 @@ class DLQR(StateFeedback):
     Bd: np.ndarray
     poles: np.ndarray
 
-    def __init__(self, model: LinearModel, Q: Any, R: Any, dt: float, x_ref: Any = None,
-                 name: str = "dlqr") -> None:
+    def __init__(
+        self, model: LinearModel, Q: Any, R: Any, dt: float, x_ref: Any = None, name: str = "dlqr"
+    ) -> None:
         check.positive("sample time dt", dt, unit="s", error=DesignError)
         n, m = model.B.shape
         Qm, Rm = check_weights(Q, R, n, m)
@@ -250,8 +264,14 @@ class PolePlacement(StateFeedback):
 
     POLY_RTOL = 1e-6
 
-    def __init__(self, model: LinearModel, poles: Any, method: str = "acker", x_ref: Any = None,
-                 name: str = "pole-placement") -> None:
+    def __init__(
+        self,
+        model: LinearModel,
+        poles: Any,
+        method: str = "acker",
+        x_ref: Any = None,
+        name: str = "pole-placement",
+    ) -> None:
         p = np.asarray(poles, dtype=complex).ravel()
         n = model.n_states
         if p.shape != (n,) or not np.all(np.isfinite(p)):
@@ -259,8 +279,10 @@ class PolePlacement(StateFeedback):
         if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj())):
             raise DesignError("complex poles must come in conjugate pairs")
         if not model.is_controllable():
-            raise DesignError(f"the model is not controllable (rank {model.controllability_rank()} "
-                              f"of {n}); poles cannot be placed")
+            raise DesignError(
+                f"the model is not controllable (rank {model.controllability_rank()} "
+                f"of {n}); poles cannot be placed"
+            )
         if method == "acker":
             import control  # deferred: slow to import
 
@@ -278,22 +300,41 @@ class PolePlacement(StateFeedback):
         got = np.real(np.poly(model.A - model.B @ np.atleast_2d(K)))
         err = np.abs(got - want).max() / np.abs(want).max()
         if err > self.POLY_RTOL:
-            raise DesignError(f"pole placement missed the requested poles (characteristic "
-                              f"polynomial error {err:.2g} > {self.POLY_RTOL:g})")
-        _init_design(self, K, x_ref, name, model, None,
-                     requested=p[np.lexsort((p.imag, p.real))], method=method)
+            raise DesignError(
+                f"pole placement missed the requested poles (characteristic "
+                f"polynomial error {err:.2g} > {self.POLY_RTOL:g})"
+            )
+        _init_design(
+            self, K, x_ref, name, model, None, requested=p[np.lexsort((p.imag, p.real))], method=method
+        )
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "type": "poles", "method": self.method,
-                "poles": [[float(p.real), float(p.imag)] for p in self.requested]}
+        return {
+            **super().describe(),
+            "type": "poles",
+            "method": self.method,
+            "poles": [[float(p.real), float(p.imag)] for p in self.requested],
+        }
 
 
-def _init_design(obj: StateFeedback, K: np.ndarray, x_ref: Any, name: str, model: LinearModel,
-                 sample_time: float | None, **extra: Any) -> None:
+def _init_design(
+    obj: StateFeedback,
+    K: np.ndarray,
+    x_ref: Any,
+    name: str,
+    model: LinearModel,
+    sample_time: float | None,
+    **extra: Any,
+) -> None:
     """Fill a frozen design object: base fields, then its own, then the closed-loop poles."""
-    StateFeedback.__init__(obj, K=np.atleast_2d(K), x_ref=np.zeros(model.n_states)
-                           if x_ref is None else x_ref, name=name, sample_time=sample_time,
-                           u_eq=model.u_eq)
+    StateFeedback.__init__(
+        obj,
+        K=np.atleast_2d(K),
+        x_ref=np.zeros(model.n_states) if x_ref is None else x_ref,
+        name=name,
+        sample_time=sample_time,
+        u_eq=model.u_eq,
+    )
     for key, value in extra.items():
         if isinstance(value, np.ndarray):
             value.setflags(write=False)
@@ -304,8 +345,10 @@ def _init_design(obj: StateFeedback, K: np.ndarray, x_ref: Any, name: str, model
 
 def _check_riccati_residual(residual: np.ndarray, S: np.ndarray) -> None:
     if not np.all(np.isfinite(S)) or np.abs(residual).max() > 1e-6 * max(1.0, np.abs(S).max()):
-        raise DesignError("the Riccati equation has no accurate stabilising solution for these "
-                          "weights (ill-conditioned); rescale Q and R")
+        raise DesignError(
+            "the Riccati equation has no accurate stabilising solution for these "
+            "weights (ill-conditioned); rescale Q and R"
+        )
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -350,8 +393,15 @@ class TimeVaryingFeedback:
 
     estimator: ClassVar[None] = None
 
-    def __init__(self, t: Any, K: Any, u_ff: Any, x_ref: Any, sample_time: float | None = None,
-                 name: str = "time-varying") -> None:
+    def __init__(
+        self,
+        t: Any,
+        K: Any,
+        u_ff: Any,
+        x_ref: Any,
+        sample_time: float | None = None,
+        name: str = "time-varying",
+    ) -> None:
         tt = np.array(t, dtype=float).reshape(-1)
         m = tt.size
         if m < 1 or not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
@@ -360,18 +410,19 @@ class TimeVaryingFeedback:
         if KK.shape == (m, 6):
             KK = KK[:, None, :]
         if KK.shape != (m, 1, 6) or not np.all(np.isfinite(KK)):
-            raise DesignError(f"K must be finite gains of shape ({m}, 1, 6) or ({m}, 6), one per "
-                              f"knot, got {np.shape(K)}")
+            raise DesignError(
+                f"K must be finite gains of shape ({m}, 1, 6) or ({m}, 6), one per knot, got {np.shape(K)}"
+            )
         uu = np.array(u_ff, dtype=float).reshape(-1) if np.ndim(u_ff) else np.full(m, u_ff, float)
         if uu.shape != (m,) or not np.all(np.isfinite(uu)):
-            raise DesignError(f"u_ff must be {m} finite forces (N), one per knot, got shape "
-                              f"{np.shape(u_ff)}")
+            raise DesignError(f"u_ff must be {m} finite forces (N), one per knot, got shape {np.shape(u_ff)}")
         xx = np.array(x_ref, dtype=float)
         if xx.shape == (6,):
             xx = np.tile(xx, (m, 1))
         if xx.shape != (m, 6) or not np.all(np.isfinite(xx)):
-            raise DesignError(f"x_ref must be finite states of shape ({m}, 6), one per knot, "
-                              f"got {np.shape(x_ref)}")
+            raise DesignError(
+                f"x_ref must be finite states of shape ({m}, 6), one per knot, got {np.shape(x_ref)}"
+            )
         check.positive("sample_time", sample_time, allow_none=True, unit="s", error=DesignError)
         for key, value in (("t", tt), ("K", KK), ("u_ff", uu), ("x_plan", xx)):
             value.setflags(write=False)
@@ -382,8 +433,7 @@ class TimeVaryingFeedback:
     @classmethod
     def from_state_feedback(cls, ctrl: StateFeedback) -> TimeVaryingFeedback:
         """The constant law of ``ctrl`` as a one-knot table (same forces everywhere)."""
-        return cls([0.0], ctrl.K[None], [ctrl.u_eq], ctrl.x_ref[None], ctrl.sample_time,
-                   ctrl.name)
+        return cls([0.0], ctrl.K[None], [ctrl.u_eq], ctrl.x_ref[None], ctrl.sample_time, ctrl.name)
 
     @property
     def x_ref(self) -> np.ndarray:
@@ -414,9 +464,11 @@ class TimeVaryingFeedback:
         if self.t.size == 1:
             return self.K[0, 0], float(self.u_ff[0]), self.x_plan[0]
         j = i + 1
-        return ((1.0 - w) * self.K[i, 0] + w * self.K[j, 0],
-                float((1.0 - w) * self.u_ff[i] + w * self.u_ff[j]),
-                (1.0 - w) * self.x_plan[i] + w * self.x_plan[j])
+        return (
+            (1.0 - w) * self.K[i, 0] + w * self.K[j, 0],
+            float((1.0 - w) * self.u_ff[i] + w * self.u_ff[j]),
+            (1.0 - w) * self.x_plan[i] + w * self.x_plan[j],
+        )
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """Force (N) at time t (s) for a state (6,) -> float, or states (N, 6) -> (N,)."""
@@ -436,17 +488,25 @@ class TimeVaryingFeedback:
         delta = target - self.x_ref
         turns = delta[[2, 4]] / (2 * np.pi)
         if np.any(delta[[1, 3, 5]] != 0) or np.any(np.abs(turns - np.round(turns)) > 1e-12):
-            raise DesignError("a time-varying feedback can only be shifted in cart position or "
-                              "by whole turns of the angles")
-        return TimeVaryingFeedback(self.t, self.K, self.u_ff, self.x_plan + delta,
-                                   self.sample_time, self.name)
+            raise DesignError(
+                "a time-varying feedback can only be shifted in cart position or by whole turns of the angles"
+            )
+        return TimeVaryingFeedback(
+            self.t, self.K, self.u_ff, self.x_plan + delta, self.sample_time, self.name
+        )
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready summary (type, name, knots, time span, end set-point, sample time)."""
-        return {"type": "time-varying", "name": self.name, "knots": int(self.t.size),
-                "t_span": [float(self.t[0]), float(self.t[-1])], "x_ref": self.x_ref.tolist(),
-                "u_eq": self.u_eq, "K_final": self.K[-1, 0].tolist(),
-                "sample_time": self.sample_time}
+        return {
+            "type": "time-varying",
+            "name": self.name,
+            "knots": int(self.t.size),
+            "t_span": [float(self.t[0]), float(self.t[-1])],
+            "x_ref": self.x_ref.tolist(),
+            "u_eq": self.u_eq,
+            "K_final": self.K[-1, 0].tolist(),
+            "sample_time": self.sample_time,
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -481,5 +541,4 @@ class OpenLoop:
 
     def describe(self) -> dict[str, Any]:
         force = "schedule" if callable(self.force) else float(self.force)
-        return {"type": "open-loop", "name": self.name, "force": force,
-                "sample_time": self.sample_time}
+        return {"type": "open-loop", "name": self.name, "force": force, "sample_time": self.sample_time}

@@ -128,8 +128,13 @@ class ExtendedKalmanFilter:
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (type, W, V, P0, sample time)."""
-        return {"type": self.KIND, "W": self.W.tolist(), "V": self.V.tolist(), "P0": self.P0.tolist(),
-                "sample_time": self.sample_time}
+        return {
+            "type": self.KIND,
+            "W": self.W.tolist(),
+            "V": self.V.tolist(),
+            "P0": self.P0.tolist(),
+            "sample_time": self.sample_time,
+        }
 
 
 class OutputFeedback:
@@ -141,13 +146,16 @@ class OutputFeedback:
     The controller's period is the estimator's; ``u = law(t, xhat)``.
     """
 
-    def __init__(self, law: Any, estimator: ExtendedKalmanFilter | DiscreteKalmanFilter,
-                 name: str | None = None) -> None:
+    def __init__(
+        self, law: Any, estimator: ExtendedKalmanFilter | DiscreteKalmanFilter, name: str | None = None
+    ) -> None:
         if law.estimator is not None:
             raise DesignError("the law of an OutputFeedback must be a state feedback (estimator None)")
         if not isinstance(estimator, (ExtendedKalmanFilter, DiscreteKalmanFilter)):
-            raise DesignError(f"estimator must be a discrete filter (ExtendedKalmanFilter or "
-                              f"DiscreteKalmanFilter), got {type(estimator).__name__}")
+            raise DesignError(
+                f"estimator must be a discrete filter (ExtendedKalmanFilter or "
+                f"DiscreteKalmanFilter), got {type(estimator).__name__}"
+            )
         own = law.sample_time
         if own is not None and abs(own - estimator.sample_time) > 1e-12 * own:
             raise DesignError(f"the law runs at {own} s but the estimator at {estimator.sample_time} s")

@@ -49,9 +49,11 @@ def check_noise(W: Any, V: Any, n: int, p: int) -> tuple[np.ndarray, np.ndarray]
     Wm, Vm = _process_noise(W, n), square_matrix("V", V, p)
     v_eig = np.linalg.eigvalsh(Vm)
     if v_eig.min() <= 0:
-        raise DesignError(f"V is not positive definite (smallest eigenvalue {v_eig.min():.3g}); "
-                          "every measured output needs a noise variance > 0 (a quantiser of step "
-                          "q has q^2/12)")
+        raise DesignError(
+            f"V is not positive definite (smallest eigenvalue {v_eig.min():.3g}); "
+            "every measured output needs a noise variance > 0 (a quantiser of step "
+            "q has q^2/12)"
+        )
     return Wm, Vm
 
 
@@ -59,13 +61,16 @@ def _process_noise(W: Any, n: int) -> np.ndarray:
     Wm = square_matrix("W", W, n)
     w_eig = np.linalg.eigvalsh(Wm)
     if w_eig.min() < -1e-12 * np.abs(w_eig).max():
-        raise DesignError(f"W is not positive semidefinite (smallest eigenvalue "
-                          f"{w_eig.min():.3g}); process-noise variances must be >= 0")
+        raise DesignError(
+            f"W is not positive semidefinite (smallest eigenvalue "
+            f"{w_eig.min():.3g}); process-noise variances must be >= 0"
+        )
     return Wm
 
 
-def check_detectable_stabilizable(A: np.ndarray, C: np.ndarray, W: np.ndarray,
-                                  continuous: bool = True) -> None:
+def check_detectable_stabilizable(
+    A: np.ndarray, C: np.ndarray, W: np.ndarray, continuous: bool = True
+) -> None:
     """Raise DesignError unless (A, C) is detectable and (A, W^1/2) stabilisable (PBH tests).
 
     The second condition makes the steady-state filter the limit of the time-varying one from
@@ -74,16 +79,20 @@ def check_detectable_stabilizable(A: np.ndarray, C: np.ndarray, W: np.ndarray,
     """
     bad = unreached_unstable_modes(A, C, stacked_rows=True, continuous=continuous)
     if bad:
-        raise DesignError(f"(A, C) is not detectable: unstable mode(s) {format_modes(bad)} are not seen "
-                          "in the measurements y = C x; measure more states")
+        raise DesignError(
+            f"(A, C) is not detectable: unstable mode(s) {format_modes(bad)} are not seen "
+            "in the measurements y = C x; measure more states"
+        )
     w_half = psd_sqrt(W)
     # the rank tolerance is relative to the largest entry: scale W^1/2 (rank unchanged) so that,
     # like the filter gain, the test depends on W only up to scale (tiny SI variances are not 0)
     w_half /= max(np.abs(w_half).max(), np.finfo(float).tiny)
     bad = unreached_unstable_modes(A, w_half, stacked_rows=False, continuous=continuous)
     if bad:
-        raise DesignError(f"(A, W^1/2) is not stabilisable: unstable mode(s) {format_modes(bad)} receive "
-                          "no process noise; give those states a positive variance in W")
+        raise DesignError(
+            f"(A, W^1/2) is not stabilisable: unstable mode(s) {format_modes(bad)} receive "
+            "no process noise; give those states a positive variance in W"
+        )
 
 
 def process_noise_covariance(A: np.ndarray, W: Any, dt: float) -> np.ndarray:
@@ -125,8 +134,13 @@ class _SteadyStateFilter:
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (type, gain L, noise covariances W and V, sample time)."""
-        return {"type": self.KIND, "L": self.L.tolist(), "W": self.W.tolist(),
-                "V": self.V.tolist(), "sample_time": self.sample_time}
+        return {
+            "type": self.KIND,
+            "L": self.L.tolist(),
+            "W": self.W.tolist(),
+            "V": self.V.tolist(),
+            "sample_time": self.sample_time,
+        }
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -158,8 +172,7 @@ class KalmanFilter(_SteadyStateFilter):
         poles = _stable_poles(A - L @ C, continuous=True)
         _freeze(self, model=model, W=Wm, V=Vm, L=L, P=P, poles=poles, sample_time=None)
 
-    def estimator_rhs(self, xhat: np.ndarray, u: np.ndarray | float,
-                      y: np.ndarray) -> np.ndarray:
+    def estimator_rhs(self, xhat: np.ndarray, u: np.ndarray | float, y: np.ndarray) -> np.ndarray:
         """dxhat/dt = A (xhat - x_eq) + B (u - u_eq) + L (y - C xhat), shape of ``xhat``.
 
         xhat (6,) or (N, 6);  u : the force actually applied (after saturation), N, scalar or
@@ -214,8 +227,20 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
         _check_residual([Ad @ P @ Ad.T, -P, -L @ innovation_cov @ L.T, Wm])
         Z = P - M @ innovation_cov @ M.T
         poles = _stable_poles(Ad - L @ C, continuous=False)
-        _freeze(self, model=model, W=Wm, V=Vm, L=L, P=P, poles=poles, sample_time=float(dt),
-                M=M, Z=(Z + Z.T) / 2, Ad=Ad, Bd=Bd)
+        _freeze(
+            self,
+            model=model,
+            W=Wm,
+            V=Vm,
+            L=L,
+            P=P,
+            poles=poles,
+            sample_time=float(dt),
+            M=M,
+            Z=(Z + Z.T) / 2,
+            Ad=Ad,
+            Bd=Bd,
+        )
 
     def update(self, xhat_pred: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Measurement update xhat[k|k] = xhat[k|k-1] + M (y[k] - C xhat[k|k-1]).
@@ -266,23 +291,30 @@ class LQG:
 
     def __init__(self, controller: StateFeedback, estimator: Estimator, name: str = "lqg") -> None:
         if not isinstance(controller, StateFeedback):
-            raise DesignError(f"controller must be a StateFeedback (LQR, DLQR, ...), got "
-                              f"{type(controller).__name__}")
+            raise DesignError(
+                f"controller must be a StateFeedback (LQR, DLQR, ...), got {type(controller).__name__}"
+            )
         if not isinstance(estimator, (KalmanFilter, DiscreteKalmanFilter)):
-            raise DesignError(f"estimator must be a KalmanFilter or DiscreteKalmanFilter, got "
-                              f"{type(estimator).__name__}")
+            raise DesignError(
+                f"estimator must be a KalmanFilter or DiscreteKalmanFilter, got {type(estimator).__name__}"
+            )
         n = estimator.model.n_states
         if controller.K.shape != (1, n):
-            raise DesignError(f"the gain K has shape {controller.K.shape} but the estimator's "
-                              f"model has {n} states")
+            raise DesignError(
+                f"the gain K has shape {controller.K.shape} but the estimator's model has {n} states"
+            )
         ts, te = controller.sample_time, estimator.sample_time
         if (ts is None) != (te is None) or (ts is not None and abs(ts - te) > 1e-12 * te):
-            raise DesignError(f"the controller samples every {ts} s but the estimator every "
-                              f"{te} s; design both continuous or both at the same dt")
+            raise DesignError(
+                f"the controller samples every {ts} s but the estimator every "
+                f"{te} s; design both continuous or both at the same dt"
+            )
         if controller.u_eq != estimator.model.u_eq:
-            raise DesignError(f"the controller's u_eq {controller.u_eq} N differs from the "
-                              f"estimator model's {estimator.model.u_eq} N; design both on one "
-                              "linearisation")
+            raise DesignError(
+                f"the controller's u_eq {controller.u_eq} N differs from the "
+                f"estimator model's {estimator.model.u_eq} N; design both on one "
+                "linearisation"
+            )
         _freeze(self, controller=controller, estimator=estimator, name=name, poles=None)
         object.__setattr__(self, "poles", _sorted_eig(self.closed_loop_matrix()))
 
@@ -337,27 +369,37 @@ class LQG:
         if isinstance(est, DiscreteKalmanFilter):
             MC = est.M @ C
             closed = est.Ad - est.Bd @ K
-            return np.block([[est.Ad - est.Bd @ K @ MC, -est.Bd @ K @ (np.eye(len(MC)) - MC)],
-                             [closed @ MC, closed - closed @ MC]])
+            return np.block(
+                [
+                    [est.Ad - est.Bd @ K @ MC, -est.Bd @ K @ (np.eye(len(MC)) - MC)],
+                    [closed @ MC, closed - closed @ MC],
+                ]
+            )
         A, B, LC = est.model.A, est.model.B, est.L @ C
         return np.block([[A, -B @ K], [LC, A - B @ K - LC]])
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: type "lqg", gains K and L, noise W and V, the parts' types."""
         ctrl, est = self.controller.describe(), self.estimator.describe()
-        return {**est, **ctrl, "type": "lqg", "name": self.name, "controller": ctrl["type"],
-                "estimator": est["type"]}
+        return {
+            **est,
+            **ctrl,
+            "type": "lqg",
+            "name": self.name,
+            "controller": ctrl["type"],
+            "estimator": est["type"],
+        }
 
 
 def _output_matrix(model: LinearModel) -> np.ndarray:
     if np.any(model.D != 0):
-        raise DesignError("the estimators assume y = C x; this model has a nonzero D "
-                          "(feed-through from u to y)")
+        raise DesignError(
+            "the estimators assume y = C x; this model has a nonzero D (feed-through from u to y)"
+        )
     return model.C
 
 
-def _solve_riccati(solver: Any, A: np.ndarray, C: np.ndarray, W: np.ndarray,
-                   V: np.ndarray) -> np.ndarray:
+def _solve_riccati(solver: Any, A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:
     """P of the filter Riccati equation: SciPy's control solver on the dual (A', C', W, V).
 
     P scales with W and V together; solving at max |V| = 1 keeps SciPy's Hamiltonian (or
@@ -368,8 +410,10 @@ def _solve_riccati(solver: Any, A: np.ndarray, C: np.ndarray, W: np.ndarray,
         return scale * solver(A.T, C.T, W / scale, V / scale)
     except (np.linalg.LinAlgError, ValueError) as exc:
         reason = str(exc).splitlines()[0]
-        raise DesignError(f"the filter Riccati equation has no stabilising solution ({reason}); "
-                          "W is probably too small against V") from None
+        raise DesignError(
+            f"the filter Riccati equation has no stabilising solution ({reason}); "
+            "W is probably too small against V"
+        ) from None
 
 
 def _check_residual(terms: list[np.ndarray]) -> None:
@@ -377,8 +421,10 @@ def _check_residual(terms: list[np.ndarray]) -> None:
     residual = np.abs(sum(terms)).max()
     scale = max(np.abs(t).max() for t in terms)
     if not np.isfinite(residual) or residual > RICCATI_RTOL * scale:
-        raise DesignError("the filter Riccati equation has no accurate stabilising solution for "
-                          "these noise levels (ill-conditioned); rescale W and V")
+        raise DesignError(
+            "the filter Riccati equation has no accurate stabilising solution for "
+            "these noise levels (ill-conditioned); rescale W and V"
+        )
 
 
 def _stable_poles(matrix: np.ndarray, continuous: bool) -> np.ndarray:
@@ -391,8 +437,10 @@ def _stable_poles(matrix: np.ndarray, continuous: bool) -> np.ndarray:
     worst = poles.real.max() if continuous else np.abs(poles).max()
     if worst >= (0.0 if continuous else 1.0):
         measure = "largest real part" if continuous else "largest |z|"
-        raise DesignError(f"the steady-state filter is not stable ({measure} of its poles "
-                          f"{worst:.3g}); W is too small against V for an unstable mode")
+        raise DesignError(
+            f"the steady-state filter is not stable ({measure} of its poles "
+            f"{worst:.3g}); W is too small against V for an unstable mode"
+        )
     return poles
 
 

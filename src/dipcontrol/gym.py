@@ -57,8 +57,14 @@ from dipcontrol.sim.closed_loop import DIVERGED, rk4_step
 from dipcontrol.sim.effects import RigEffects
 from dipcontrol.sim.trajectory import Trajectory
 
-__all__ = ["ENV_ID", "ControllerPolicy", "DoublePendulumCartEnv", "EnvAdapter",
-           "InvertedDoublePendulumAdapter", "StateObservation"]
+__all__ = [
+    "ENV_ID",
+    "ControllerPolicy",
+    "DoublePendulumCartEnv",
+    "EnvAdapter",
+    "InvertedDoublePendulumAdapter",
+    "StateObservation",
+]
 
 #: The id under which ``import dipcontrol.gym`` registers :class:`DoublePendulumCartEnv`.
 ENV_ID = "dipcontrol/DoublePendulumCart-v0"
@@ -87,23 +93,44 @@ class DoublePendulumCartEnv(gymnasium.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, params: Params | None = None, preset: str | None = None, dt: float = 0.02,
-                 u_max: float = 20.0, x_max: float = 1.0, fall_angle: float = math.pi / 2,
-                 setpoint: float = 0.0, Q: Any = DEFAULT_Q, R: float = DEFAULT_R,
-                 healthy_reward: float = 1.0, reset_noise_scale: float = 0.05,
-                 observation: str = "state", rig: RigEffects | None = None,
-                 render_mode: str | None = None, render_dpi: float = 80,
-                 integration_step: float = 1e-3) -> None:
+    def __init__(
+        self,
+        params: Params | None = None,
+        preset: str | None = None,
+        dt: float = 0.02,
+        u_max: float = 20.0,
+        x_max: float = 1.0,
+        fall_angle: float = math.pi / 2,
+        setpoint: float = 0.0,
+        Q: Any = DEFAULT_Q,
+        R: float = DEFAULT_R,
+        healthy_reward: float = 1.0,
+        reset_noise_scale: float = 0.05,
+        observation: str = "state",
+        rig: RigEffects | None = None,
+        render_mode: str | None = None,
+        render_dpi: float = 80,
+        integration_step: float = 1e-3,
+    ) -> None:
         if params is not None and preset is not None:
             raise ConfigError("give params or preset, not both")
         self.params = Params.preset(preset) if preset is not None else (params or Params())
         self.plant = DoublePendulumCart(self.params)
-        for name, value in (("dt", dt), ("u_max", u_max), ("x_max", x_max),
-                            ("fall_angle", fall_angle), ("integration_step", integration_step)):
+        for name, value in (
+            ("dt", dt),
+            ("u_max", u_max),
+            ("x_max", x_max),
+            ("fall_angle", fall_angle),
+            ("integration_step", integration_step),
+        ):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-        self.dt, self.u_max, self.x_max, self.fall_angle = float(dt), float(u_max), float(x_max), \
-            float(fall_angle)
+        self.dt, self.u_max, self.x_max, self.fall_angle = (
+            float(dt),
+            float(u_max),
+            float(x_max),
+            float(fall_angle),
+        )
         self.n_sub = max(1, math.ceil(self.dt / integration_step - 1e-9))
         Qm = np.array(Q, dtype=float)
         self.Q = np.diag(Qm) if Qm.shape == (6,) else Qm
@@ -115,8 +142,10 @@ class DoublePendulumCartEnv(gymnasium.Env):
         if observation not in ("state", "output"):
             raise ConfigError(f"observation must be 'state' or 'output', got {observation!r}")
         if rig is not None and (rig.delay or rig.actuator_tau):
-            raise ConfigError("the environment applies a rig's sensor effects only (noise, "
-                              "quantisation); delay and actuator lag need dipcontrol.simulate")
+            raise ConfigError(
+                "the environment applies a rig's sensor effects only (noise, "
+                "quantisation); delay and actuator lag need dipcontrol.simulate"
+            )
         self.observation, self.rig = observation, rig or RigEffects()
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -131,8 +160,9 @@ class DoublePendulumCartEnv(gymnasium.Env):
         self._status = ""
 
     # ------------------------------------------------------------------ Gymnasium API
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
         if "x0" in options:
@@ -169,8 +199,14 @@ class DoublePendulumCartEnv(gymnasium.Env):
         survive = 0.0 if terminated else self.healthy_reward
         reward = survive - state_cost - control_cost
         self._history.append((self.t, x.copy(), u))
-        info = {"state": x.copy(), "t": self.t, "force": u, "reward_survive": survive,
-                "state_cost": state_cost, "control_cost": control_cost}
+        info = {
+            "state": x.copy(),
+            "t": self.t,
+            "force": u,
+            "reward_survive": survive,
+            "state_cost": state_cost,
+            "control_cost": control_cost,
+        }
         if terminated:
             info["status"] = self._status
         obs = self._observe() if not diverged else np.nan_to_num(self._observe())
@@ -182,13 +218,20 @@ class DoublePendulumCartEnv(gymnasium.Env):
             return None
         keep = [h for h in self._history if h[0] >= self.t - 1.0 - 1e-9]  # the last second
         t = np.array([h[0] for h in keep])
-        traj = Trajectory(t=t, x=np.array([h[1] for h in keep]), u=np.array([h[2] for h in keep]),
-                          status=self._status, message="",
-                          t_event=self.t if self._status else math.nan, integrals={},
-                          inputs={"x_ref": self.x_ref, "u_max": self.u_max})
+        traj = Trajectory(
+            t=t,
+            x=np.array([h[1] for h in keep]),
+            u=np.array([h[2] for h in keep]),
+            status=self._status,
+            message="",
+            t_event=self.t if self._status else math.nan,
+            integrals={},
+            inputs={"x_ref": self.x_ref, "u_max": self.u_max},
+        )
         fps = 1.0 / self.dt if len(t) > 1 else 1.0
-        animator = Animator(traj, self.plant, fps=fps, dpi=self.render_dpi,
-                            trail=min(1.0, float(t[-1] - t[0])))
+        animator = Animator(
+            traj, self.plant, fps=fps, dpi=self.render_dpi, trail=min(1.0, float(t[-1] - t[0]))
+        )
         size = self.params.L1 + self.params.L2
         animator.ax.set_xlim(-self.x_max - 0.5 * size, self.x_max + 0.5 * size)
         animator.ax.set_ylim(-1.1 * size, 1.3 * size)
@@ -279,14 +322,18 @@ class ControllerPolicy:
 
     def __init__(self, controller: Controller, adapter: EnvAdapter, dt: float) -> None:
         if not isinstance(controller, Controller):
-            raise ConfigError(f"controller {type(controller).__name__} does not follow the "
-                              "controller contract (dipcontrol.contract.Controller)")
+            raise ConfigError(
+                f"controller {type(controller).__name__} does not follow the "
+                "controller contract (dipcontrol.contract.Controller)"
+            )
         if controller.estimator is not None:
             raise ConfigError("ControllerPolicy runs state feedback (not an LQG)")
         st = controller.sample_time
         if st is not None and abs(st - dt) > 1e-9 * dt:
-            raise ConfigError(f"the controller was designed for a {st} s period but the env "
-                              f"steps {dt} s; design it at the env's period")
+            raise ConfigError(
+                f"the controller was designed for a {st} s period but the env "
+                f"steps {dt} s; design it at the env's period"
+            )
         self.controller, self.adapter, self.dt = controller, adapter, float(dt)
         self.t = 0.0
 
@@ -304,5 +351,4 @@ class ControllerPolicy:
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="dipcontrol.gym:DoublePendulumCartEnv",
-                       max_episode_steps=1000)
+    gymnasium.register(id=ENV_ID, entry_point="dipcontrol.gym:DoublePendulumCartEnv", max_episode_steps=1000)

@@ -105,8 +105,13 @@ class LinearModel:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict: matrices as nested lists, poles as [re, im] pairs."""
         return {
-            "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist(),
-            "x_eq": self.x_eq.tolist(), "u_eq": self.u_eq, "equilibrium": self.equilibrium,
+            "A": self.A.tolist(),
+            "B": self.B.tolist(),
+            "C": self.C.tolist(),
+            "D": self.D.tolist(),
+            "x_eq": self.x_eq.tolist(),
+            "u_eq": self.u_eq,
+            "equilibrium": self.equilibrium,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles()],
             "controllable": self.is_controllable(),
             "controllability_rank": self.controllability_rank(),

@@ -112,17 +112,18 @@ def final_status(t: NDArray, x: NDArray, x_ref: NDArray, t_final: float) -> tupl
     cart = np.abs(err[:, 0]).max()
     angle = np.abs(err[:, [2, 4]]).max()
     if cart <= CART_TOL and angle <= ANGLE_TOL:
-        return "stabilized", (f"within {CART_TOL * 100:g} cm and {np.rad2deg(ANGLE_TOL):g} deg "
-                              "of the set-point at the end")
-    return "not_settled", (f"still {cart * 100:.2g} cm / {np.rad2deg(angle):.2g} deg from the "
-                           f"set-point over the last {span:g} s")
+        return "stabilized", (
+            f"within {CART_TOL * 100:g} cm and {np.rad2deg(ANGLE_TOL):g} deg of the set-point at the end"
+        )
+    return "not_settled", (
+        f"still {cart * 100:.2g} cm / {np.rad2deg(angle):.2g} deg from the set-point over the last {span:g} s"
+    )
 
 
 def recovered(x_final: NDArray, finished: NDArray, x_ref: NDArray) -> NDArray[np.bool_]:
-    """"recovered" of runs with final states (n, 6) that ``finished`` (n,) without failing."""
+    """ "recovered" of runs with final states (n, 6) that ``finished`` (n,) without failing."""
     err = x_final - x_ref
-    return finished & (np.abs(err[:, 0]) <= CART_TOL) & \
-        (np.abs(err[:, [2, 4]]).max(axis=1) <= ANGLE_TOL)
+    return finished & (np.abs(err[:, 0]) <= CART_TOL) & (np.abs(err[:, [2, 4]]).max(axis=1) <= ANGLE_TOL)
 
 
 def settling_bands(x0: ArrayLike, x_ref: ArrayLike) -> NDArray[np.float64]:
@@ -138,8 +139,9 @@ def settling_bands(x0: ArrayLike, x_ref: ArrayLike) -> NDArray[np.float64]:
     return band
 
 
-def band_entry(t0: ArrayLike, t1: ArrayLike, d0: ArrayLike, d1: ArrayLike,
-               band: ArrayLike) -> NDArray[np.float64]:
+def band_entry(
+    t0: ArrayLike, t1: ArrayLike, d0: ArrayLike, d1: ArrayLike, band: ArrayLike
+) -> NDArray[np.float64]:
     """Time in [t0, t1] at which a deviation going linearly from d0 (outside ``|d| <= band``)
     to d1 (inside) enters the band; elementwise on arrays (signal units, s)."""
     d0 = np.asarray(d0, dtype=float)
@@ -148,8 +150,7 @@ def band_entry(t0: ArrayLike, t1: ArrayLike, d0: ArrayLike, d1: ArrayLike,
         return t0 + (np.asarray(t1) - t0) * (d0 - edge) / (d0 - np.asarray(d1))
 
 
-def band_settling_times(t: ArrayLike, x: ArrayLike, x_ref: ArrayLike,
-                        band: ArrayLike) -> NDArray[np.float64]:
+def band_settling_times(t: ArrayLike, x: ArrayLike, x_ref: ArrayLike, band: ArrayLike) -> NDArray[np.float64]:
     """Band settling time (3,) s of cart, theta1, theta2 from samples x (n, 6) at t (n,).
 
     The last time ``|x_i - x_ref_i|`` is outside ``band[i]`` (6,), interpolated into the band
@@ -394,8 +395,7 @@ def steady_state_error(y: ArrayLike, target: ArrayLike, tail: float = 0.05) -> f
         err = np.abs(np.mean(y_arr[..., -m:], axis=-1) - target_arr)
     except ValueError:
         raise ValueError(
-            f"target shape {target_arr.shape} does not broadcast to y.shape[:-1] "
-            f"{y_arr.shape[:-1]}"
+            f"target shape {target_arr.shape} does not broadcast to y.shape[:-1] {y_arr.shape[:-1]}"
         ) from None
     return float(err) if err.ndim == 0 else err
 

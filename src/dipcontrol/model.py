@@ -39,9 +39,11 @@ def solve_symmetric3(m11, m12, m13, m22, m23, m33, f1, f2, f3):
     c23 = m12 * m13 - m11 * m23
     c33 = m11 * m22 - m12 * m12
     inv_det = 1.0 / (m11 * c11 + m12 * c12 + m13 * c13)
-    return ((c11 * f1 + c12 * f2 + c13 * f3) * inv_det,
-            (c12 * f1 + c22 * f2 + c23 * f3) * inv_det,
-            (c13 * f1 + c23 * f2 + c33 * f3) * inv_det)
+    return (
+        (c11 * f1 + c12 * f2 + c13 * f3) * inv_det,
+        (c12 * f1 + c22 * f2 + c23 * f3) * inv_det,
+        (c13 * f1 + c23 * f2 + c33 * f3) * inv_det,
+    )
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,8 @@ def _states(x: np.ndarray | list) -> np.ndarray:
     if arr.shape[-1:] != (6,) or arr.ndim > 2:
         raise DipcontrolError(
             f"state must have shape (6,) or (N, 6) [x, xdot, theta1, theta1dot, theta2, theta2dot],"
-            f" got {arr.shape}")
+            f" got {arr.shape}"
+        )
     return arr
 
 
@@ -117,14 +120,14 @@ class DoublePendulumCart:
         """Points for drawing: ``cart, com1, hinge2, com2, tip`` -> (x, y) of shape (2,) or (N, 2), m."""
         s = _states(x)
         coords = np.broadcast_arrays(*gen.points(self._p, s[..., 0], s[..., 2], s[..., 4]))
-        return {name: np.stack([coords[2 * i], coords[2 * i + 1]], axis=-1)
-                for i, name in enumerate(POINT_NAMES)}
+        return {
+            name: np.stack([coords[2 * i], coords[2 * i + 1]], axis=-1) for i, name in enumerate(POINT_NAMES)
+        }
 
     def equilibrium(self, name: str = "upright", cart_position: float = 0.0) -> np.ndarray:
         """State (6,) of a named equilibrium: upright, down-down, up-down or down-up."""
         if name not in EQUILIBRIA:
-            raise DipcontrolError(
-                f"unknown equilibrium {name!r}; known: {', '.join(EQUILIBRIA)}")
+            raise DipcontrolError(f"unknown equilibrium {name!r}; known: {', '.join(EQUILIBRIA)}")
         th1, th2 = EQUILIBRIA[name]
         return np.array([cart_position, 0.0, th1, 0.0, th2, 0.0])
 
@@ -153,5 +156,6 @@ class DoublePendulumCart:
         b[vel, 0] = -minv @ dr_du
         c = np.zeros((3, 6))
         c[[0, 1, 2], pos] = 1.0
-        return LinearModel(A=a, B=b, C=c, D=np.zeros((3, 1)), x_eq=x0, u_eq=u0,
-                           params=self.params, equilibrium=name)
+        return LinearModel(
+            A=a, B=b, C=c, D=np.zeros((3, 1)), x_eq=x0, u_eq=u0, params=self.params, equilibrium=name
+        )

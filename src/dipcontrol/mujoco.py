@@ -41,8 +41,15 @@ from dipcontrol.sim.trajectory import Trajectory
 if TYPE_CHECKING:
     import mujoco as mj
 
-__all__ = ["ModelLayout", "load_model", "model_layout", "params_from_file", "params_from_model",
-           "simulate", "to_mjcf"]
+__all__ = [
+    "ModelLayout",
+    "load_model",
+    "model_layout",
+    "params_from_file",
+    "params_from_model",
+    "simulate",
+    "to_mjcf",
+]
 
 #: Relative tolerance of the geometric checks (axes, upright links, centres of mass on the line).
 GEOMETRY_TOL = 1e-9
@@ -56,8 +63,9 @@ def _mujoco():
     try:
         import mujoco
     except ImportError:
-        raise ConfigError("MuJoCo support needs the mujoco package: "
-                          "pip install 'dipcontrol[mujoco]'") from None
+        raise ConfigError(
+            "MuJoCo support needs the mujoco package: pip install 'dipcontrol[mujoco]'"
+        ) from None
     return mujoco
 
 
@@ -143,9 +151,11 @@ def _joint_of(mujoco, model: mj.MjModel, body: int, kind: Any, what: str) -> int
     joints = [j for j in range(model.njnt) if model.jnt_bodyid[j] == body]
     name = _name(mujoco, model, mujoco.mjtObj.mjOBJ_BODY, body)
     if len(joints) != 1 or model.jnt_type[joints[0]] != kind:
-        raise ConfigError(f"assumption failed: {what} body {name!r} must have exactly one "
-                          f"{'slide' if kind == mujoco.mjtJoint.mjJNT_SLIDE else 'hinge'} joint "
-                          f"(it has {len(joints)} joint(s))")
+        raise ConfigError(
+            f"assumption failed: {what} body {name!r} must have exactly one "
+            f"{'slide' if kind == mujoco.mjtJoint.mjJNT_SLIDE else 'hinge'} joint "
+            f"(it has {len(joints)} joint(s))"
+        )
     return joints[0]
 
 
@@ -154,8 +164,10 @@ def _find_bodies(mujoco, model, cart, links) -> tuple[int, int, int]:
     if cart is None:
         slides = [j for j in range(model.njnt) if model.jnt_type[j] == slide]
         if len(slides) != 1:
-            raise ConfigError(f"assumption failed: the model must have one slide joint (the cart), "
-                              f"it has {len(slides)}; name the cart body with cart=...")
+            raise ConfigError(
+                f"assumption failed: the model must have one slide joint (the cart), "
+                f"it has {len(slides)}; name the cart body with cart=..."
+            )
         b0 = int(model.jnt_bodyid[slides[0]])
     else:
         b0 = _body_id(mujoco, model, cart)
@@ -164,16 +176,19 @@ def _find_bodies(mujoco, model, cart, links) -> tuple[int, int, int]:
         b1s = [b for b in hinges if model.body_parentid[b] == b0]
         b2s = [b for b in hinges if b1s and model.body_parentid[b] == b1s[0]]
         if len(b1s) != 1 or len(b2s) != 1:
-            raise ConfigError("assumption failed: the model must have a hinge body on the cart and "
-                              "a hinge body on that one (the two links); name them with links=(...)")
+            raise ConfigError(
+                "assumption failed: the model must have a hinge body on the cart and "
+                "a hinge body on that one (the two links); name them with links=(...)"
+            )
         b1, b2 = b1s[0], b2s[0]
     else:
         if len(links) != 2:
             raise ConfigError(f"links must name two bodies (link 1, link 2), got {links!r}")
         b1, b2 = (_body_id(mujoco, model, n) for n in links)
         if model.body_parentid[b1] != b0 or model.body_parentid[b2] != b1:
-            raise ConfigError("assumption failed: link 1 must be a child body of the cart and "
-                              "link 2 a child body of link 1")
+            raise ConfigError(
+                "assumption failed: link 1 must be a child body of the cart and link 2 a child body of link 1"
+            )
     return b0, b1, b2
 
 
@@ -187,12 +202,15 @@ def _tip_site(mujoco, model, b2: int, tip: str | None) -> int:
     named = [s for s in sites if _name(mujoco, model, mujoco.mjtObj.mjOBJ_SITE, s) == "tip"]
     if named or len(sites) == 1:
         return (named or sites)[0]
-    raise ConfigError("assumption failed: link 2 needs a site at its tip (named 'tip', or its "
-                      f"only site) to give L2; it has {len(sites)} sites; name it with tip=...")
+    raise ConfigError(
+        "assumption failed: link 2 needs a site at its tip (named 'tip', or its "
+        f"only site) to give L2; it has {len(sites)} sites; name it with tip=..."
+    )
 
 
-def _inspect(model: mj.MjModel, cart: str | None, links: tuple[str, str] | None,
-             tip: str | None) -> tuple[Params, ModelLayout]:
+def _inspect(
+    model: mj.MjModel, cart: str | None, links: tuple[str, str] | None, tip: str | None
+) -> tuple[Params, ModelLayout]:
     mujoco = _mujoco()
     if not isinstance(model, mujoco.MjModel):
         raise ConfigError(f"expected a compiled mujoco.MjModel, got {type(model).__name__}")
@@ -203,24 +221,35 @@ def _inspect(model: mj.MjModel, cart: str | None, links: tuple[str, str] | None,
     j2 = _joint_of(mujoco, model, b2, mujoco.mjtJoint.mjJNT_HINGE, "link 2")
     joints = (j0, j1, j2)
     if model.nv != 3 or model.nq != 3:
-        raise ConfigError(f"assumption failed: exactly 3 degrees of freedom (the slide and two "
-                          f"hinges); the model has nq = {model.nq}, nv = {model.nv}")
-    extra = [_name(mujoco, model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)
-             if model.body_parentid[b] in (b0, b1, b2) and b not in (b1, b2)]
+        raise ConfigError(
+            f"assumption failed: exactly 3 degrees of freedom (the slide and two "
+            f"hinges); the model has nq = {model.nq}, nv = {model.nv}"
+        )
+    extra = [
+        _name(mujoco, model, mujoco.mjtObj.mjOBJ_BODY, b)
+        for b in range(model.nbody)
+        if model.body_parentid[b] in (b0, b1, b2) and b not in (b1, b2)
+    ]
     if extra:
-        raise ConfigError(f"assumption failed: no other body on the cart or the links; found "
-                          f"{', '.join(extra)} (merge it into its parent body)")
+        raise ConfigError(
+            f"assumption failed: no other body on the cart or the links; found "
+            f"{', '.join(extra)} (merge it into its parent body)"
+        )
     qpos = tuple(int(model.jnt_qposadr[j]) for j in joints)
     dof = tuple(int(model.jnt_dofadr[j]) for j in joints)
     for j, d in zip(joints, dof, strict=True):
         jname = _name(mujoco, model, mujoco.mjtObj.mjOBJ_JOINT, j)
-        for label, value in (("stiffness", model.jnt_stiffness[j]),
-                             ("armature (rotor inertia)", model.dof_armature[d]),
-                             ("frictionloss (Coulomb friction)", model.dof_frictionloss[d]),
-                             ("ref (qpos0)", model.qpos0[model.jnt_qposadr[j]])):
+        for label, value in (
+            ("stiffness", model.jnt_stiffness[j]),
+            ("armature (rotor inertia)", model.dof_armature[d]),
+            ("frictionloss (Coulomb friction)", model.dof_frictionloss[d]),
+            ("ref (qpos0)", model.qpos0[model.jnt_qposadr[j]]),
+        ):
             if value != 0:
-                raise ConfigError(f"assumption failed: joint {jname!r} has {label} {value:g}; "
-                                  "dipcontrol models none (set it to 0)")
+                raise ConfigError(
+                    f"assumption failed: joint {jname!r} has {label} {value:g}; "
+                    "dipcontrol models none (set it to 0)"
+                )
     for b, label in zip((b0, b1, b2), names, strict=True):
         if model.body_gravcomp[b] != 0:
             raise ConfigError(f"assumption failed: body {label!r} has gravcomp; dipcontrol models none")
@@ -236,10 +265,16 @@ def _inspect(model: mj.MjModel, cart: str | None, links: tuple[str, str] | None,
     ex, ey = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     axes = [np.array(data.xaxis[j]) for j in joints]
     signs = []
-    for axis, unit, label in zip(axes, (ex, ey, ey), ("the slide joint along x",
-                                                       "hinge 1 along y (planar motion)",
-                                                       "hinge 2 along y, parallel to hinge 1"),
-                                 strict=True):
+    for axis, unit, label in zip(
+        axes,
+        (ex, ey, ey),
+        (
+            "the slide joint along x",
+            "hinge 1 along y (planar motion)",
+            "hinge 2 along y, parallel to hinge 1",
+        ),
+        strict=True,
+    ):
         sign = 1.0 if axis @ unit >= 0 else -1.0
         if np.abs(axis - sign * unit).max() > GEOMETRY_TOL:
             raise ConfigError(f"assumption failed: {label}; its axis is {axis.round(12).tolist()}")
@@ -251,20 +286,26 @@ def _inspect(model: mj.MjModel, cart: str | None, links: tuple[str, str] | None,
     link1 = rot1 @ (hinge2_in_1 - np.array(model.jnt_pos[j1]))
     L1 = float(link1[2])
     if not (L1 > 0 and abs(link1[0]) <= GEOMETRY_TOL * L1):
-        raise ConfigError("assumption failed: link 1 upright at qpos = 0 (hinge 2 straight above "
-                          f"hinge 1); hinge 2 - hinge 1 = {link1.round(12).tolist()} m")
+        raise ConfigError(
+            "assumption failed: link 1 upright at qpos = 0 (hinge 2 straight above "
+            f"hinge 1); hinge 2 - hinge 1 = {link1.round(12).tolist()} m"
+        )
     site = _tip_site(mujoco, model, b2, tip)
     to_tip = rot2 @ (np.array(model.site_pos[site]) - np.array(model.jnt_pos[j2]))
     L2 = float(to_tip[2])
     if not (L2 > 0 and abs(to_tip[0]) <= GEOMETRY_TOL * L2):
-        raise ConfigError("assumption failed: link 2 upright at qpos = 0 (its tip site straight "
-                          f"above hinge 2); tip - hinge 2 = {to_tip.round(12).tolist()} m")
+        raise ConfigError(
+            "assumption failed: link 2 upright at qpos = 0 (its tip site straight "
+            f"above hinge 2); tip - hinge 2 = {to_tip.round(12).tolist()} m"
+        )
     coms, inertias = [], []
     for b, j, rot, length, i in ((b1, j1, rot1, L1, 1), (b2, j2, rot2, L2, 2)):
         com = rot @ (np.array(model.body_ipos[b]) - np.array(model.jnt_pos[j]))
         if com[2] < 0 or abs(com[0]) > GEOMETRY_TOL * length:
-            raise ConfigError(f"assumption failed: the centre of mass of link {i} on the line from "
-                              f"its hinge towards its end; com - hinge = {com.round(12).tolist()} m")
+            raise ConfigError(
+                f"assumption failed: the centre of mass of link {i} on the line from "
+                f"its hinge towards its end; com - hinge = {com.round(12).tolist()} m"
+            )
         coms.append(float(com[2]))
         principal = np.array(data.ximat[b]).reshape(3, 3)  # principal axes of the body's inertia
         inertias.append(float(principal[1] ** 2 @ np.array(model.body_inertia[b])))  # e_y' I e_y
@@ -272,34 +313,56 @@ def _inspect(model: mj.MjModel, cart: str | None, links: tuple[str, str] | None,
 
     actuator = force_per_ctrl = ctrl_range = None
     for a in range(model.nu):
-        if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == j0 \
-                and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED \
-                and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE \
-                and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE:
+        if (
+            model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+            and model.actuator_trnid[a, 0] == j0
+            and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+            and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+            and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+        ):
             actuator = a
             force_per_ctrl = float(model.actuator_gear[a, 0] * model.actuator_gainprm[a, 0])
             if model.actuator_ctrllimited[a]:
                 ctrl_range = (float(model.actuator_ctrlrange[a, 0]), float(model.actuator_ctrlrange[a, 1]))
             break
-    track = ((float(model.jnt_range[j0, 0]), float(model.jnt_range[j0, 1]))
-             if model.jnt_limited[j0] else None)
+    track = (float(model.jnt_range[j0, 0]), float(model.jnt_range[j0, 1])) if model.jnt_limited[j0] else None
     try:
-        params = Params(M=float(model.body_mass[b0]), m1=float(model.body_mass[b1]),
-                        m2=float(model.body_mass[b2]), L1=L1, L2=L2, l1=coms[0], l2=coms[1],
-                        J1=inertias[0], J2=inertias[1], g=g, b0=damping[0], b1=damping[1],
-                        b2=damping[2])
+        params = Params(
+            M=float(model.body_mass[b0]),
+            m1=float(model.body_mass[b1]),
+            m2=float(model.body_mass[b2]),
+            L1=L1,
+            L2=L2,
+            l1=coms[0],
+            l2=coms[1],
+            J1=inertias[0],
+            J2=inertias[1],
+            g=g,
+            b0=damping[0],
+            b1=damping[1],
+            b2=damping[2],
+        )
     except ParameterError as exc:
         raise ConfigError(f"the MuJoCo model gives invalid parameters: {exc}") from None
-    layout = ModelLayout(cart=names[0], links=(names[1], names[2]),
-                         tip=_name(mujoco, model, mujoco.mjtObj.mjOBJ_SITE, site), qpos=qpos,
-                         dof=dof, signs=tuple(signs), actuator=actuator,
-                         force_per_ctrl=force_per_ctrl, ctrl_range=ctrl_range, track=track,
-                         timestep=float(model.opt.timestep))
+    layout = ModelLayout(
+        cart=names[0],
+        links=(names[1], names[2]),
+        tip=_name(mujoco, model, mujoco.mjtObj.mjOBJ_SITE, site),
+        qpos=qpos,
+        dof=dof,
+        signs=tuple(signs),
+        actuator=actuator,
+        force_per_ctrl=force_per_ctrl,
+        ctrl_range=ctrl_range,
+        track=track,
+        timestep=float(model.opt.timestep),
+    )
     return params, layout
 
 
-def params_from_model(model: mj.MjModel, cart: str | None = None,
-                      links: tuple[str, str] | None = None, tip: str | None = None) -> Params:
+def params_from_model(
+    model: mj.MjModel, cart: str | None = None, links: tuple[str, str] | None = None, tip: str | None = None
+) -> Params:
     """:class:`Params` of a compiled MuJoCo cart-double-pendulum (see the module docstring).
 
     Parameters
@@ -319,8 +382,9 @@ def params_from_model(model: mj.MjModel, cart: str | None = None,
     return _inspect(model, cart, links, tip)[0]
 
 
-def model_layout(model: mj.MjModel, cart: str | None = None, links: tuple[str, str] | None = None,
-                 tip: str | None = None) -> ModelLayout:
+def model_layout(
+    model: mj.MjModel, cart: str | None = None, links: tuple[str, str] | None = None, tip: str | None = None
+) -> ModelLayout:
     """The :class:`ModelLayout` of a model (same arguments and checks as :func:`params_from_model`)."""
     return _inspect(model, cart, links, tip)[1]
 
@@ -334,8 +398,14 @@ def _f(value: float) -> str:
     return repr(float(value))  # the shortest text that reads back as the same double
 
 
-def to_mjcf(params: Params, *, timestep: float = DEFAULT_TIMESTEP, u_max: float | None = None,
-            x_max: float | None = None, name: str = "dipcontrol") -> str:
+def to_mjcf(
+    params: Params,
+    *,
+    timestep: float = DEFAULT_TIMESTEP,
+    u_max: float | None = None,
+    x_max: float | None = None,
+    name: str = "dipcontrol",
+) -> str:
     """An MJCF model (XML text) with the dynamics of ``params``.
 
     Bodies ``cart``, ``pole``, ``pole2`` (Gymnasium's names) with joints ``slider`` (along x,
@@ -350,8 +420,10 @@ def to_mjcf(params: Params, *, timestep: float = DEFAULT_TIMESTEP, u_max: float 
         raise ConfigError(f"to_mjcf needs Params, got {type(params).__name__}")
     for i, J in ((1, params.J1), (2, params.J2)):
         if J <= 0:
-            raise ParameterError(f"parameter J{i}=0: MuJoCo needs every moving body to have an "
-                                 f"inertia > 0; give J{i} > 0 to write an MJCF model")
+            raise ParameterError(
+                f"parameter J{i}=0: MuJoCo needs every moving body to have an "
+                f"inertia > 0; give J{i} > 0 to write an MJCF model"
+            )
     if not (timestep > 0 and math.isfinite(timestep)):
         raise ConfigError(f"timestep must be > 0 s, got {timestep!r}")
     p = params
@@ -398,11 +470,21 @@ def to_mjcf(params: Params, *, timestep: float = DEFAULT_TIMESTEP, u_max: float 
 """
 
 
-def simulate(plant: Params | mj.MjModel, controller: Controller, x0: Any, t_final: float,
-             x_ref: Any = None, u_max: float | None = None, x_max: float | None = None,
-             dt_out: float = 0.01, timestep: float = DEFAULT_TIMESTEP,
-             fall_angle: float | None = np.pi / 2, cost_weights: tuple[Any, Any] | None = None,
-             max_wall_time: float = 20.0, error_weight: Any = PAPER_ERROR_WEIGHT) -> Trajectory:
+def simulate(
+    plant: Params | mj.MjModel,
+    controller: Controller,
+    x0: Any,
+    t_final: float,
+    x_ref: Any = None,
+    u_max: float | None = None,
+    x_max: float | None = None,
+    dt_out: float = 0.01,
+    timestep: float = DEFAULT_TIMESTEP,
+    fall_angle: float | None = np.pi / 2,
+    cost_weights: tuple[Any, Any] | None = None,
+    max_wall_time: float = 20.0,
+    error_weight: Any = PAPER_ERROR_WEIGHT,
+) -> Trajectory:
     """The closed loop simulated by MuJoCo (``mj_step``, RK4) instead of dipcontrol's integrators.
 
     Parameters
@@ -422,11 +504,12 @@ def simulate(plant: Params | mj.MjModel, controller: Controller, x0: Any, t_fina
     """
     mujoco = _mujoco()
     if not isinstance(controller, Controller):
-        raise ConfigError(f"controller {type(controller).__name__} does not follow the controller "
-                          "contract (dipcontrol.contract.Controller)")
+        raise ConfigError(
+            f"controller {type(controller).__name__} does not follow the controller "
+            "contract (dipcontrol.contract.Controller)"
+        )
     if controller.estimator is not None:
-        raise ConfigError("the MuJoCo engine runs state feedback; simulate an LQG with "
-                          "dipcontrol.simulate")
+        raise ConfigError("the MuJoCo engine runs state feedback; simulate an LQG with dipcontrol.simulate")
     if isinstance(plant, Params):
         model = mujoco.MjModel.from_xml_string(to_mjcf(plant, timestep=timestep))
         params = plant
@@ -434,10 +517,20 @@ def simulate(plant: Params | mj.MjModel, controller: Controller, x0: Any, t_fina
         params = params_from_model(plant)
         model = plant.__copy__()
     layout = model_layout(model)
-    loop = ClosedLoop.build(DoublePendulumCart(params), controller, x0, t_final, x_ref=x_ref,
-                            u_max=u_max, x_max=x_max, dt_out=dt_out, fall_angle=fall_angle,
-                            cost_weights=cost_weights, max_wall_time=max_wall_time,
-                            error_weight=error_weight)
+    loop = ClosedLoop.build(
+        DoublePendulumCart(params),
+        controller,
+        x0,
+        t_final,
+        x_ref=x_ref,
+        u_max=u_max,
+        x_max=x_max,
+        dt_out=dt_out,
+        fall_angle=fall_angle,
+        cost_weights=cost_weights,
+        max_wall_time=max_wall_time,
+        error_weight=error_weight,
+    )
     Ts = loop.controller.sample_time
     n_sub = 1 if Ts is None else max(1, math.ceil(Ts / timestep - 1e-9))
     h = timestep if Ts is None else Ts / n_sub
@@ -463,8 +556,7 @@ def simulate(plant: Params | mj.MjModel, controller: Controller, x0: Any, t_fina
 
     def continuous_law(m: mj.MjModel, d: mj.MjData) -> None:
         # MuJoCo calls this at every stage of its RK4 step: the law sees the stage's state
-        d.qfrc_applied[layout.dof[0]] = layout.cart_force(
-            loop.force(d.time, layout.state(d.qpos, d.qvel)))
+        d.qfrc_applied[layout.dof[0]] = layout.cart_force(loop.force(d.time, layout.state(d.qpos, d.qvel)))
 
     if Ts is None:
         mujoco.set_mjcb_control(continuous_law)
@@ -500,6 +592,15 @@ def simulate(plant: Params | mj.MjModel, controller: Controller, x0: Any, t_fina
     ts.append(t)
     zs.append(z.copy())
     us.append(u)
-    return loop.finish(np.array(ts), np.array(zs), np.array(us), status, message, t_event,
-                       engine="mujoco", method="mujoco-rk4", dt=h,
-                       mujoco_version=mujoco.__version__)
+    return loop.finish(
+        np.array(ts),
+        np.array(zs),
+        np.array(us),
+        status,
+        message,
+        t_event,
+        engine="mujoco",
+        method="mujoco-rk4",
+        dt=h,
+        mujoco_version=mujoco.__version__,
+    )

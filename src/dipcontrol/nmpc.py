@@ -154,17 +154,36 @@ class NMPC:
     name : label
     """
 
-    def __init__(self, params: Params | None = None, horizon: int = 25, sample_time: float = 0.02,
-                 Q: Any = None, R: Any = None, P: Any = None, u_max: float | None = 20.0,
-                 x_max: float | None = 0.5, x_margin: float = 0.005, plan: Plan | None = None,
-                 x_ref: Any = None, substeps: int = 2, solver: str = "daqp", max_iter: int = 1,
-                 max_iter_cold: int = 20, tol: float = 1e-6, rho1: float = 1e4, rho2: float = 1e4,
-                 jit: bool = True, name: str = "nmpc") -> None:
+    def __init__(
+        self,
+        params: Params | None = None,
+        horizon: int = 25,
+        sample_time: float = 0.02,
+        Q: Any = None,
+        R: Any = None,
+        P: Any = None,
+        u_max: float | None = 20.0,
+        x_max: float | None = 0.5,
+        x_margin: float = 0.005,
+        plan: Plan | None = None,
+        x_ref: Any = None,
+        substeps: int = 2,
+        solver: str = "daqp",
+        max_iter: int = 1,
+        max_iter_cold: int = 20,
+        tol: float = 1e-6,
+        rho1: float = 1e4,
+        rho2: float = 1e4,
+        jit: bool = True,
+        name: str = "nmpc",
+    ) -> None:
         self.params = params if params is not None else Params()
         self.horizon = check.count("horizon", horizon, minimum=1)
         if self.horizon > MAX_HORIZON:
-            raise ConfigError(f"horizon {horizon} is more than the {MAX_HORIZON} steps the dense "
-                              "condensed QP allows; use a longer sample_time")
+            raise ConfigError(
+                f"horizon {horizon} is more than the {MAX_HORIZON} steps the dense "
+                "condensed QP allows; use a longer sample_time"
+            )
         self._Ts = float(check.positive("sample_time", sample_time, unit="s"))
         self.substeps = check.count("substeps", substeps, minimum=1)
         Qm, Rm = check_weights(DEFAULT_Q if Q is None else Q, DEFAULT_R if R is None else R, 6)
@@ -242,22 +261,55 @@ class NMPC:
         target = check.state("x_ref", x_ref)
         if np.array_equal(target, self._x_ref):
             return self
-        return NMPC(self.params, self.horizon, self._Ts, self.Q, self.R, self.P, self.u_max,
-                    self.x_max, self.x_margin, self.plan, target, self.substeps, self.solver,
-                    self.max_iter, self.max_iter_cold, self.tol, self.rho1, self.rho2, self.jit,
-                    self.name)
+        return NMPC(
+            self.params,
+            self.horizon,
+            self._Ts,
+            self.Q,
+            self.R,
+            self.P,
+            self.u_max,
+            self.x_max,
+            self.x_margin,
+            self.plan,
+            target,
+            self.substeps,
+            self.solver,
+            self.max_iter,
+            self.max_iter_cold,
+            self.tol,
+            self.rho1,
+            self.rho2,
+            self.jit,
+            self.name,
+        )
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: design, solver and the statistics of the last run."""
         out: dict[str, Any] = {
-            "type": "nmpc", "name": self.name, "sample_time": self._Ts, "horizon": self.horizon,
-            "substeps": self.substeps, "solver": self.solver, "max_iter": self.max_iter,
-            "max_iter_cold": self.max_iter_cold, "tol": self.tol,
-            "Q": self.Q.tolist(), "R": self.R, "P": self.P.tolist(), "u_max": self.u_max,
-            "x_max": self.x_max, "x_margin": self.x_margin, "rho1": self.rho1, "rho2": self.rho2,
-            "jit": self.jit, "compiled": self.solver in QP_SOLVERS and self.jit
+            "type": "nmpc",
+            "name": self.name,
+            "sample_time": self._Ts,
+            "horizon": self.horizon,
+            "substeps": self.substeps,
+            "solver": self.solver,
+            "max_iter": self.max_iter,
+            "max_iter_cold": self.max_iter_cold,
+            "tol": self.tol,
+            "Q": self.Q.tolist(),
+            "R": self.R,
+            "P": self.P.tolist(),
+            "u_max": self.u_max,
+            "x_max": self.x_max,
+            "x_margin": self.x_margin,
+            "rho1": self.rho1,
+            "rho2": self.rho2,
+            "jit": self.jit,
+            "compiled": self.solver in QP_SOLVERS
+            and self.jit
             and _functions(self.horizon, self.substeps, self._Ts, True)["jit"],
-            "x_ref": self._x_ref.tolist(), "tracks_plan": self.plan is not None,
+            "x_ref": self._x_ref.tolist(),
+            "tracks_plan": self.plan is not None,
         }
         if self.stats.t:
             out["solve_stats"] = self.statistics().to_dict()
@@ -292,13 +344,19 @@ class NMPC:
         sqp = np.array(s.sqp_iterations, dtype=float)
         qp = np.array(s.qp_iterations, dtype=float)
         return SolveStatistics(
-            solver=self.solver, steps=len(ms), sample_time_ms=self._Ts * 1e3,
-            median_ms=_pct(ms, 50), p95_ms=_pct(ms, 95), max_ms=float(ms.max()) if ms.size else math.nan,
+            solver=self.solver,
+            steps=len(ms),
+            sample_time_ms=self._Ts * 1e3,
+            median_ms=_pct(ms, 50),
+            p95_ms=_pct(ms, 95),
+            max_ms=float(ms.max()) if ms.size else math.nan,
             over_period=int(np.sum(ms > self._Ts * 1e3)),
-            fallbacks=sum(1 for f in s.fallback if f), statuses=statuses,
+            fallbacks=sum(1 for f in s.fallback if f),
+            statuses=statuses,
             mean_sqp_iterations=float(sqp.mean()) if sqp.size else math.nan,
             max_sqp_iterations=int(sqp.max()) if sqp.size else 0,
-            mean_qp_iterations=float(qp.mean()) if qp.size else math.nan)
+            mean_qp_iterations=float(qp.mean()) if qp.size else math.nan,
+        )
 
     # ------------------------------------------------------------------ reference
 
@@ -382,7 +440,8 @@ class NMPC:
             self._X[0] = x
             return
         X, U = _functions(self.horizon, self.substeps, self._Ts, self.jit)["lqr_rollout"](
-            x, self._p, self.lqr.K[0], self._x_ref, self.u_max if self.u_max is not None else 1e9)
+            x, self._p, self.lqr.K[0], self._x_ref, self.u_max if self.u_max is not None else 1e9
+        )
         self._X, self._U = np.array(X).T, np.array(U).ravel()
 
     # ------------------------------------------------------------------ condensed GN-SQP
@@ -411,14 +470,20 @@ class NMPC:
             H[:N, :N] = 2 * (self.R * np.eye(N) + G1.reshape(6 * N, N).T @ WG.reshape(6 * N, N))
             H[N, N] = 2 * self.rho2
             g = np.append(2 * (self.R * (self._U - Ur) + np.einsum("kin,ki->n", WG, e)), self.rho1)
-            args = {"h": H, "g": g, "lbx": np.append(-umax - self._U, 0.0),
-                    "ubx": np.append(umax - self._U, np.inf)}
+            args = {
+                "h": H,
+                "g": g,
+                "lbx": np.append(-umax - self._U, 0.0),
+                "ubx": np.append(umax - self._U, np.inf),
+            }
             if track:
                 # x_k + s >= -xlim and x_k - s <= xlim at nodes 1..N (one slack s >= 0)
                 Gx, xnom, one = G1[:, 0, :], self._X[1:, 0] + c[1:, 0], np.ones((N, 1))
-                args.update(a=np.block([[Gx, one], [Gx, -one]]),
-                            lba=np.concatenate([-xlim - xnom, np.full(N, -np.inf)]),
-                            uba=np.concatenate([np.full(N, np.inf), xlim - xnom]))
+                args.update(
+                    a=np.block([[Gx, one], [Gx, -one]]),
+                    lba=np.concatenate([-xlim - xnom, np.full(N, -np.inf)]),
+                    uba=np.concatenate([np.full(N, np.inf), xlim - xnom]),
+                )
             sol = qp(**args)
             st = qp.stats()
             qp_total += int(st.get("iter_count", st.get("n_iter", 0)) or 0)
@@ -446,11 +511,21 @@ class NMPC:
         lbw[iu], ubw[iu], lbw[isl] = -umax, umax, 0.0
         w0 = np.zeros(nw)
         for k in range(N + 1):
-            w0[8 * k:8 * k + 6] = self._X[k]
+            w0[8 * k : 8 * k + 6] = self._X[k]
         w0[:6] = x
         w0[iu] = self._U
-        pvec = np.concatenate([x, Xr.ravel(), Ur, self._p, self.Q.ravel(order="F"), [self.R],
-                               self.P.ravel(order="F"), [xlim, self.rho1, self.rho2]])
+        pvec = np.concatenate(
+            [
+                x,
+                Xr.ravel(),
+                Ur,
+                self._p,
+                self.Q.ravel(order="F"),
+                [self.R],
+                self.P.ravel(order="F"),
+                [xlim, self.rho1, self.rho2],
+            ]
+        )
         ng = 6 * (N + 1) + (2 * N if track else 0)
         lbg, ubg = np.zeros(ng), np.zeros(ng)
         if track:
@@ -468,7 +543,7 @@ class NMPC:
         ok = bool(st.get("success", False)) or ("max" in status.lower() and "iter" in status.lower())
         if not ok or not np.all(np.isfinite(w)):
             return False, status, it, 0
-        self._X = np.array([w[8 * k:8 * k + 6] for k in range(N + 1)])
+        self._X = np.array([w[8 * k : 8 * k + 6] for k in range(N + 1)])
         self._U = w[iu]
         self._nlp_lam = (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
         return True, status, it, 0
@@ -517,9 +592,17 @@ def _stage_functions(substeps: int, jit: bool = False) -> dict[str, Any]:
     compiled = False
     if jit:
         try:
-            lin = ca.Function("dip_rk4_lin_jit", [x, u, p, Ts], outputs,
-                              {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                               "jit_options": {"flags": ["-O1"], "verbose": False}})
+            lin = ca.Function(
+                "dip_rk4_lin_jit",
+                [x, u, p, Ts],
+                outputs,
+                {
+                    "jit": True,
+                    "compiler": "shell",
+                    "jit_cleanup": True,
+                    "jit_options": {"flags": ["-O1"], "verbose": False},
+                },
+            )
             compiled = True
         except RuntimeError:  # no working C compiler: the virtual machine
             pass
@@ -547,13 +630,13 @@ def _functions(N: int, substeps: int, Ts: float, jit: bool = False) -> dict[str,
         uk = ca.fmin(ca.fmax(-ca.dot(K, xs[-1] - xr), -umax), umax)
         us.append(uk)
         xs.append(st["phi"](xs[-1], uk, p, Ts))
-    rollout = ca.Function("nmpc_lqr_rollout", [x0, p, K, xr, umax],
-                          [ca.horzcat(*xs), ca.vertcat(*us)])
+    rollout = ca.Function("nmpc_lqr_rollout", [x0, p, K, xr, umax], [ca.horzcat(*xs), ca.vertcat(*us)])
     return {"lin_map": lin_map, "lqr_rollout": rollout, "jit": st["jit"]}
 
 
-def condense(x0: np.ndarray, Xb: np.ndarray, Ub: np.ndarray, F: np.ndarray, A: np.ndarray,
-             B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def condense(
+    x0: np.ndarray, Xb: np.ndarray, Ub: np.ndarray, F: np.ndarray, A: np.ndarray, B: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Condensing of the multiple-shooting linearisation: ``dX_k = c_k + G_k du``.
 
     ``dx_0 = x0 - Xb_0``, ``dx_{k+1} = A_k dx_k + B_k du_k + d_k`` with the defect
@@ -587,8 +670,10 @@ def _qp_solver(N: int, plugin: str, track: bool) -> Any:
     elif plugin == "qrqp":
         opts.update(print_iter=False, print_header=False, print_info=False)
     elif plugin == "osqp":
-        opts.update(osqp={"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8, "polish": True,
-                          "max_iter": 4000}, warm_start_primal=True)
+        opts.update(
+            osqp={"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8, "polish": True, "max_iter": 4000},
+            warm_start_primal=True,
+        )
     return ca.conic("nmpc_qp", plugin, {"h": H, "a": A}, opts)
 
 
@@ -612,38 +697,62 @@ def _nlp_solver(N: int, substeps: int, Ts: float, plugin: str, max_iter: int, tr
     sizes = [6, 6 * (N + 1), N, N_PARAMS, 36, 1, 36, 1, 1, 1]
     parts, o = [], 0
     for n in sizes:
-        parts.append(par[o:o + n])
+        parts.append(par[o : o + n])
         o += n
     x0, Xr, Ur, p, Qv, R, Pv, xlim, rho1, rho2 = parts
     Q, P = ca.reshape(Qv, 6, 6), ca.reshape(Pv, 6, 6)
-    X = [w[8 * k:8 * k + 6] for k in range(N + 1)]
+    X = [w[8 * k : 8 * k + 6] for k in range(N + 1)]
     U = [w[8 * k + 6] for k in range(N)]
     S = [w[8 * k + 7] for k in range(N)]
     J = 0
     g, eq = [X[0] - x0], [True] * 6
     for k in range(N):
-        e = X[k] - Xr[6 * k:6 * k + 6]
+        e = X[k] - Xr[6 * k : 6 * k + 6]
         J += ca.bilin(Q, e, e) + R * (U[k] - Ur[k]) ** 2 + rho1 * S[k] + rho2 * S[k] ** 2
         if track:
             g.append(ca.vertcat(-X[k][0] - S[k] - xlim, X[k][0] - S[k] - xlim))
             eq += [False, False]
         g.append(X[k + 1] - phi(X[k], U[k], p, Ts))
         eq += [True] * 6
-    eN = X[N] - Xr[6 * N:]
+    eN = X[N] - Xr[6 * N :]
     J += ca.bilin(P, eN, eN)
     nlp = {"x": w, "p": par, "f": J, "g": ca.vertcat(*g)}
     opts: dict[str, Any] = {"print_time": False, "error_on_fail": False}
     if plugin == "ipopt":
-        opts.update({"ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
-                     "ipopt.warm_start_init_point": "yes", "ipopt.tol": 1e-6,
-                     "ipopt.linear_solver": "mumps"})
+        opts.update(
+            {
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": max_iter,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.tol": 1e-6,
+                "ipopt.linear_solver": "mumps",
+            }
+        )
     elif plugin == "sqpmethod":
-        opts.update({"qpsol": "qrqp", "max_iter": max_iter, "print_header": False,
-                     "print_iteration": False, "print_status": False,
-                     "qpsol_options": {"print_iter": False, "print_header": False,
-                                       "print_info": False, "error_on_fail": False},
-                     "hessian_approximation": "exact", "convexify_strategy": "regularize"})
+        opts.update(
+            {
+                "qpsol": "qrqp",
+                "max_iter": max_iter,
+                "print_header": False,
+                "print_iteration": False,
+                "print_status": False,
+                "qpsol_options": {
+                    "print_iter": False,
+                    "print_header": False,
+                    "print_info": False,
+                    "error_on_fail": False,
+                },
+                "hessian_approximation": "exact",
+                "convexify_strategy": "regularize",
+            }
+        )
     else:  # fatrop
-        opts.update({"structure_detection": "auto", "equality": eq,
-                     "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-6}})
+        opts.update(
+            {
+                "structure_detection": "auto",
+                "equality": eq,
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "tol": 1e-6},
+            }
+        )
     return ca.nlpsol("nmpc_nlp", plugin, nlp, opts)

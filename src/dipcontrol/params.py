@@ -17,10 +17,9 @@ from dipcontrol.errors import ParameterError
 from dipcontrol.serialization import read_toml
 
 _PRESETS: dict[str, str] = {
-    "habib-ayankoso": "Habib & Ayankoso, Table I, with the geometry of eqs. (5)-(6): "
-                      "l = L, J = 0.005 kg m^2",
+    "habib-ayankoso": "Habib & Ayankoso, Table I, with the geometry of eqs. (5)-(6): l = L, J = 0.005 kg m^2",
     "uniform-rods": "Table I masses and lengths as uniform slender rods: l = L/2, J = m L^2/12 "
-                    "(the Japanese derivation's convention)",
+    "(the Japanese derivation's convention)",
 }
 
 
@@ -68,8 +67,7 @@ class Params:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(
-                    f"parameter {field.name}={value!r} is not a number; give a float")
+                raise ParameterError(f"parameter {field.name}={value!r} is not a number; give a float")
             if not math.isfinite(value):
                 raise ParameterError(f"parameter {field.name}={value!r} must be finite")
             object.__setattr__(self, field.name, float(value))
@@ -81,7 +79,8 @@ class Params:
             if getattr(self, f"J{i}") == 0 and getattr(self, f"l{i}") == 0:
                 raise ParameterError(
                     f"parameters J{i}=0 and l{i}=0: link {i} has no inertia about its hinge "
-                    f"(the mass matrix is singular); make J{i} > 0 or l{i} > 0")
+                    f"(the mass matrix is singular); make J{i} > 0 or l{i} > 0"
+                )
 
     # ---------------------------------------------------------------- constructors
     @classmethod
@@ -96,17 +95,39 @@ class Params:
             return cls()
         if name == "uniform-rods":
             base = cls()
-            return cls.uniform_rods(M=base.M, m1=base.m1, m2=base.m2, L1=base.L1, L2=base.L2,
-                                    g=base.g)
-        raise ParameterError(
-            f"unknown preset {name!r}; known presets: {', '.join(sorted(_PRESETS))}")
+            return cls.uniform_rods(M=base.M, m1=base.m1, m2=base.m2, L1=base.L1, L2=base.L2, g=base.g)
+        raise ParameterError(f"unknown preset {name!r}; known presets: {', '.join(sorted(_PRESETS))}")
 
     @classmethod
-    def uniform_rods(cls, *, M: float, m1: float, m2: float, L1: float, L2: float,
-                     g: float = 9.8, b0: float = 0.0, b1: float = 0.0, b2: float = 0.0) -> Params:
+    def uniform_rods(
+        cls,
+        *,
+        M: float,
+        m1: float,
+        m2: float,
+        L1: float,
+        L2: float,
+        g: float = 9.8,
+        b0: float = 0.0,
+        b1: float = 0.0,
+        b2: float = 0.0,
+    ) -> Params:
         """Links as uniform slender rods: ``l = L/2``, ``J = m L^2 / 12``."""
-        return cls(M=M, m1=m1, m2=m2, L1=L1, L2=L2, l1=L1 / 2, l2=L2 / 2,
-                   J1=m1 * L1**2 / 12, J2=m2 * L2**2 / 12, g=g, b0=b0, b1=b1, b2=b2)
+        return cls(
+            M=M,
+            m1=m1,
+            m2=m2,
+            L1=L1,
+            L2=L2,
+            l1=L1 / 2,
+            l2=L2 / 2,
+            J1=m1 * L1**2 / 12,
+            J2=m2 * L2**2 / 12,
+            g=g,
+            b0=b0,
+            b1=b1,
+            b2=b2,
+        )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Params:
@@ -123,7 +144,8 @@ class Params:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ParameterError(
-                f"unknown parameter(s) {', '.join(unknown)}; known: preset, {', '.join(known)}")
+                f"unknown parameter(s) {', '.join(unknown)}; known: preset, {', '.join(known)}"
+            )
         return dataclasses.replace(base, **data)
 
     @classmethod

@@ -45,17 +45,29 @@ def signal_metrics(traj: Trajectory) -> dict[str, dict[str, Any]]:
     step = abs(targets[0] - float(traj.x[0, 0]))
     completed = traj.status in ("stabilized", "not_settled") and len(traj.t) >= 2
     bands = settling_bands(traj.x[0], traj.x_ref)
-    band_times = band_settling_times(traj.t, traj.x, traj.x_ref, bands) if completed \
-        else np.full(3, np.nan)
+    band_times = band_settling_times(traj.t, traj.x, traj.x_ref, bands) if completed else np.full(3, np.nan)
     out: dict[str, dict[str, Any]] = {}
     for i, (name, target) in enumerate(zip(SIGNALS, targets, strict=True)):
         y = traj.y[:, i]
         # A run that fell has no step response to measure: its metrics are NaN, not numbers.
         info = step_info(traj.t, y).to_dict() if completed else {}
         sse = steady_state_error(y, target) if completed else float("nan")
-        row: dict[str, Any] = {k: info.get(k, float("nan")) for k in (
-            "rise_time", "settling_time", "transient_time", "peak", "peak_time", "overshoot",
-            "undershoot", "settling_min", "settling_max", "yfinal", "settling_band")}
+        row: dict[str, Any] = {
+            k: info.get(k, float("nan"))
+            for k in (
+                "rise_time",
+                "settling_time",
+                "transient_time",
+                "peak",
+                "peak_time",
+                "overshoot",
+                "undershoot",
+                "settling_min",
+                "settling_max",
+                "yfinal",
+                "settling_band",
+            )
+        }
         outside_at_end = completed and abs(traj.x[-1, 2 * i] - traj.x_ref[2 * i]) > bands[2 * i]
         row["band_settling_time"] = float("nan") if outside_at_end else float(band_times[i])
         row["steady_state_error"] = sse
@@ -83,12 +95,16 @@ def evaluate(traj: Trajectory, R: float | None = None) -> dict[str, Any]:
     itse = traj.integrals["itse"]
     signals = signal_metrics(traj)
     passed = traj.status == "stabilized" and all(
-        all(row["requirements"].values()) for row in signals.values())
+        all(row["requirements"].values()) for row in signals.values()
+    )
     return {
-        "status": traj.status, "message": traj.message,
+        "status": traj.status,
+        "message": traj.message,
         "t_event": traj.t_event if np.isfinite(traj.t_event) else None,
-        "settling_definitions": {"settling_time": SETTLING_DEFINITIONS["stepinfo"],
-                                 "band_settling_time": SETTLING_DEFINITIONS["band"]},
+        "settling_definitions": {
+            "settling_time": SETTLING_DEFINITIONS["stepinfo"],
+            "band_settling_time": SETTLING_DEFINITIONS["band"],
+        },
         "signals": signals,
         "max_abs_u": max_abs(traj.u[np.isfinite(traj.u)]) if np.isfinite(traj.u).any() else None,
         "j_optim": {"effort": effort, "itse": itse, "total": effort + itse},

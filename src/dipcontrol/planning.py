@@ -115,11 +115,18 @@ class SolverStats:
         return self.starts_converged / self.starts_tried if self.starts_tried else float("nan")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"converged": self.converged, "iterations": self.iterations,
-                "solve_seconds": self.solve_seconds, "starts_tried": self.starts_tried,
-                "starts_converged": self.starts_converged, "solves": self.solves,
-                "solver": self.solver, "return_status": self.return_status,
-                "objective": self.objective, "bisection": [list(b) for b in self.bisection]}
+        return {
+            "converged": self.converged,
+            "iterations": self.iterations,
+            "solve_seconds": self.solve_seconds,
+            "starts_tried": self.starts_tried,
+            "starts_converged": self.starts_converged,
+            "solves": self.solves,
+            "solver": self.solver,
+            "return_status": self.return_status,
+            "objective": self.objective,
+            "bisection": [list(b) for b in self.bisection],
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,8 +237,15 @@ class Plan:
         s = np.where(tc >= self.T, 1.0, (tc - k * h) / h)  # exactly the last knot from T on
         return k, s, h
 
-    def controller(self, Q: Any = None, R: Any = None, Qf: Any = None, dt: float = 0.005,
-                   sample_time: float | None = None, name: str = "swingup-tvlqr") -> TimeVaryingFeedback:
+    def controller(
+        self,
+        Q: Any = None,
+        R: Any = None,
+        Qf: Any = None,
+        dt: float = 0.005,
+        sample_time: float | None = None,
+        name: str = "swingup-tvlqr",
+    ) -> TimeVaryingFeedback:
         """The tracking controller: TVLQR along the plan, handing off to the upright LQR at T.
 
         See :func:`dipcontrol.tvlqr.tvlqr` for ``Q``, ``R`` (defaults
@@ -240,8 +254,18 @@ class Plan:
         """
         from dipcontrol.tvlqr import tvlqr
 
-        return tvlqr(self.params, self.state_at, self.force_at, self.T, Q=Q, R=R, Qf=Qf, dt=dt,
-                     sample_time=sample_time, name=name)
+        return tvlqr(
+            self.params,
+            self.state_at,
+            self.force_at,
+            self.T,
+            Q=Q,
+            R=R,
+            Qf=Qf,
+            dt=dt,
+            sample_time=sample_time,
+            name=name,
+        )
 
     def open_loop(self) -> Any:
         """The plan's force as an open-loop schedule (:class:`~dipcontrol.controllers.OpenLoop`)."""
@@ -249,9 +273,15 @@ class Plan:
 
         return OpenLoop(force=lambda t: float(self.force_at(t)), x_ref=self.x_goal, name="plan-open-loop")
 
-    def simulate(self, t_final: float | None = None, params: Params | None = None,
-                 x0: Any = None, controller: Any = None, effects: RigEffects | None = None,
-                 **kwargs: Any) -> Trajectory:
+    def simulate(
+        self,
+        t_final: float | None = None,
+        params: Params | None = None,
+        x0: Any = None,
+        controller: Any = None,
+        effects: RigEffects | None = None,
+        **kwargs: Any,
+    ) -> Trajectory:
         """Closed loop of :meth:`controller` (or ``controller``) on the nonlinear plant.
 
         ``t_final`` default ``T + 3`` s; ``params`` the simulated plant (default the plan's);
@@ -264,17 +294,34 @@ class Plan:
         ctrl = controller if controller is not None else self.controller()
         plant = DoublePendulumCart(params if params is not None else self.params)
         options = {"u_max": self.u_max, "x_max": self.x_max, "fall_angle": None, **kwargs}
-        return simulate(plant, ctrl, self.x0 if x0 is None else x0,
-                        self.T + 3.0 if t_final is None else t_final, effects=effects, **options)
+        return simulate(
+            plant,
+            ctrl,
+            self.x0 if x0 is None else x0,
+            self.T + 3.0 if t_final is None else t_final,
+            effects=effects,
+            **options,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the ``plan`` object of ``dipcontrol swingup --json``)."""
-        return {"T": self.T, "max_abs_u": self.max_abs_u, "max_abs_x": self.max_abs_x,
-                "solve_seconds": self.stats.solve_seconds, "converged": self.stats.converged,
-                "starts": {"tried": self.stats.starts_tried, "converged": self.stats.starts_converged},
-                "windings": list(self.windings), "N": self.N, "u_max": self.u_max,
-                "x_max": self.x_max, "u_margin": self.u_margin, "x_margin": self.x_margin,
-                "x0": self.x0.tolist(), "x_goal": self.x_goal.tolist(), "solver": self.stats.to_dict()}
+        return {
+            "T": self.T,
+            "max_abs_u": self.max_abs_u,
+            "max_abs_x": self.max_abs_x,
+            "solve_seconds": self.stats.solve_seconds,
+            "converged": self.stats.converged,
+            "starts": {"tried": self.stats.starts_tried, "converged": self.stats.starts_converged},
+            "windings": list(self.windings),
+            "N": self.N,
+            "u_max": self.u_max,
+            "x_max": self.x_max,
+            "u_margin": self.u_margin,
+            "x_margin": self.x_margin,
+            "x0": self.x0.tolist(),
+            "x_goal": self.x_goal.tolist(),
+            "solver": self.stats.to_dict(),
+        }
 
 
 # ---------------------------------------------------------------------------- the NLP
@@ -295,13 +342,13 @@ def _collocation_solver(N: int, tol: float, max_iter: int) -> Any:
     nx = 6
     w = ca.SX.sym("w", nx * (2 * N + 1) + 2 * N + 1)
     P = ca.SX.sym("P", N_PARAMS + 2 * nx + 2)
-    p, x0, xg = P[:N_PARAMS], P[N_PARAMS:N_PARAMS + nx], P[N_PARAMS + nx:N_PARAMS + 2 * nx]
+    p, x0, xg = P[:N_PARAMS], P[N_PARAMS : N_PARAMS + nx], P[N_PARAMS + nx : N_PARAMS + 2 * nx]
     T, u_scale = P[N_PARAMS + 2 * nx], P[N_PARAMS + 2 * nx + 1]
     scale = ca.DM(STATE_SCALE)
-    Z = ca.reshape(w[:nx * (N + 1)], nx, N + 1)
-    ZM = ca.reshape(w[nx * (N + 1):nx * (2 * N + 1)], nx, N)
-    ZU = w[nx * (2 * N + 1):nx * (2 * N + 1) + N + 1]
-    ZUM = w[nx * (2 * N + 1) + N + 1:]
+    Z = ca.reshape(w[: nx * (N + 1)], nx, N + 1)
+    ZM = ca.reshape(w[nx * (N + 1) : nx * (2 * N + 1)], nx, N)
+    ZU = w[nx * (2 * N + 1) : nx * (2 * N + 1) + N + 1]
+    ZUM = w[nx * (2 * N + 1) + N + 1 :]
     X = ca.repmat(scale, 1, N + 1) * Z
     XM = ca.repmat(scale, 1, N) * ZM
     U, UM = u_scale * ZU.T, u_scale * ZUM.T
@@ -315,9 +362,16 @@ def _collocation_solver(N: int, tol: float, max_iter: int) -> Any:
     g = ca.vertcat(ca.vec(hermite), ca.vec(simpson), (X[:, 0] - x0) / scale, (X[:, -1] - xg) / scale)
     effort = h / 6 * (ca.sumsqr(ZU[:-1]) + 4 * ca.sumsqr(ZUM) + ca.sumsqr(ZU[1:]))
     nlp = {"x": w, "p": P, "f": effort, "g": g}
-    opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-            "ipopt.tol": tol, "ipopt.constr_viol_tol": tol, "ipopt.max_iter": max_iter,
-            "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps"}
+    opts = {
+        "print_time": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.tol": tol,
+        "ipopt.constr_viol_tol": tol,
+        "ipopt.max_iter": max_iter,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.linear_solver": "mumps",
+    }
     return ca.nlpsol("dip_swingup", "ipopt", nlp, opts)
 
 
@@ -330,11 +384,12 @@ def _unpack(w: np.ndarray, N: int, u_scale: float) -> tuple[np.ndarray, ...]:
     n2 = 6 * (2 * N + 1)
     x = w[:n1].reshape(N + 1, 6) * STATE_SCALE
     xm = w[n1:n2].reshape(N, 6) * STATE_SCALE
-    return x, xm, w[n2:n2 + N + 1] * u_scale, w[n2 + N + 1:] * u_scale
+    return x, xm, w[n2 : n2 + N + 1] * u_scale, w[n2 + N + 1 :] * u_scale
 
 
-def _bounds(N: int, u_lim: float, u_scale: float, x_lim: float | None,
-            xdot_max: float | None) -> tuple[np.ndarray, np.ndarray]:
+def _bounds(
+    N: int, u_lim: float, u_scale: float, x_lim: float | None, xdot_max: float | None
+) -> tuple[np.ndarray, np.ndarray]:
     n = 6 * (2 * N + 1)
     lb = np.full(n + 2 * N + 1, -np.inf)
     ub = np.full(n + 2 * N + 1, np.inf)
@@ -348,8 +403,9 @@ def _bounds(N: int, u_lim: float, u_scale: float, x_lim: float | None,
     return lb, ub
 
 
-def _guess(x0: np.ndarray, xg: np.ndarray, T: float, N: int, rng: np.random.Generator | None,
-           x_lim: float | None) -> tuple[np.ndarray, ...]:
+def _guess(
+    x0: np.ndarray, xg: np.ndarray, T: float, N: int, rng: np.random.Generator | None, x_lim: float | None
+) -> tuple[np.ndarray, ...]:
     """An initial guess on the knots and midpoints: a half-cosine blend, randomised unless rng is None."""
     tk = np.linspace(0.0, T, N + 1)
     tm = (tk[:-1] + tk[1:]) / 2
@@ -373,8 +429,14 @@ def _guess(x0: np.ndarray, xg: np.ndarray, T: float, N: int, rng: np.random.Gene
     return states(tk), states(tm), np.zeros(N + 1), np.zeros(N)
 
 
-def _resample(plan_x: np.ndarray, plan_xm: np.ndarray, plan_u: np.ndarray, plan_um: np.ndarray,
-              T_new: float, T_old: float) -> tuple[np.ndarray, ...]:
+def _resample(
+    plan_x: np.ndarray,
+    plan_xm: np.ndarray,
+    plan_u: np.ndarray,
+    plan_um: np.ndarray,
+    T_new: float,
+    T_old: float,
+) -> tuple[np.ndarray, ...]:
     """A warm start for another T: the same grid in normalised time, velocities rescaled."""
     ratio = T_old / T_new
     v = np.array([1, ratio, 1, ratio, 1, ratio], dtype=float)
@@ -414,8 +476,7 @@ def _solve(req: _Request, xg: np.ndarray, T: float, guess: tuple[np.ndarray, ...
     w = np.asarray(sol["x"], dtype=float).ravel()
     viol = float(np.abs(np.asarray(sol["g"], dtype=float)).max())
     ok = bool(st.get("success", False)) and viol <= 10 * req.tol and np.all(np.isfinite(w))
-    return _Solve(ok, status, int(st.get("iter_count", -1)), float(sol["f"]),
-                  _unpack(w, req.N, req.u_scale))
+    return _Solve(ok, status, int(st.get("iter_count", -1)), float(sol["f"]), _unpack(w, req.N, req.u_scale))
 
 
 def winding_candidates(x0: np.ndarray, x_goal: np.ndarray) -> list[tuple[int, int]]:
@@ -438,20 +499,32 @@ def named_state(value: Any, what: str) -> np.ndarray:
     """A state (6,) from a named equilibrium (upright, down-down, up-down, down-up) or 6 numbers."""
     if isinstance(value, str):
         if value not in EQUILIBRIA:
-            raise PlanningError(f"unknown {what} {value!r}; use one of {', '.join(EQUILIBRIA)} "
-                                "or 6 numbers")
+            raise PlanningError(f"unknown {what} {value!r}; use one of {', '.join(EQUILIBRIA)} or 6 numbers")
         th1, th2 = EQUILIBRIA[value]
         return np.array([0.0, 0.0, th1, 0.0, th2, 0.0])
     return check.state(what, value)
 
 
-def plan_swingup(params: Params | None = None, x0: Any = "down-down", x_goal: Any = "upright",
-                 u_max: float = 20.0, x_max: float | None = 0.5, T: float | None = None,
-                 N: int = 60, starts: int = 3, seed: int = 0,
-                 windings: tuple[int, int] | None = None, u_margin: float | None = None,
-                 x_margin: float | None = None, xdot_max: float | None = None,
-                 T_bounds: tuple[float, float] = (0.8, 3.0), t_step: float = 0.2,
-                 t_tol: float = 0.01, tol: float = 1e-8, max_iter: int = 300) -> Plan:
+def plan_swingup(
+    params: Params | None = None,
+    x0: Any = "down-down",
+    x_goal: Any = "upright",
+    u_max: float = 20.0,
+    x_max: float | None = 0.5,
+    T: float | None = None,
+    N: int = 60,
+    starts: int = 3,
+    seed: int = 0,
+    windings: tuple[int, int] | None = None,
+    u_margin: float | None = None,
+    x_margin: float | None = None,
+    xdot_max: float | None = None,
+    T_bounds: tuple[float, float] = (0.8, 3.0),
+    t_step: float = 0.2,
+    t_tol: float = 0.01,
+    tol: float = 1e-8,
+    max_iter: int = 300,
+) -> Plan:
     """Plan a transfer of the plant from ``x0`` to rest at ``x_goal`` (see the module docstring).
 
     Parameters
@@ -490,10 +563,21 @@ def plan_swingup(params: Params | None = None, x0: Any = "down-down", x_goal: An
     if x_max is not None and not 0 <= x_margin < x_max:
         raise PlanningError(f"x_margin must be in [0, x_max) = [0, {x_max:g}) m, got {x_margin:g}")
     if x_max is not None and (abs(x0v[0]) > x_max or abs(xgv[0]) > x_max - x_margin):
-        raise PlanningError(f"the start and goal cart positions must lie on the track |x| <= {x_max:g} m "
-                            f"(the goal within the margin, |x| <= {x_max - x_margin:g} m)")
-    req = _Request(params, x0v, N, u_max - u_margin, u_max, None if x_max is None else x_max - x_margin,
-                   xdot_max, float(tol), int(max_iter))
+        raise PlanningError(
+            f"the start and goal cart positions must lie on the track |x| <= {x_max:g} m "
+            f"(the goal within the margin, |x| <= {x_max - x_margin:g} m)"
+        )
+    req = _Request(
+        params,
+        x0v,
+        N,
+        u_max - u_margin,
+        u_max,
+        None if x_max is None else x_max - x_margin,
+        xdot_max,
+        float(tol),
+        int(max_iter),
+    )
     wind = [tuple(windings)] if windings is not None else winding_candidates(x0v, xgv)
     if windings is None and _mirror_symmetric(x0v, xgv):
         wind = _mirror_representatives(x0v, wind)
@@ -550,21 +634,44 @@ def plan_swingup(params: Params | None = None, x0: Any = "down-down", x_goal: An
             else:
                 lo = mid
     x, xm, u, um = best.parts
-    stats = SolverStats(converged=best.ok, iterations=best.iterations,
-                        solve_seconds=time.perf_counter() - clock, starts_tried=tried,
-                        starts_converged=len(found), solves=solves, solver="ipopt",
-                        return_status=best.status, objective=best.objective,
-                        bisection=tuple(bisection))
-    return Plan(params=params, t=np.linspace(0.0, T_plan, N + 1), x=x, u=u, x_mid=xm, u_mid=um,
-                windings=best_w, u_max=u_max, x_max=x_max, u_margin=u_margin, x_margin=x_margin,
-                stats=stats)
+    stats = SolverStats(
+        converged=best.ok,
+        iterations=best.iterations,
+        solve_seconds=time.perf_counter() - clock,
+        starts_tried=tried,
+        starts_converged=len(found),
+        solves=solves,
+        solver="ipopt",
+        return_status=best.status,
+        objective=best.objective,
+        bisection=tuple(bisection),
+    )
+    return Plan(
+        params=params,
+        t=np.linspace(0.0, T_plan, N + 1),
+        x=x,
+        u=u,
+        x_mid=xm,
+        u_mid=um,
+        windings=best_w,
+        u_max=u_max,
+        x_max=x_max,
+        u_margin=u_margin,
+        x_margin=x_margin,
+        stats=stats,
+    )
 
 
 def _mirror_symmetric(x0: np.ndarray, x_goal: np.ndarray) -> bool:
     """Whether the mirror x -> -x, theta -> -theta maps the problem onto itself (up to whole turns)."""
     turns = x0[[2, 4]] / np.pi
-    return bool(x0[0] == 0 and x_goal[0] == 0 and np.all(x0[[1, 3, 5]] == 0)
-                and np.all(x_goal[[2, 4]] == 0) and np.allclose(turns, np.round(turns), atol=1e-12))
+    return bool(
+        x0[0] == 0
+        and x_goal[0] == 0
+        and np.all(x0[[1, 3, 5]] == 0)
+        and np.all(x_goal[[2, 4]] == 0)
+        and np.allclose(turns, np.round(turns), atol=1e-12)
+    )
 
 
 def _mirror_representatives(x0: np.ndarray, wind: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -578,8 +685,11 @@ def _mirror_representatives(x0: np.ndarray, wind: list[tuple[int, int]]) -> list
     return keep
 
 
-def _infeasible(what: str, u_max: float, u_margin: float, x_max: float | None, x_margin: float,
-                tried: int) -> str:
+def _infeasible(
+    what: str, u_max: float, u_margin: float, x_max: float | None, x_margin: float, tried: int
+) -> str:
     track = "no track limit" if x_max is None else f"|x| <= {x_max - x_margin:g} m (x_max {x_max:g} - margin)"
-    return (f"{what} within |u| <= {u_max - u_margin:g} N (u_max {u_max:g} - margin) and {track}: "
-            f"none of {tried} initial guesses converged; raise --u-max, --x-max or --T")
+    return (
+        f"{what} within |u| <= {u_max - u_margin:g} N (u_max {u_max:g} - margin) and {track}: "
+        f"none of {tried} initial guesses converged; raise --u-max, --x-max or --T"
+    )

@@ -29,20 +29,26 @@ def paper_setpoint() -> np.ndarray:
     """The paper's set-point state ``[0.1, 0, 0, 0, 0, 0]`` (m, rad)."""
     return np.array([PAPER_SETPOINT, 0.0, 0.0, 0.0, 0.0, 0.0])
 
+
 #: The paper's pole-placement design: 4.6 % overshoot and 1 s settling, separation factor 2.
 PAPER_POLES = [-4 + 4.08j, -4 - 4.08j, -8, -8, -8, -8]
 
 _LQR_WEIGHTS: dict[str, tuple[list[float], float, str]] = {
-    "report": ([10, 1, 100, 50, 1000, 1000], 0.01,
-               "course report: Q = diag(10,1,100,50,1000,1000), R = 0.01"),
+    "report": (
+        [10, 1, 100, 50, 1000, 1000],
+        0.01,
+        "course report: Q = diag(10,1,100,50,1000,1000), R = 0.01",
+    ),
     "paper-q1": ([1, 1, 1, 1, 1, 1], 1.0, "paper Table IV Q1 = I, R = 1"),
     "paper-q2": ([1e4, 1, 1, 1, 1, 1], 1.0, "paper Table IV Q2 = diag(1e4,1,1,1,1,1), R = 1"),
     "paper-q3": ([1e4, 1, 1e-3, 1, 1e-3, 1], 1.0, "paper Table IV Q3 = diag(1e4,1,1e-3,1,1e-3,1), R = 1"),
     "paper-q4": ([1e4, 1, 1, 1, 1, 1], 0.01, "paper Table IV Q4 = diag(1e4,1,1,1,1,1), R = 0.01"),
-    "paper-ga": ([6058.7, 1, 3531.4, 1, 6071.6, 1], 0.034,
-                 "paper Table V GA: Q = diag(6058.7,1,3531.4,1,6071.6,1), R = 0.034"),
-    "paper-pso": ([1e4, 1, 1, 1, 9060, 1], 0.001,
-                  "paper Table V PSO: Q = diag(1e4,1,1,1,9060,1), R = 0.001"),
+    "paper-ga": (
+        [6058.7, 1, 3531.4, 1, 6071.6, 1],
+        0.034,
+        "paper Table V GA: Q = diag(6058.7,1,3531.4,1,6071.6,1), R = 0.034",
+    ),
+    "paper-pso": ([1e4, 1, 1, 1, 9060, 1], 0.001, "paper Table V PSO: Q = diag(1e4,1,1,1,9060,1), R = 0.001"),
 }
 
 CONTROLLER_PRESETS: dict[str, str] = {
@@ -52,8 +58,7 @@ CONTROLLER_PRESETS: dict[str, str] = {
 }
 
 #: Controllers of the paper's Tables III-V, in table order.
-PAPER_CONTROLLERS = ("paper-poles", "paper-q1", "paper-q2", "paper-q3", "paper-q4", "paper-ga",
-                     "paper-pso")
+PAPER_CONTROLLERS = ("paper-poles", "paper-q1", "paper-q2", "paper-q3", "paper-q4", "paper-ga", "paper-pso")
 
 SIGNALS = ("cart", "theta1", "theta2")
 

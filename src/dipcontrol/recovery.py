@@ -39,8 +39,9 @@ def recovery_bracket(ok: NDArray[np.bool_], tilts: NDArray) -> tuple[NDArray, ND
     return lo, hi, run < m
 
 
-def bisect_recovery(recovers: Callable[[NDArray[np.intp], NDArray], NDArray[np.bool_]],
-                    lo: NDArray, hi: NDArray, steps: int) -> NDArray[np.float64]:
+def bisect_recovery(
+    recovers: Callable[[NDArray[np.intp], NDArray], NDArray[np.bool_]], lo: NDArray, hi: NDArray, steps: int
+) -> NDArray[np.float64]:
     """``steps`` bisections of every bracket ``[lo, hi]`` (n,) at once; returns the new ``lo``.
 
     ``recovers(rows, tilts)`` says (bool per entry) whether row ``rows[j]`` recovers
@@ -54,18 +55,39 @@ def bisect_recovery(recovers: Callable[[NDArray[np.intp], NDArray], NDArray[np.b
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
     return lo
 
-def exact_recovers(params: Params, controller: Controller, tilt: float, t_final: float,
-                   u_max: float | None, x_max: float | None) -> bool:
-    """"recovered" on the exact simulator (DOP853) from rest at theta1 = theta2 = tilt (rad)."""
-    traj = simulate(DoublePendulumCart(params), controller, [0, 0, tilt, 0, tilt, 0], t_final,
-                    u_max=u_max, x_max=x_max, dt_out=t_final / 10)
+
+def exact_recovers(
+    params: Params,
+    controller: Controller,
+    tilt: float,
+    t_final: float,
+    u_max: float | None,
+    x_max: float | None,
+) -> bool:
+    """ "recovered" on the exact simulator (DOP853) from rest at theta1 = theta2 = tilt (rad)."""
+    traj = simulate(
+        DoublePendulumCart(params),
+        controller,
+        [0, 0, tilt, 0, tilt, 0],
+        t_final,
+        u_max=u_max,
+        x_max=x_max,
+        dt_out=t_final / 10,
+    )
     finished = np.array([traj.status in ("stabilized", "not_settled")])
     return bool(recovered(traj.x[-1:], finished, controller.x_ref)[0])
 
 
-def max_equal_tilt(params: Params, controller: Controller, tilts: NDArray, ok: NDArray,
-                   t_final: float, u_max: float | None, x_max: float | None,
-                   tol_deg: float = 0.01) -> float:
+def max_equal_tilt(
+    params: Params,
+    controller: Controller,
+    tilts: NDArray,
+    ok: NDArray,
+    t_final: float,
+    u_max: float | None,
+    x_max: float | None,
+    tol_deg: float = 0.01,
+) -> float:
     """Largest equal tilt (deg) recovered on the exact simulator, to ``tol_deg``.
 
     ``tilts`` (m,) increasing tilts >= 0 (rad) and ``ok`` (m,) whether each recovered in a
@@ -83,10 +105,15 @@ def max_equal_tilt(params: Params, controller: Controller, tilts: NDArray, ok: N
     return _bisect_exact(exact, lo, hi, tol_deg)
 
 
-def equal_tilt_by_bisection(params: Params, controller: Controller, t_final: float,
-                            u_max: float | None, x_max: float | None,
-                            bracket_deg: tuple[float, float] = (6.0, 18.0),
-                            tol_deg: float = 0.05) -> tuple[float, int]:
+def equal_tilt_by_bisection(
+    params: Params,
+    controller: Controller,
+    t_final: float,
+    u_max: float | None,
+    x_max: float | None,
+    bracket_deg: tuple[float, float] = (6.0, 18.0),
+    tol_deg: float = 0.05,
+) -> tuple[float, int]:
     """Largest recovered equal tilt (deg, to ``tol_deg``) by exact runs only, and their number.
 
     For a controller the batch kernel cannot run (one that solves an optimisation per sample,
@@ -115,6 +142,7 @@ def _bisect_exact(exact: Callable[[float], bool], lo: float, hi: float, tol_deg:
         lo, hi = hi, hi + (hi - lo)
     tol = np.deg2rad(tol_deg)
     steps = math.ceil(math.log2((hi - lo) / tol)) if hi - lo > tol else 0
-    best = bisect_recovery(lambda rows, mid: np.array([exact(float(mid[0]))]),
-                           np.array([lo]), np.array([hi]), steps)
+    best = bisect_recovery(
+        lambda rows, mid: np.array([exact(float(mid[0]))]), np.array([lo]), np.array([hi]), steps
+    )
     return float(np.rad2deg(best[0]))

@@ -48,9 +48,14 @@ DEPENDENCIES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pillow")
 PLOT_ORDER = ("states", "velocities", "control", "energy", "solve_time")
 IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"}
 SIGNAL_UNITS = {"cart": "m", "theta1": "rad", "theta2": "rad"}
-METRIC_COLUMNS = (("rise_time", "rise time (s)"), ("settling_time", "settling time (s), stepinfo"),
-                  ("band_settling_time", "settling time (s), band"), ("peak", "peak"),
-                  ("overshoot", "overshoot (%)"), ("steady_state_error", "steady-state error"))
+METRIC_COLUMNS = (
+    ("rise_time", "rise time (s)"),
+    ("settling_time", "settling time (s), stepinfo"),
+    ("band_settling_time", "settling time (s), band"),
+    ("peak", "peak"),
+    ("overshoot", "overshoot (%)"),
+    ("steady_state_error", "steady-state error"),
+)
 
 CSS = """
 :root { --fg: #1f2328; --muted: #59636e; --line: #d1d9e0; --bg: #f6f8fa;
@@ -129,8 +134,11 @@ def _rows(value: Any) -> list[list[Any]]:
     return [r if isinstance(r, list) else [r] for r in value]
 
 
-def _table(rows: Iterable[Sequence[Any]], header: Sequence[str] | None = None,
-           row_labels: Sequence[str] | None = None) -> str:
+def _table(
+    rows: Iterable[Sequence[Any]],
+    header: Sequence[str] | None = None,
+    row_labels: Sequence[str] | None = None,
+) -> str:
     """``<table>`` of numbers (formatted by :func:`_num`) with optional header and row labels."""
     head = ""
     if header is not None:
@@ -153,11 +161,9 @@ def _poles(value: Any) -> str:
     """Escaped list of poles given as [[re, im], ...]."""
     out = []
     for pole in value if isinstance(value, list) else []:
-        if isinstance(pole, list) and len(pole) == 2 and all(isinstance(v, (int, float))
-                                                             for v in pole):
+        if isinstance(pole, list) and len(pole) == 2 and all(isinstance(v, (int, float)) for v in pole):
             re_, im = float(pole[0]), float(pole[1])
-            out.append(f"{re_:.4g}" if im == 0 else f"{re_:.4g} {'+' if im > 0 else '−'} "
-                       f"{abs(im):.4g}j")
+            out.append(f"{re_:.4g}" if im == 0 else f"{re_:.4g} {'+' if im > 0 else '−'} {abs(im):.4g}j")
         else:
             out.append(str(pole))
     return _e(", ".join(out)) if out else "—"
@@ -175,8 +181,7 @@ def _badge(text: str, kind: str) -> str:
 # ---------------------------------------------------------------------- reading the run folder
 def _read_metrics(path: Path) -> dict[str, Any]:
     if not path.is_file():
-        raise DipcontrolError(f"{path.parent} has no metrics.json; give the folder a "
-                              "`dipcontrol run` wrote")
+        raise DipcontrolError(f"{path.parent} has no metrics.json; give the folder a `dipcontrol run` wrote")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -202,8 +207,9 @@ def _read_trajectory(path: Path) -> np.ndarray | None:
     with path.open(encoding="utf-8") as fh:
         header = tuple(c.strip() for c in fh.readline().split(","))
         if header != CSV_COLUMNS:
-            raise DipcontrolError(f"{path} has header {','.join(header)!r}; expected "
-                                  f"{','.join(CSV_COLUMNS)!r}")
+            raise DipcontrolError(
+                f"{path} has header {','.join(header)!r}; expected {','.join(CSV_COLUMNS)!r}"
+            )
         try:
             return np.loadtxt(fh, delimiter=",", ndmin=2)
         except ValueError as exc:
@@ -249,9 +255,8 @@ def _status(metrics: dict[str, Any]) -> str:
     req = metrics.get("requirements_pass")
     badges = _badge(status, kind)
     if isinstance(req, bool):
-        badges += _badge("requirements met" if req else "requirements not met",
-                         "ok" if req else "bad")
-    event = (f" at {_num(metrics['t_event'])} s" if metrics.get("t_event") is not None else "")
+        badges += _badge("requirements met" if req else "requirements not met", "ok" if req else "bad")
+    event = f" at {_num(metrics['t_event'])} s" if metrics.get("t_event") is not None else ""
     return f'<p class="status">{badges}{_num(metrics.get("message"))}{event}</p>'
 
 
@@ -281,11 +286,15 @@ def _the_run(run_dir: Path, plots: list[Path]) -> str:
     gif = run_dir / "animation.gif"
     parts = []
     if gif.is_file():
-        parts.append(f'<figure><img src="{_data_uri(gif)}" alt="animation of the run">'
-                     "<figcaption>animation.gif</figcaption></figure>")
+        parts.append(
+            f'<figure><img src="{_data_uri(gif)}" alt="animation of the run">'
+            "<figcaption>animation.gif</figcaption></figure>"
+        )
     states = [p for p in plots if p.stem == "states"]
-    parts += [f'<figure><img src="{_data_uri(p)}" alt="states plot">'
-              f"<figcaption>{_e(p.name)}</figcaption></figure>" for p in states]
+    parts += [
+        f'<figure><img src="{_data_uri(p)}" alt="states plot"><figcaption>{_e(p.name)}</figcaption></figure>'
+        for p in states
+    ]
     if not parts:
         return '<p class="sub">No animation.gif and no states plot in the run folder.</p>'
     return f'<div class="hero">{"".join(parts)}</div>'
@@ -299,17 +308,20 @@ def _scenario(scenario: tuple[str, dict[str, Any]] | None) -> str:
     out = ""
     if params:
         out += "<h3>Physical parameters</h3>" + _table(
-            [[v] for v in params.values()], header=["value (SI)"], row_labels=list(params))
+            [[v] for v in params.values()], header=["value (SI)"], row_labels=list(params)
+        )
     design = tree.get("design_params")
     if isinstance(design, dict):
         out += "<h3>Design model parameters (the controller's model)</h3>" + _table(
-            [[v] for v in design.values()], header=["value (SI)"], row_labels=list(design))
+            [[v] for v in design.values()], header=["value (SI)"], row_labels=list(design)
+        )
     rig = tree.get("rig")
     limits = {k: tree[k] for k in ("u_max", "x_max") if k in tree}
     if isinstance(rig, dict) or limits:
         effects = {**limits, **(rig if isinstance(rig, dict) else {})}
         out += "<h3>Limits and rig effects</h3>" + _table(
-            [[v] for v in effects.values()], header=["value (SI)"], row_labels=list(effects))
+            [[v] for v in effects.values()], header=["value (SI)"], row_labels=list(effects)
+        )
     return out + f"<h3>Resolved scenario (scenario.toml)</h3><pre><code>{_e(text)}</code></pre>"
 
 
@@ -318,11 +330,17 @@ def _controller(metrics: dict[str, Any]) -> str:
     items = [(k, _e(ctrl[k])) for k in ("type", "name", "sample_time") if ctrl.get(k) is not None]
     name = str(ctrl.get("name", ""))
     if name.startswith(FRONT_POINT_PREFIX):
-        items.append(("Pareto front", _e(
-            "a point of a Pareto front written by `dipcontrol tune --method nsga2` "
-            f"({name[len('pareto '):]}); the row of that number in the front's pareto.csv "
-            "gives the values the search predicted (batch RK4, 1 ms; settling by the band "
-            "definition)")))
+        items.append(
+            (
+                "Pareto front",
+                _e(
+                    "a point of a Pareto front written by `dipcontrol tune --method nsga2` "
+                    f"({name[len('pareto ') :]}); the row of that number in the front's pareto.csv "
+                    "gives the values the search predicted (batch RK4, 1 ms; settling by the band "
+                    "definition)"
+                ),
+            )
+        )
     out = _definition_list(items) if items else ""
     if _rows(ctrl.get("K")):
         out += "<h3>Gain K (u = −K (x − x_ref))</h3>" + _table(_rows(ctrl["K"]), STATE_LABELS)
@@ -336,10 +354,22 @@ def _controller(metrics: dict[str, Any]) -> str:
     solve = _dict(metrics.get("solve_time"))
     if solve:  # an optimising controller: its per-step solve times against its period
         out += "<h3>Solve time per step (ms)</h3>" + _table(
-            [[solve.get(k) for k in ("median_ms", "p95_ms", "max_ms", "sample_time_ms", "steps",
-                                     "over_period", "fallbacks")]],
-            header=["median", "p95", "max", "sample period", "steps", "over the period",
-                    "fallbacks"])
+            [
+                [
+                    solve.get(k)
+                    for k in (
+                        "median_ms",
+                        "p95_ms",
+                        "max_ms",
+                        "sample_time_ms",
+                        "steps",
+                        "over_period",
+                        "fallbacks",
+                    )
+                ]
+            ],
+            header=["median", "p95", "max", "sample period", "steps", "over the period", "fallbacks"],
+        )
     return out
 
 
@@ -360,8 +390,7 @@ def _linear_model(metrics: dict[str, Any]) -> str:
 def _requirements(req: dict[str, Any]) -> str:
     items = []
     for label, ok in req.items():
-        kind, word = ("ok", "pass") if ok is True else ("bad", "fail") if ok is False else (
-            "warn", "n/a")
+        kind, word = ("ok", "pass") if ok is True else ("bad", "fail") if ok is False else ("warn", "n/a")
         items.append(f"<li>{_badge(word, kind)}{_e(label)}</li>")
     return f'<ul class="req">{"".join(items)}</ul>' if items else "—"
 
@@ -379,26 +408,33 @@ def _performance(metrics: dict[str, Any]) -> str:
         paper = _dict(sig.get("paper"))
         span = ' rowspan="2"' if paper else ""
         cells = "".join(f"<td>{_num(sig.get(k))}</td>" for k, _ in METRIC_COLUMNS)
-        rows.append(f'<tr><td class="name"{span}>{_e(name)} ({_e(unit)})</td>'
-                    f'<td class="name">this run</td>{cells}'
-                    f"<td{span}>{_requirements(_dict(sig.get('requirements')))}</td></tr>")
+        rows.append(
+            f'<tr><td class="name"{span}>{_e(name)} ({_e(unit)})</td>'
+            f'<td class="name">this run</td>{cells}'
+            f"<td{span}>{_requirements(_dict(sig.get('requirements')))}</td></tr>"
+        )
         if paper:
             cells = "".join(f"<td>{_num(paper.get(k))}</td>" for k, _ in METRIC_COLUMNS)
             rows.append(f'<tr class="paper"><td class="name">paper</td>{cells}</tr>')
-    return (f'<table><tr><th class="name">signal</th><th class="name">source</th>{header}'
-            f"<th class=\"name\">requirements (paper's Table II)</th></tr>{''.join(rows)}</table>"
-            '<p class="sub">Peak and steady-state error in the signal unit; "paper" rows are the '
-            "published values for this design where known (the paper's settling times are "
-            "stepinfo's); — means undefined (e.g. not settled). Settling time, "
-            f"{_e(SETTLING_DEFINITIONS['stepinfo'])} (the states plot marks this one); "
-            f"{_e(SETTLING_DEFINITIONS['band'])}.</p>")
+    return (
+        f'<table><tr><th class="name">signal</th><th class="name">source</th>{header}'
+        f'<th class="name">requirements (paper\'s Table II)</th></tr>{"".join(rows)}</table>'
+        '<p class="sub">Peak and steady-state error in the signal unit; "paper" rows are the '
+        "published values for this design where known (the paper's settling times are "
+        "stepinfo's); — means undefined (e.g. not settled). Settling time, "
+        f"{_e(SETTLING_DEFINITIONS['stepinfo'])} (the states plot marks this one); "
+        f"{_e(SETTLING_DEFINITIONS['band'])}.</p>"
+    )
 
 
 def _figures(plots: list[Path]) -> str:
     if not plots:
         return '<p class="sub">No plots in the run folder.</p>'
-    return "".join(f'<figure><img src="{_data_uri(p)}" alt="{_e(p.stem)} plot">'
-                   f"<figcaption>{_e(p.name)}</figcaption></figure>" for p in plots)
+    return "".join(
+        f'<figure><img src="{_data_uri(p)}" alt="{_e(p.stem)} plot">'
+        f"<figcaption>{_e(p.name)}</figcaption></figure>"
+        for p in plots
+    )
 
 
 def _trajectory(path: Path) -> str:
@@ -410,11 +446,16 @@ def _trajectory(path: Path) -> str:
     peak = np.max(np.where(np.isfinite(table), np.abs(table), -np.inf), axis=0)
     peak[np.isneginf(peak)] = np.nan
     uri = "data:text/csv;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
-    return (f"<p>{table.shape[0]} samples over {_num(float(table[-1, 0] - table[0, 0]))} s "
-            "(SI units, angles in rad). "
-            f'<a class="download" download="trajectory.csv" href="{uri}">Download the CSV</a></p>'
-            + _table([[float(v) for v in row] for row in (table[0], table[-1], peak)],
-                     CSV_COLUMNS, ["first sample", "last sample", "max |value|"]))
+    return (
+        f"<p>{table.shape[0]} samples over {_num(float(table[-1, 0] - table[0, 0]))} s "
+        "(SI units, angles in rad). "
+        f'<a class="download" download="trajectory.csv" href="{uri}">Download the CSV</a></p>'
+        + _table(
+            [[float(v) for v in row] for row in (table[0], table[-1], peak)],
+            CSV_COLUMNS,
+            ["first sample", "last sample", "max |value|"],
+        )
+    )
 
 
 def _versions(metrics: dict[str, Any]) -> str:
@@ -447,19 +488,22 @@ def render_report(run_dir: str | Path) -> str:
         ("Versions", _versions(metrics)),
     ]
     # what a reader wants first: the status, the run itself, the headline numbers; then the rest
-    body = (f"{_status(metrics)}"
-            f"<section><h2>The run</h2>{_the_run(run_dir, plots)}</section>"
-            f"<section><h2>Headline metrics</h2>{_headline(metrics)}</section>"
-            "<section><h2>Details</h2>"
-            + "".join(f"<details><summary>{_e(title)}</summary>{html_}</details>"
-                      for title, html_ in details)
-            + "</section>")
-    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">'
-            '<meta name="viewport" content="width=device-width, initial-scale=1">'
-            f"<title>{_e(name)} — dipcontrol report</title><style>{CSS}</style></head><body>"
-            f"<h1>{_e(name)}</h1><p class=\"sub\">{_e(subtitle)}</p>"
-            f"{body}</body></html>\n")
+    body = (
+        f"{_status(metrics)}"
+        f"<section><h2>The run</h2>{_the_run(run_dir, plots)}</section>"
+        f"<section><h2>Headline metrics</h2>{_headline(metrics)}</section>"
+        "<section><h2>Details</h2>"
+        + "".join(f"<details><summary>{_e(title)}</summary>{html_}</details>" for title, html_ in details)
+        + "</section>"
+    )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{_e(name)} — dipcontrol report</title><style>{CSS}</style></head><body>"
+        f'<h1>{_e(name)}</h1><p class="sub">{_e(subtitle)}</p>'
+        f"{body}</body></html>\n"
+    )
 
 
 def build_report(run_dir: str | Path) -> Path:

@@ -76,17 +76,32 @@ class RoaResult:
         return float(self.success.sum() * d1 * d2)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"controller": self.controller, "u_max": self.u_max,
-                "max_equal_tilt_deg": self.max_equal_tilt_deg,
-                "success_fraction": self.success_fraction, "grid": self.grid,
-                "seconds": self.seconds, "area_deg2": self.area_deg2, "t_final": self.t_final,
-                "theta_max_deg": float(np.rad2deg(self.theta1[-1])), **self.inputs}
+        return {
+            "controller": self.controller,
+            "u_max": self.u_max,
+            "max_equal_tilt_deg": self.max_equal_tilt_deg,
+            "success_fraction": self.success_fraction,
+            "grid": self.grid,
+            "seconds": self.seconds,
+            "area_deg2": self.area_deg2,
+            "t_final": self.t_final,
+            "theta_max_deg": float(np.rad2deg(self.theta1[-1])),
+            **self.inputs,
+        }
 
 
-def region_of_attraction(params: Params, controller: StateFeedback, grid: int = 101,
-                         max_angle_deg: float = 30.0, t_final: float = 10.0, dt: float = 1e-3,
-                         u_max: float | None = None, x_max: float | None = None,
-                         x_ref: Any = None, tol_deg: float = 0.01) -> RoaResult:
+def region_of_attraction(
+    params: Params,
+    controller: StateFeedback,
+    grid: int = 101,
+    max_angle_deg: float = 30.0,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    u_max: float | None = None,
+    x_max: float | None = None,
+    x_ref: Any = None,
+    tol_deg: float = 0.01,
+) -> RoaResult:
     """Simulate a grid x grid of initial tilts in [-max, max]^2 deg at once; bisect the diagonal."""
     from dipcontrol.sim.batch import COMPLETED, simulate_batch
 
@@ -101,16 +116,40 @@ def region_of_attraction(params: Params, controller: StateFeedback, grid: int = 
     t1, t2 = np.meshgrid(angles, angles, indexing="ij")
     x0 = np.zeros((grid * grid, 6))
     x0[:, 2], x0[:, 4] = t1.ravel(), t2.ravel()
-    res = simulate_batch(params, x0=x0, t_final=t_final, dt=dt, u_max=u_max, x_max=x_max,
-                         sample_time=ctrl.sample_time, **batch_law(ctrl))
+    res = simulate_batch(
+        params,
+        x0=x0,
+        t_final=t_final,
+        dt=dt,
+        u_max=u_max,
+        x_max=x_max,
+        sample_time=ctrl.sample_time,
+        **batch_law(ctrl),
+    )
     ok = recovered(res.x_final, res.status == COMPLETED, ref).reshape(grid, grid)
     pos = angles >= 0
-    tilt = max_equal_tilt(params, ctrl, angles[pos], np.diagonal(ok)[pos], t_final=t_final,
-                          u_max=u_max, x_max=x_max, tol_deg=tol_deg)
-    return RoaResult(controller=ctrl.name, u_max=u_max, theta1=angles, theta2=angles, success=ok,
-                     status=res.status.reshape(grid, grid), max_equal_tilt_deg=tilt,
-                     t_final=t_final, seconds=time.perf_counter() - start,
-                     inputs={"dt": dt, "x_max": x_max})
+    tilt = max_equal_tilt(
+        params,
+        ctrl,
+        angles[pos],
+        np.diagonal(ok)[pos],
+        t_final=t_final,
+        u_max=u_max,
+        x_max=x_max,
+        tol_deg=tol_deg,
+    )
+    return RoaResult(
+        controller=ctrl.name,
+        u_max=u_max,
+        theta1=angles,
+        theta2=angles,
+        success=ok,
+        status=res.status.reshape(grid, grid),
+        max_equal_tilt_deg=tilt,
+        t_final=t_final,
+        seconds=time.perf_counter() - start,
+        inputs={"dt": dt, "x_max": x_max},
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,20 +177,35 @@ class MonteCarloResult:
         def pct(a: np.ndarray, q: float) -> float | None:
             return float(np.percentile(a, q)) if a.size else None
 
-        return {"controller": self.controller, "samples": self.samples, "spread": self.spread,
-                "seed": self.seed, "success_rate": self.success_rate,
-                "settling_time": {"median": pct(ts, 50), "p95": pct(ts, 95),
-                                  "max": float(ts.max()) if ts.size else None},
-                "peak_force": {"median": pct(self.peak_force, 50), "p95": pct(self.peak_force, 95),
-                               "max": float(self.peak_force.max())},
-                "seconds": self.seconds, **self.effects}
+        return {
+            "controller": self.controller,
+            "samples": self.samples,
+            "spread": self.spread,
+            "seed": self.seed,
+            "success_rate": self.success_rate,
+            "settling_time": {
+                "median": pct(ts, 50),
+                "p95": pct(ts, 95),
+                "max": float(ts.max()) if ts.size else None,
+            },
+            "peak_force": {
+                "median": pct(self.peak_force, 50),
+                "p95": pct(self.peak_force, 95),
+                "max": float(self.peak_force.max()),
+            },
+            "seconds": self.seconds,
+            **self.effects,
+        }
 
 
 def sample_params(params: Params, samples: int, spread: float, seed: int) -> np.ndarray:
     """(samples, 13) parameter rows with each of PERTURBED scaled by U(1 - spread, 1 + spread)."""
     samples = check.count("samples", samples, 1)
-    check.check_memory(samples * check.BATCH_ROW_BYTES, f"{samples} plant samples",
-                       "use fewer samples, or run them in chunks")
+    check.check_memory(
+        samples * check.BATCH_ROW_BYTES,
+        f"{samples} plant samples",
+        "use fewer samples, or run them in chunks",
+    )
     if not 0 <= spread < 1:
         raise ConfigError(f"spread must be in [0, 1) (a fraction, 0.05 = 5 %), got {spread!r}")
     names = list(params.to_dict())
@@ -162,11 +216,21 @@ def sample_params(params: Params, samples: int, spread: float, seed: int) -> np.
     return rows
 
 
-def monte_carlo(params: Params, controller: StateFeedback, samples: int = 1000,
-                spread: float = 0.05, seed: int = 0, x0: Any = None, t_final: float = 5.0,
-                dt: float = 1e-3, u_max: float | None = None, x_max: float | None = None,
-                sample_time: float | None = None, noise_std: Any = None, delay: float = 0.0
-                ) -> MonteCarloResult:
+def monte_carlo(
+    params: Params,
+    controller: StateFeedback,
+    samples: int = 1000,
+    spread: float = 0.05,
+    seed: int = 0,
+    x0: Any = None,
+    t_final: float = 5.0,
+    dt: float = 1e-3,
+    u_max: float | None = None,
+    x_max: float | None = None,
+    sample_time: float | None = None,
+    noise_std: Any = None,
+    delay: float = 0.0,
+) -> MonteCarloResult:
     """Run ``controller`` (designed on the nominal ``params``) on ``samples`` perturbed plants.
 
     Each sample also gets its own seeded sensor noise (``noise_std`` on [x, theta1, theta2], m
@@ -184,21 +248,41 @@ def monte_carlo(params: Params, controller: StateFeedback, samples: int = 1000,
     ref = controller.x_ref
     band = settling_bands(x0, ref)
     if controller.sample_time is not None and sample_time not in (None, controller.sample_time):
-        raise ConfigError(f"the controller was designed for a {controller.sample_time} s period; "
-                          f"sample_time {sample_time} s differs")
+        raise ConfigError(
+            f"the controller was designed for a {controller.sample_time} s period; "
+            f"sample_time {sample_time} s differs"
+        )
     rig: dict[str, Any] = {"sample_time": sample_time or controller.sample_time, "delay": delay}
     if noise_std is not None:
         # one seed per plant sample, drawn from the run's seed: same seed, same result
         rig["noise_std"] = noise_std
         rig["seeds"] = np.random.default_rng([seed, 1]).integers(0, 2**63 - 1, samples)
-    res = simulate_batch(rows, x0=x0, t_final=t_final, dt=dt, u_max=u_max, x_max=x_max,
-                         band=band, **batch_law(controller), **rig)
+    res = simulate_batch(
+        rows,
+        x0=x0,
+        t_final=t_final,
+        dt=dt,
+        u_max=u_max,
+        x_max=x_max,
+        band=band,
+        **batch_law(controller),
+        **rig,
+    )
     ok = recovered(res.x_final, res.status == COMPLETED, ref)
     settle = np.where(ok, res.last_outside[:, [0, 2, 4]].max(axis=1), np.nan)
-    return MonteCarloResult(controller=controller.name, samples=samples, spread=spread,
-                            seed=seed, success=ok, settling_time=settle,
-                            peak_force=res.max_abs_u, params=rows,
-                            seconds=time.perf_counter() - start,
-                            effects={"sample_time": sample_time, "delay": delay,
-                                     "noise_std": None if noise_std is None
-                                     else np.broadcast_to(noise_std, (3,)).tolist()})
+    return MonteCarloResult(
+        controller=controller.name,
+        samples=samples,
+        spread=spread,
+        seed=seed,
+        success=ok,
+        settling_time=settle,
+        peak_force=res.max_abs_u,
+        params=rows,
+        seconds=time.perf_counter() - start,
+        effects={
+            "sample_time": sample_time,
+            "delay": delay,
+            "noise_std": None if noise_std is None else np.broadcast_to(noise_std, (3,)).tolist(),
+        },
+    )

@@ -60,18 +60,34 @@ def execute(scenario: Scenario) -> RunResult:
     plant = DoublePendulumCart(scenario.params)
     # the controller is designed on design_params when given (parameter mismatch)
     lin = DoublePendulumCart(scenario.design_params or scenario.params).linearize()
-    ctrl = build_controller(scenario.controller, lin, x_ref=scenario.x_ref,
-                            limits=(scenario.u_max, scenario.x_max))
+    ctrl = build_controller(
+        scenario.controller, lin, x_ref=scenario.x_ref, limits=(scenario.u_max, scenario.x_max)
+    )
     target = plant.linearize() if scenario.plant == "linear" else plant
     if scenario.engine == "mujoco":
         from dipcontrol import mujoco
 
-        traj = mujoco.simulate(scenario.params, ctrl, scenario.x0, scenario.t_final,
-                               u_max=scenario.u_max, x_max=scenario.x_max, dt_out=scenario.dt_out)
+        traj = mujoco.simulate(
+            scenario.params,
+            ctrl,
+            scenario.x0,
+            scenario.t_final,
+            u_max=scenario.u_max,
+            x_max=scenario.x_max,
+            dt_out=scenario.dt_out,
+        )
     else:
-        traj = simulate(target, ctrl, scenario.x0, scenario.t_final, u_max=scenario.u_max,
-                        x_max=scenario.x_max, dt_out=scenario.dt_out, method=scenario.method,
-                        effects=scenario.rig)
+        traj = simulate(
+            target,
+            ctrl,
+            scenario.x0,
+            scenario.t_final,
+            u_max=scenario.u_max,
+            x_max=scenario.x_max,
+            dt_out=scenario.dt_out,
+            method=scenario.method,
+            effects=scenario.rig,
+        )
     metrics = evaluate(traj)
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
@@ -81,27 +97,41 @@ def execute(scenario: Scenario) -> RunResult:
     if isinstance(ctrl, NMPC):
         poles = ctrl.lqr.poles
     else:
-        poles = ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) \
-            else ctrl.closed_loop_poles(lin)
-    metrics.update({
-        "scenario": scenario.name,
-        "plant": scenario.plant,
-        "engine": scenario.engine,
-        "controller": ctrl.describe(),
-        "closed_loop_poles": [[float(p.real), float(p.imag)] for p in poles],
-        "linear_model": lin.to_dict(),
-        "versions": versions(),
-    })
+        poles = (
+            ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) else ctrl.closed_loop_poles(lin)
+        )
+    metrics.update(
+        {
+            "scenario": scenario.name,
+            "plant": scenario.plant,
+            "engine": scenario.engine,
+            "controller": ctrl.describe(),
+            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in poles],
+            "linear_model": lin.to_dict(),
+            "versions": versions(),
+        }
+    )
     recorded = traj.inputs["controller"]
     if "solve_stats" in recorded:  # per-step solve times of an optimising controller (ms)
         metrics["solve_time"] = recorded["solve_stats"]
     return RunResult(scenario, lin, ctrl, traj, metrics)
 
 
-def run_scenario(scenario: Scenario, out_dir: str | Path, *, force: bool = False,
-                 plots: bool = True, animation: bool = True, report: bool = True,
-                 formats: tuple[str, ...] = ("png",), fps: int = 30, speed: float = 1.0,
-                 dpi: int = 100, command: str | None = None, mp4: bool = False) -> RunResult:
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    plots: bool = True,
+    animation: bool = True,
+    report: bool = True,
+    formats: tuple[str, ...] = ("png",),
+    fps: int = 30,
+    speed: float = 1.0,
+    dpi: int = 100,
+    command: str | None = None,
+    mp4: bool = False,
+) -> RunResult:
     """Execute ``scenario`` and write its results into ``out_dir`` (see module docstring).
 
     ``command`` is the command line recorded in metrics.json (the CLI passes the one it was
@@ -112,7 +142,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, force: bool = False
     result = execute(scenario)
     # without the caller's command line, the command that reproduces the run from its files
     result.metrics["command"] = command or "dipcontrol run --config " + shlex.quote(
-        str(out_dir / "scenario.toml"))
+        str(out_dir / "scenario.toml")
+    )
     with staged_folder(out_dir) as tmp:
         (tmp / "scenario.toml").write_text(scenario.to_toml(result.controller), encoding="utf-8")
         (tmp / "metrics.json").write_text(dumps(result.metrics), encoding="utf-8")
@@ -134,6 +165,6 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, force: bool = False
 
             build_report(tmp)
         files = sorted(p.name for p in tmp.iterdir())
-    return RunResult(result.scenario, result.linear, result.controller, result.trajectory,
-                     result.metrics, out_dir, files)
-
+    return RunResult(
+        result.scenario, result.linear, result.controller, result.trajectory, result.metrics, out_dir, files
+    )

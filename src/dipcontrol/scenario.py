@@ -69,15 +69,32 @@ _CONTROLLER_KEYS = {
     "poles": {"type", "name", "poles", "method"},
     "gain": {"type", "name", "K", "sample_time"},
     "lqg": {"type", "name", "Q", "R", "W", "V", "sample_time"},
-    "nmpc": {"type", "name", "Q", "R", "P", "horizon", "sample_time", "substeps", "solver", "max_iter",
-             "max_iter_cold", "tol", "u_max", "x_max", "x_margin", "rho1", "rho2", "jit"},
+    "nmpc": {
+        "type",
+        "name",
+        "Q",
+        "R",
+        "P",
+        "horizon",
+        "sample_time",
+        "substeps",
+        "solver",
+        "max_iter",
+        "max_iter_cold",
+        "tol",
+        "u_max",
+        "x_max",
+        "x_margin",
+        "rho1",
+        "rho2",
+        "jit",
+    },
 }
 
 
 def _poles(values: Any) -> np.ndarray:
     try:
-        return np.array([complex(v[0], v[1]) if isinstance(v, (list, tuple)) else complex(v)
-                         for v in values])
+        return np.array([complex(v[0], v[1]) if isinstance(v, (list, tuple)) else complex(v) for v in values])
     except (TypeError, ValueError, IndexError):
         raise ConfigError("controller.poles must be a list of numbers or [re, im] pairs") from None
 
@@ -86,13 +103,18 @@ def controller_table(data: Any, source: str = "controller file") -> dict[str, An
     """The ``[controller]`` table of a parsed file (or the file's top level if it is one)."""
     table = data["controller"] if isinstance(data, dict) and set(data) == {"controller"} else data
     if not isinstance(table, dict):
-        raise ConfigError(f"{source}: controller must be a table (e.g. [controller] with "
-                          f"preset = \"report\"), got {table!r}")
+        raise ConfigError(
+            f'{source}: controller must be a table (e.g. [controller] with preset = "report"), got {table!r}'
+        )
     return table
 
 
-def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None,
-                     limits: tuple[float | None, float | None] = (None, None)) -> Controller:
+def build_controller(
+    spec: dict[str, Any],
+    model: LinearModel,
+    x_ref: Any = None,
+    limits: tuple[float | None, float | None] = (None, None),
+) -> Controller:
     """Design the controller a ``[controller]`` table describes, on ``model``.
 
     ``limits`` (u_max N, x_max m) of the run are the constraints of an ``nmpc`` table that does
@@ -104,13 +126,16 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
         if extra:
             raise ConfigError(f"controller.preset cannot be combined with {', '.join(sorted(extra))}")
         if spec["preset"] not in CONTROLLER_PRESETS:
-            raise ConfigError(f"unknown controller {spec['preset']!r}; known: "
-                              f"{', '.join(CONTROLLER_PRESETS)}")
+            raise ConfigError(
+                f"unknown controller {spec['preset']!r}; known: {', '.join(CONTROLLER_PRESETS)}"
+            )
         return controller_preset(spec["preset"], model, x_ref=x_ref)
     kind = spec.get("type")
     if kind not in _CONTROLLER_KEYS:
-        raise ConfigError(f"controller.type must be one of {', '.join(_CONTROLLER_KEYS)} "
-                          f"(or give controller.preset), got {kind!r}")
+        raise ConfigError(
+            f"controller.type must be one of {', '.join(_CONTROLLER_KEYS)} "
+            f"(or give controller.preset), got {kind!r}"
+        )
     unknown = set(spec) - _CONTROLLER_KEYS[kind]
     if unknown:
         raise ConfigError(f"unknown controller key(s) for type {kind}: {', '.join(sorted(unknown))}")
@@ -120,8 +145,7 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
             if "Q" not in spec or "R" not in spec:
                 raise ConfigError("controller type lqr needs Q and R")
             if spec.get("sample_time") is not None:
-                return DLQR(model, spec["Q"], spec["R"], float(spec["sample_time"]), x_ref=x_ref,
-                            name=name)
+                return DLQR(model, spec["Q"], spec["R"], float(spec["sample_time"]), x_ref=x_ref, name=name)
             return LQR(model, spec["Q"], spec["R"], x_ref=x_ref, name=name)
         if kind == "nmpc":
             return _nmpc(spec, model, x_ref, name, limits)
@@ -133,25 +157,32 @@ def build_controller(spec: dict[str, Any], model: LinearModel, x_ref: Any = None
         if kind == "poles":
             if "poles" not in spec:
                 raise ConfigError("controller type poles needs poles")
-            return PolePlacement(model, _poles(spec["poles"]), method=spec.get("method", "acker"),
-                                 x_ref=x_ref, name=name)
+            return PolePlacement(
+                model, _poles(spec["poles"]), method=spec.get("method", "acker"), x_ref=x_ref, name=name
+            )
         if "K" not in spec:
             raise ConfigError("controller type gain needs K")
         if np.size(spec["K"]) != model.n_states:
             raise ConfigError(f"controller K must have {model.n_states} entries, got {np.size(spec['K'])}")
         if spec.get("sample_time") is not None and not check.is_number(spec["sample_time"]):
-            raise ConfigError(f"controller sample_time must be a number of seconds, "
-                              f"got {spec['sample_time']!r}")
-        return StateFeedback(K=spec["K"], x_ref=np.zeros(6) if x_ref is None else x_ref,
-                             name=name, sample_time=spec.get("sample_time"))
+            raise ConfigError(
+                f"controller sample_time must be a number of seconds, got {spec['sample_time']!r}"
+            )
+        return StateFeedback(
+            K=spec["K"],
+            x_ref=np.zeros(6) if x_ref is None else x_ref,
+            name=name,
+            sample_time=spec.get("sample_time"),
+        )
     except (TypeError, ValueError) as exc:
         if isinstance(exc, DipcontrolError):
             raise
         raise ConfigError(f"bad controller value: {exc}") from None
 
 
-def _nmpc(spec: dict[str, Any], model: LinearModel, x_ref: Any, name: str,
-          limits: tuple[float | None, float | None]) -> NMPC:
+def _nmpc(
+    spec: dict[str, Any], model: LinearModel, x_ref: Any, name: str, limits: tuple[float | None, float | None]
+) -> NMPC:
     """The NMPC of an ``nmpc`` table on the plant ``model`` was linearised from."""
     if model.params is None:
         raise ConfigError("controller type nmpc needs the plant's parameters (a nonlinear model)")
@@ -188,12 +219,19 @@ def controller_spec(ctrl: Controller) -> dict[str, Any]:
     d = ctrl.describe()
     if d["type"] == "nmpc":
         keys = sorted(_CONTROLLER_KEYS["nmpc"] - {"type", "name"})
-        spec = {"type": "nmpc", "name": d["name"],
-                **{k: _compact(d[k]) if k in ("Q", "P") else d[k] for k in keys if d[k] is not None}}
+        spec = {
+            "type": "nmpc",
+            "name": d["name"],
+            **{k: _compact(d[k]) if k in ("Q", "P") else d[k] for k in keys if d[k] is not None},
+        }
         return spec
     if d["type"] in ("lqr", "dlqr", "lqg"):
-        spec = {"type": "lqg" if d["type"] == "lqg" else "lqr", "name": d["name"],
-                "Q": _compact(d["Q"]), "R": _compact(d["R"])}
+        spec = {
+            "type": "lqg" if d["type"] == "lqg" else "lqr",
+            "name": d["name"],
+            "Q": _compact(d["Q"]),
+            "R": _compact(d["R"]),
+        }
         if d["type"] == "lqg":
             spec.update(W=_compact(d["W"]), V=_compact(d["V"]))
         if d.get("sample_time") is not None:
@@ -217,8 +255,9 @@ def rig_from_dict(data: Any) -> RigEffects:
         raise ConfigError(f"unknown rig key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
     data = dict(data)
     if "noise_std" in data:
-        data["noise_std"] = tuple(data["noise_std"]) if isinstance(data["noise_std"], list) \
-            else data["noise_std"]
+        data["noise_std"] = (
+            tuple(data["noise_std"]) if isinstance(data["noise_std"], list) else data["noise_std"]
+        )
     return RigEffects(**data)
 
 
@@ -245,8 +284,10 @@ class Scenario:
         if self.engine not in ENGINES:
             raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.engine == "mujoco" and (self.plant != "nonlinear" or self.rig is not None):
-            raise ConfigError("engine = 'mujoco' simulates the nonlinear plant without rig effects; "
-                              "use the dipcontrol engine for a linear plant or a [rig]")
+            raise ConfigError(
+                "engine = 'mujoco' simulates the nonlinear plant without rig effects; "
+                "use the dipcontrol engine for a linear plant or a [rig]"
+            )
         if self.plant not in ("nonlinear", "linear"):
             raise ConfigError(f"plant must be 'nonlinear' or 'linear', got {self.plant!r}")
         if not isinstance(self.name, str):
@@ -254,11 +295,14 @@ class Scenario:
         try:
             x0 = tuple(float(v) for v in np.atleast_1d(np.asarray(self.x0, dtype=float)))
         except (TypeError, ValueError):
-            raise ConfigError(f"x0 must be 6 numbers [x, xdot, theta1, theta1dot, theta2, "
-                              f"theta2dot], got {self.x0!r}") from None
+            raise ConfigError(
+                f"x0 must be 6 numbers [x, xdot, theta1, theta1dot, theta2, theta2dot], got {self.x0!r}"
+            ) from None
         if len(x0) != 6 or not np.all(np.isfinite(x0)):
-            raise ConfigError(f"x0 must be 6 finite numbers [x, xdot, theta1, theta1dot, theta2, "
-                              f"theta2dot], got {list(self.x0)}")
+            raise ConfigError(
+                f"x0 must be 6 finite numbers [x, xdot, theta1, theta1dot, theta2, "
+                f"theta2dot], got {list(self.x0)}"
+            )
         object.__setattr__(self, "x0", x0)
         for key in ("setpoint", "t_final", "dt_out"):
             if not check.is_number(getattr(self, key)):
@@ -280,8 +324,9 @@ class Scenario:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ConfigError(f"unknown scenario key(s) {', '.join(unknown)}; known: "
-                              f"{', '.join(sorted(known))}")
+            raise ConfigError(
+                f"unknown scenario key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+            )
         for key in ("params", "design_params"):
             if key in data:
                 data[key] = Params.from_dict(data[key])

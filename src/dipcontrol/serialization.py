@@ -21,7 +21,6 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 
-
 def jsonable(obj: Any) -> Any:
     """``obj`` with NumPy arrays/scalars as lists/numbers, complex as [re, im], NaN/inf as None."""
     if isinstance(obj, dict):
@@ -50,17 +49,21 @@ def dumps(obj: Any, indent: int | None = 2) -> str:
 #: are a few kB, so anything near this is a mistake (a log, an image), not a configuration.
 MAX_TOML_BYTES = 10 << 20
 
+
 def _file_kind(mode: int) -> str:
-    for test, kind in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a pipe (FIFO)"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                       (stat.S_ISSOCK, "a socket")):
+    for test, kind in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a pipe (FIFO)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
         if test(mode):
             return kind
     return "not a regular file"
 
 
-def read_toml(path: str | Path, what: str, *,
-              error: type[DipcontrolError] = ConfigError) -> dict[str, Any]:
+def read_toml(path: str | Path, what: str, *, error: type[DipcontrolError] = ConfigError) -> dict[str, Any]:
     """Parse the TOML file ``path``; ``what`` names it in the messages ("scenario file").
 
     Every failure is one ``error`` (a one-line :class:`~dipcontrol.errors.DipcontrolError`):
@@ -79,8 +82,10 @@ def read_toml(path: str | Path, what: str, *,
     try:
         info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode):
-            raise error(f"{what} {path} is {_file_kind(info.st_mode)}, not a regular file; "
-                        f"give the path of a TOML file")
+            raise error(
+                f"{what} {path} is {_file_kind(info.st_mode)}, not a regular file; "
+                f"give the path of a TOML file"
+            )
         limit = f"{what} {path} is larger than {MAX_TOML_BYTES >> 20} MiB; give a TOML file"
         if info.st_size > MAX_TOML_BYTES:
             raise error(limit)
@@ -113,6 +118,7 @@ def compact_toml_arrays(text: str, width: int = 100) -> str:
     line, and a matrix then as one row per line. Only the layout changes: the text parses to the
     same values.
     """
+
     def one_line(match: re.Match[str]) -> str:
         items = [line.strip().rstrip(",") for line in match.group(1).splitlines()]
         joined = "[" + ", ".join(items) + "]"

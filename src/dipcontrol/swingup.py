@@ -75,17 +75,32 @@ class SwingUp:
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``dipcontrol swingup --json``."""
         traj = self.trajectory
-        return {"plan": self.plan.to_dict(), "status": traj.status, "t_caught": self.t_caught,
-                "max_abs_u": float(np.abs(traj.u).max()), "max_abs_x": float(np.abs(traj.x[:, 0]).max()),
-                "final_state": traj.x[-1].tolist(), "tracker": self.controller.describe(),
-                "seconds": self.seconds}
+        return {
+            "plan": self.plan.to_dict(),
+            "status": traj.status,
+            "t_caught": self.t_caught,
+            "max_abs_u": float(np.abs(traj.u).max()),
+            "max_abs_x": float(np.abs(traj.x[:, 0]).max()),
+            "final_state": traj.x[-1].tolist(),
+            "tracker": self.controller.describe(),
+            "seconds": self.seconds,
+        }
 
 
-def swing_up(params: Params | None = None, x0: Any = "down-down", u_max: float = 20.0,
-             x_max: float | None = 0.5, T: float | None = None, t_final: float | None = None,
-             effects: RigEffects | None = None, Q: Any = None, R: Any = None,
-             tracker: str = "tvlqr", nmpc_options: dict[str, Any] | None = None,
-             **plan_options: Any) -> SwingUp:
+def swing_up(
+    params: Params | None = None,
+    x0: Any = "down-down",
+    u_max: float = 20.0,
+    x_max: float | None = 0.5,
+    T: float | None = None,
+    t_final: float | None = None,
+    effects: RigEffects | None = None,
+    Q: Any = None,
+    R: Any = None,
+    tracker: str = "tvlqr",
+    nmpc_options: dict[str, Any] | None = None,
+    **plan_options: Any,
+) -> SwingUp:
     """Plan, track and simulate a swing-up (see the module docstring).
 
     ``t_final`` default ``T + 3`` s; other keywords go to :func:`~dipcontrol.planning.plan_swingup`
@@ -102,8 +117,7 @@ def swing_up(params: Params | None = None, x0: Any = "down-down", u_max: float =
         options = {"Q": Q, "R": R, **(nmpc_options or {})}
         if effects is not None and effects.sample_time is not None:
             options.setdefault("sample_time", effects.sample_time)
-        ctrl: Controller = NMPC(params, plan=plan, u_max=u_max, x_max=x_max, name="swingup-nmpc",
-                                **options)
+        ctrl: Controller = NMPC(params, plan=plan, u_max=u_max, x_max=x_max, name="swingup-nmpc", **options)
     else:
         ctrl = plan.controller(Q=Q, R=R)
     traj = plan.simulate(t_final=t_final, controller=ctrl, effects=effects)
@@ -129,13 +143,21 @@ def robustness_case_list(params: Params) -> list[tuple[str, Params, np.ndarray, 
         ("delay 5 ms", params, zero, RigEffects(sample_time=0.005, delay=0.005)),
         ("delay 10 ms", params, zero, RigEffects(sample_time=0.005, delay=0.010)),
         ("delay 20 ms", params, zero, RigEffects(sample_time=0.005, delay=0.020)),
-        ("sensor noise 0.1 mm, 1 mrad", params, zero,
-         RigEffects(sample_time=0.005, noise_std=(1e-4, 1e-3, 1e-3), seed=0)),
+        (
+            "sensor noise 0.1 mm, 1 mrad",
+            params,
+            zero,
+            RigEffects(sample_time=0.005, noise_std=(1e-4, 1e-3, 1e-3), seed=0),
+        ),
     ]
 
 
-def robustness_cases(plan: Plan, controller: TimeVaryingFeedback | None = None,
-                     t_final: float | None = None, estimator: bool = True) -> list[dict[str, Any]]:
+def robustness_cases(
+    plan: Plan,
+    controller: TimeVaryingFeedback | None = None,
+    t_final: float | None = None,
+    estimator: bool = True,
+) -> list[dict[str, Any]]:
     """Run the ten perturbations (controller designed on the plan's plant); one dict per case.
 
     Each: ``case``, ``status``, ``success`` (stabilized at the plan's end, on the track),
@@ -150,29 +172,64 @@ def robustness_cases(plan: Plan, controller: TimeVaryingFeedback | None = None,
     t_final = plan.T + 3.0 if t_final is None else t_final
     rows = []
     for name, params, dx0, effects in robustness_case_list(plan.params):
-        law, how = ctrl, "true state" if effects is None or not effects.sensor_effects else \
-            "finite differences"
+        law, how = (
+            ctrl,
+            "true state" if effects is None or not effects.sensor_effects else "finite differences",
+        )
         if estimator and effects is not None and effects.noise_std is not None:
             V = np.square(np.maximum(effects.noise_std, 1e-6))
             law = OutputFeedback(ctrl, ExtendedKalmanFilter(plan.params, V, effects.sample_time))
             how = "extended Kalman filter"
-        run = simulate(DoublePendulumCart(params), law, plan.x0 + dx0, t_final, u_max=plan.u_max,
-                       x_max=plan.x_max, fall_angle=None, effects=effects)
-        rows.append({"case": name, "status": run.status, "success": run.status == "stabilized",
-                     "max_abs_u": float(np.abs(run.u).max()),
-                     "max_abs_x": float(np.abs(run.x[:, 0]).max()), "estimator": how})
+        run = simulate(
+            DoublePendulumCart(params),
+            law,
+            plan.x0 + dx0,
+            t_final,
+            u_max=plan.u_max,
+            x_max=plan.x_max,
+            fall_angle=None,
+            effects=effects,
+        )
+        rows.append(
+            {
+                "case": name,
+                "status": run.status,
+                "success": run.status == "stabilized",
+                "max_abs_u": float(np.abs(run.u).max()),
+                "max_abs_x": float(np.abs(run.x[:, 0]).max()),
+                "estimator": how,
+            }
+        )
     return rows
 
 
-def _batch_runner(plan: Plan, controller: TimeVaryingFeedback, t_final: float, dt: float,
-                  rows: np.ndarray, x0: np.ndarray, **rig: Any) -> Any:
+def _batch_runner(
+    plan: Plan,
+    controller: TimeVaryingFeedback,
+    t_final: float,
+    dt: float,
+    rows: np.ndarray,
+    x0: np.ndarray,
+    **rig: Any,
+) -> Any:
     """A function of an optional cart band (m) that runs the batch of a tracked plan."""
     from dipcontrol.sim.batch import simulate_batch
 
     def run(cart_band: float | None = None) -> Any:
         band = None if cart_band is None else np.array([cart_band] + [np.inf] * 5)
-        return simulate_batch(rows, None, x0, t_final, dt=dt, u_max=plan.u_max, x_max=plan.x_max,
-                              fall_angle=np.inf, band=band, feedback=controller, **rig)
+        return simulate_batch(
+            rows,
+            None,
+            x0,
+            t_final,
+            dt=dt,
+            u_max=plan.u_max,
+            x_max=plan.x_max,
+            fall_angle=np.inf,
+            band=band,
+            feedback=controller,
+            **rig,
+        )
 
     return run
 
@@ -229,16 +286,30 @@ class SwingUpMonteCarlo:
 
     def to_dict(self) -> dict[str, Any]:
         counts = {name: self.status.count(name) for name in sorted(set(self.status))}
-        return {"samples": self.samples, "spread": self.spread, "seed": self.seed,
-                "success_rate": self.success_rate, "successes": int(self.success.sum()),
-                "status_counts": counts, "worst_abs_x": self.worst_abs_x,
-                "worst_abs_u": float(self.peak_force.max()), "t_final": self.t_final, "dt": self.dt,
-                "seconds": self.seconds}
+        return {
+            "samples": self.samples,
+            "spread": self.spread,
+            "seed": self.seed,
+            "success_rate": self.success_rate,
+            "successes": int(self.success.sum()),
+            "status_counts": counts,
+            "worst_abs_x": self.worst_abs_x,
+            "worst_abs_u": float(self.peak_force.max()),
+            "t_final": self.t_final,
+            "dt": self.dt,
+            "seconds": self.seconds,
+        }
 
 
-def monte_carlo_swingup(plan: Plan, controller: TimeVaryingFeedback | None = None, samples: int = 100,
-                        spread: float = 0.05, seed: int = 0, t_final: float | None = None,
-                        dt: float = 1e-3) -> SwingUpMonteCarlo:
+def monte_carlo_swingup(
+    plan: Plan,
+    controller: TimeVaryingFeedback | None = None,
+    samples: int = 100,
+    spread: float = 0.05,
+    seed: int = 0,
+    t_final: float | None = None,
+    dt: float = 1e-3,
+) -> SwingUpMonteCarlo:
     """Run the plan's tracker (designed on the nominal plant) on ``samples`` perturbed plants at once.
 
     The parameters of :data:`dipcontrol.robustness.PERTURBED` are scaled by U(1 - spread,
@@ -259,15 +330,28 @@ def monte_carlo_swingup(plan: Plan, controller: TimeVaryingFeedback | None = Non
     first = run()
     ok = recovered(first.x_final, first.status == COMPLETED, plan.x_goal)
     worst = worst_excursion(run, plan.x_max, first)
-    return SwingUpMonteCarlo(samples=rows.shape[0], spread=float(spread), seed=int(seed), success=ok,
-                             status=tuple(STATUS_NAMES[c] for c in first.status),
-                             peak_force=first.max_abs_u, worst_abs_x=worst, params=rows,
-                             t_final=t_final, dt=dt, seconds=time.perf_counter() - clock)
+    return SwingUpMonteCarlo(
+        samples=rows.shape[0],
+        spread=float(spread),
+        seed=int(seed),
+        success=ok,
+        status=tuple(STATUS_NAMES[c] for c in first.status),
+        peak_force=first.max_abs_u,
+        worst_abs_x=worst,
+        params=rows,
+        t_final=t_final,
+        dt=dt,
+        seconds=time.perf_counter() - clock,
+    )
 
 
-def robustness_cases_batch(plan: Plan, controller: TimeVaryingFeedback | None = None,
-                           t_final: float | None = None, dt: float = 1e-3,
-                           excursions: bool = True) -> list[dict[str, Any]]:
+def robustness_cases_batch(
+    plan: Plan,
+    controller: TimeVaryingFeedback | None = None,
+    t_final: float | None = None,
+    dt: float = 1e-3,
+    excursions: bool = True,
+) -> list[dict[str, Any]]:
     """The ten cases of :func:`robustness_case_list` on the batch kernel (two calls; a fast proxy).
 
     The plant cases run with the law held over steps of ``dt`` (RK4), the sampled ones at 5 ms
@@ -288,31 +372,53 @@ def robustness_cases_batch(plan: Plan, controller: TimeVaryingFeedback | None = 
         x0 = plan.x0 + np.array([c[2] for c in group])
         rig: dict[str, Any] = {}
         if sampled:
-            rig = {"sample_time": 0.005, "delay": np.array([c[3].delay for c in group]),
-                   "noise_std": np.array([c[3].noise_std or (0.0, 0.0, 0.0) for c in group]),
-                   "seeds": np.array([c[3].seed for c in group])}
+            rig = {
+                "sample_time": 0.005,
+                "delay": np.array([c[3].delay for c in group]),
+                "noise_std": np.array([c[3].noise_std or (0.0, 0.0, 0.0) for c in group]),
+                "seeds": np.array([c[3].seed for c in group]),
+            }
         run = _batch_runner(plan, ctrl, t_final, dt, rows, x0, **rig)
         first = run()
         ok = recovered(first.x_final, first.status == COMPLETED, plan.x_goal)
         for i, (name, *_rest) in enumerate(group):
             if not excursions:
-                out[name] = {"case": name, "status": STATUS_NAMES[first.status[i]],
-                             "success": bool(ok[i]), "max_abs_u": float(first.max_abs_u[i]),
-                             "max_abs_x": float("nan")}
+                out[name] = {
+                    "case": name,
+                    "status": STATUS_NAMES[first.status[i]],
+                    "success": bool(ok[i]),
+                    "max_abs_u": float(first.max_abs_u[i]),
+                    "max_abs_x": float("nan"),
+                }
                 continue
-            single = _batch_runner(plan, ctrl, t_final, dt, rows[i:i + 1], x0[i:i + 1],
-                                   **{k: v[i:i + 1] if isinstance(v, np.ndarray) else v
-                                      for k, v in rig.items()})
+            single = _batch_runner(
+                plan,
+                ctrl,
+                t_final,
+                dt,
+                rows[i : i + 1],
+                x0[i : i + 1],
+                **{k: v[i : i + 1] if isinstance(v, np.ndarray) else v for k, v in rig.items()},
+            )
             res_i = single()
-            out[name] = {"case": name, "status": STATUS_NAMES[first.status[i]], "success": bool(ok[i]),
-                         "max_abs_u": float(first.max_abs_u[i]),
-                         "max_abs_x": worst_excursion(single, plan.x_max, res_i)}
+            out[name] = {
+                "case": name,
+                "status": STATUS_NAMES[first.status[i]],
+                "success": bool(ok[i]),
+                "max_abs_u": float(first.max_abs_u[i]),
+                "max_abs_x": worst_excursion(single, plan.x_max, res_i),
+            }
     return [out[c[0]] for c in cases]
 
 
-def swingup_robustness(plan: Plan, controller: TimeVaryingFeedback | None = None, samples: int = 100,
-                       spread: float = 0.05, seed: int = 0,
-                       t_final: float | None = None) -> tuple[dict[str, Any], SwingUpMonteCarlo]:
+def swingup_robustness(
+    plan: Plan,
+    controller: TimeVaryingFeedback | None = None,
+    samples: int = 100,
+    spread: float = 0.05,
+    seed: int = 0,
+    t_final: float | None = None,
+) -> tuple[dict[str, Any], SwingUpMonteCarlo]:
     """The ten cases (exact simulators, EKF in the noise case) and the batch Monte Carlo of a plan.
 
     Returns the JSON-ready summary (``cases``, ``cases_passed``, ``monte_carlo``,
@@ -322,9 +428,13 @@ def swingup_robustness(plan: Plan, controller: TimeVaryingFeedback | None = None
     ctrl = controller if controller is not None else plan.controller()
     cases = robustness_cases(plan, ctrl, t_final=t_final)
     mc = monte_carlo_swingup(plan, ctrl, samples=samples, spread=spread, seed=seed, t_final=t_final)
-    summary = {"cases": cases, "cases_passed": sum(c["success"] for c in cases),
-               "monte_carlo": mc.to_dict(),
-               "worst_abs_x": max(mc.worst_abs_x, *(c["max_abs_x"] for c in cases)),
-               "worst_abs_u": max(float(mc.peak_force.max()), *(c["max_abs_u"] for c in cases)),
-               "u_max": plan.u_max, "x_max": plan.x_max}
+    summary = {
+        "cases": cases,
+        "cases_passed": sum(c["success"] for c in cases),
+        "monte_carlo": mc.to_dict(),
+        "worst_abs_x": max(mc.worst_abs_x, *(c["max_abs_x"] for c in cases)),
+        "worst_abs_u": max(float(mc.peak_force.max()), *(c["max_abs_u"] for c in cases)),
+        "u_max": plan.u_max,
+        "x_max": plan.x_max,
+    }
     return summary, mc

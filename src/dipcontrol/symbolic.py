@@ -63,8 +63,15 @@ class SymbolicModel:
 
         At an equilibrium qd = qdd = 0 and u = 0, so d(qdd)/dz = M^-1 dF/dz exactly.
         """
-        subs = {self.q[0]: 0, self.q[1]: theta1, self.q[2]: theta2,
-                self.qd[0]: 0, self.qd[1]: 0, self.qd[2]: 0, self.u: 0}
+        subs = {
+            self.q[0]: 0,
+            self.q[1]: theta1,
+            self.q[2]: theta2,
+            self.qd[0]: 0,
+            self.qd[1]: 0,
+            self.qd[2]: 0,
+            self.u: 0,
+        }
         minv = self.mass_matrix.subs(subs).inv()
         state = self.state
         dacc_dx = sp.simplify(minv * self.forcing.jacobian(state).subs(subs))
@@ -81,10 +88,17 @@ class SymbolicModel:
         """LaTeX of T, V, M(q), F(q, qd, u) and A, B at the equilibrium (theta1, theta2)."""
         a, b = self.linearization(theta1, theta2)
         names = {s: r"\dot{x}" if i == 0 else rf"\dot{{\theta}}_{{{i}}}" for i, s in enumerate(self.qd)}
-        names.update({s: r"\ddot{x}" if i == 0 else rf"\ddot{{\theta}}_{{{i}}}"
-                      for i, s in enumerate(self.qdd)})
-        exprs = {"T": self.T, "V": self.V, "mass_matrix": self.mass_matrix,
-                 "forcing": self.forcing, "A": a, "B": b}
+        names.update(
+            {s: r"\ddot{x}" if i == 0 else rf"\ddot{{\theta}}_{{{i}}}" for i, s in enumerate(self.qdd)}
+        )
+        exprs = {
+            "T": self.T,
+            "V": self.V,
+            "mass_matrix": self.mass_matrix,
+            "forcing": self.forcing,
+            "A": a,
+            "B": b,
+        }
         return {key: sp.latex(expr, symbol_names=names) for key, expr in exprs.items()}
 
 
@@ -113,12 +127,17 @@ def derive() -> SymbolicModel:
         return sp.diff(point[0], t) ** 2 + sp.diff(point[1], t) ** 2
 
     th1t_d, th2t_d = sp.diff(th1t, t), sp.diff(th2t, t)
-    T_t = (sp.Rational(1, 2) * p["M"] * sp.diff(xt, t) ** 2
-           + sp.Rational(1, 2) * p["m1"] * speed2(com1) + sp.Rational(1, 2) * p["J1"] * th1t_d**2
-           + sp.Rational(1, 2) * p["m2"] * speed2(com2) + sp.Rational(1, 2) * p["J2"] * th2t_d**2)
+    T_t = (
+        sp.Rational(1, 2) * p["M"] * sp.diff(xt, t) ** 2
+        + sp.Rational(1, 2) * p["m1"] * speed2(com1)
+        + sp.Rational(1, 2) * p["J1"] * th1t_d**2
+        + sp.Rational(1, 2) * p["m2"] * speed2(com2)
+        + sp.Rational(1, 2) * p["J2"] * th2t_d**2
+    )
     V_t = p["g"] * (p["m1"] * com1[1] + p["m2"] * com2[1])
-    D_t = sp.Rational(1, 2) * (p["b0"] * sp.diff(xt, t) ** 2 + p["b1"] * th1t_d**2
-                               + p["b2"] * (th2t_d - th1t_d) ** 2)
+    D_t = sp.Rational(1, 2) * (
+        p["b0"] * sp.diff(xt, t) ** 2 + p["b1"] * th1t_d**2 + p["b2"] * (th2t_d - th1t_d) ** 2
+    )
     L_t = T_t - V_t
 
     # Replace functions of time by plain symbols (highest derivatives first).
@@ -134,8 +153,7 @@ def derive() -> SymbolicModel:
     generalized_force = [u, 0, 0]
     residual = []
     for f, gf in zip(qt, generalized_force, strict=True):
-        el = (sp.diff(sp.diff(L_t, sp.diff(f, t)), t) - sp.diff(L_t, f)
-              + sp.diff(D_t, sp.diff(f, t)) - gf)
+        el = sp.diff(sp.diff(L_t, sp.diff(f, t)), t) - sp.diff(L_t, f) + sp.diff(D_t, sp.diff(f, t)) - gf
         residual.append(plain(el))
     residual = sp.Matrix(residual)
     mass = sp.simplify(residual.jacobian(qdd))
@@ -145,9 +163,20 @@ def derive() -> SymbolicModel:
         return (pt[0].subs(to_symbols), pt[1].subs(to_symbols))
 
     return SymbolicModel(
-        params=params, q=q, qd=qd, qdd=qdd, u=u,
-        T=sp.simplify(plain(T_t)), V=sp.simplify(plain(V_t)),
-        mass_matrix=mass, forcing=forcing,
-        points={"cart": (x, sp.Integer(0)), "com1": point(com1), "hinge2": point(hinge2),
-                "com2": point(com2), "tip": point(tip)},
+        params=params,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        u=u,
+        T=sp.simplify(plain(T_t)),
+        V=sp.simplify(plain(V_t)),
+        mass_matrix=mass,
+        forcing=forcing,
+        points={
+            "cart": (x, sp.Integer(0)),
+            "com1": point(com1),
+            "hinge2": point(hinge2),
+            "com2": point(com2),
+            "tip": point(tip),
+        },
     )

@@ -46,10 +46,18 @@ def riccati_rhs(S: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R_in
     return -(A.T @ S + S @ A - SB @ R_inv @ SB.T + Q)
 
 
-def tvlqr(params: Params, state_at: Callable[[np.ndarray], np.ndarray],
-          force_at: Callable[[np.ndarray], np.ndarray], T: float, Q: Any = None, R: Any = None,
-          Qf: Any = None, dt: float = 0.005, sample_time: float | None = None,
-          name: str = "tvlqr") -> TimeVaryingFeedback:
+def tvlqr(
+    params: Params,
+    state_at: Callable[[np.ndarray], np.ndarray],
+    force_at: Callable[[np.ndarray], np.ndarray],
+    T: float,
+    Q: Any = None,
+    R: Any = None,
+    Qf: Any = None,
+    dt: float = 0.005,
+    sample_time: float | None = None,
+    name: str = "tvlqr",
+) -> TimeVaryingFeedback:
     """TVLQR along ``state_at(t)`` (n, 6), ``force_at(t)`` (n,) on ``[0, T]`` (see the module docstring).
 
     Parameters
@@ -66,8 +74,9 @@ def tvlqr(params: Params, state_at: Callable[[np.ndarray], np.ndarray],
     dt = check.positive("dt", dt, unit="s", error=DesignError)
     m = math.ceil(T / dt - 1e-9)
     if m + 1 > MAX_KNOTS:
-        raise DesignError(f"T / dt = {m} knots is more than the {MAX_KNOTS} a table may hold; "
-                          "choose a larger dt")
+        raise DesignError(
+            f"T / dt = {m} knots is more than the {MAX_KNOTS} a table may hold; choose a larger dt"
+        )
     Qm, Rm = check_weights(DEFAULT_Q if Q is None else Q, DEFAULT_R if R is None else R, 6)
     Qfm, _ = check_weights(Qm if Qf is None else Qf, Rm, 6)
     plant = DoublePendulumCart(params)
@@ -78,8 +87,10 @@ def tvlqr(params: Params, state_at: Callable[[np.ndarray], np.ndarray],
     us = np.asarray(force_at(tt), dtype=float)
     end = plant.linearize(xs[-1], float(us[-1]))
     if np.abs(plant.dynamics(xs[-1], float(us[-1]))).max() > 1e-6:
-        raise DesignError("the reference must end at an equilibrium (at rest, zero force) for the "
-                          "hand-off to the balancing LQR")
+        raise DesignError(
+            "the reference must end at an equilibrium (at rest, zero force) for the "
+            "hand-off to the balancing LQR"
+        )
     S_T = LQR(end, Qfm, Rm).S
     lins = [plant.linearize(x, float(u)) for x, u in zip(xs, us, strict=True)]
     A = np.array([lin.A for lin in lins])
@@ -106,8 +117,16 @@ def tvlqr(params: Params, state_at: Callable[[np.ndarray], np.ndarray],
 class TVLQR(TimeVaryingFeedback):
     """A :class:`TimeVaryingFeedback` that also keeps the Riccati solution ``S`` (m, 6, 6)."""
 
-    def __init__(self, t: np.ndarray, K: np.ndarray, u_ff: np.ndarray, x_ref: np.ndarray,
-                 S: np.ndarray, sample_time: float | None, name: str) -> None:
+    def __init__(
+        self,
+        t: np.ndarray,
+        K: np.ndarray,
+        u_ff: np.ndarray,
+        x_ref: np.ndarray,
+        S: np.ndarray,
+        sample_time: float | None,
+        name: str,
+    ) -> None:
         super().__init__(t, K, u_ff, x_ref, sample_time=sample_time, name=name)
         S = np.array(S, dtype=float)
         S.setflags(write=False)

@@ -95,12 +95,24 @@ def _mark_settling(ax: Axes, name: str, target: float, row: dict[str, Any]) -> N
         ax.plot([], [], " ", label="not settled in the record")
         return
     centre, half = row["yfinal"] * sig.scale, row["settling_band"] * sig.scale
-    ax.axhspan(centre - half, centre + half, color="tab:green", alpha=0.2,
-               label="stepinfo band: y(end) ± 2 % of the peak error", gid="settling-band")
+    ax.axhspan(
+        centre - half,
+        centre + half,
+        color="tab:green",
+        alpha=0.2,
+        label="stepinfo band: y(end) ± 2 % of the peak error",
+        gid="settling-band",
+    )
     ts = row["settling_time"]
     if np.isfinite(ts):
-        ax.axvline(ts, color="tab:red", ls=":", lw=1.5, gid="settling-time",
-                   label=f"settling time {ts:.3f} s (stepinfo)")
+        ax.axvline(
+            ts,
+            color="tab:red",
+            ls=":",
+            lw=1.5,
+            gid="settling-time",
+            label=f"settling time {ts:.3f} s (stepinfo)",
+        )
     else:
         ax.plot([], [], " ", label="not settled in the record")
 
@@ -150,8 +162,14 @@ def plot_control(traj: Trajectory) -> Figure:
     u_max = traj.inputs.get("u_max")
     if u_max is not None:
         for sign in (1, -1):
-            ax.axhline(sign * u_max, color="tab:red", ls="--", lw=1, gid="force-limit",
-                       label=f"limit ±{u_max:g} N" if sign > 0 else None)
+            ax.axhline(
+                sign * u_max,
+                color="tab:red",
+                ls="--",
+                lw=1,
+                gid="force-limit",
+                label=f"limit ±{u_max:g} N" if sign > 0 else None,
+            )
     ax.legend(loc="best", fontsize="small")
     fig.suptitle("Control force")
     return fig
@@ -167,12 +185,23 @@ def plot_solve_times(t: Sequence[float], seconds: Sequence[float], sample_time: 
     fig = new_figure(7.0, 3.2)
     (ax,) = _axes_column(fig, 1)
     ax.plot(np.asarray(t, dtype=float), ms, ".", ms=3, color="tab:blue", label="solve time per step")
-    ax.axhline(sample_time * 1e3, color="tab:red", ls="--", lw=1, gid="sample-period",
-               label=f"sample period {sample_time * 1e3:g} ms")
+    ax.axhline(
+        sample_time * 1e3,
+        color="tab:red",
+        ls="--",
+        lw=1,
+        gid="sample-period",
+        label=f"sample period {sample_time * 1e3:g} ms",
+    )
     if ms.size:
         for q, style in ((50, ":"), (95, "-.")):
-            ax.axhline(np.percentile(ms, q), color="0.3", ls=style, lw=1,
-                       label=f"{'median' if q == 50 else 'p95'} {np.percentile(ms, q):.2f} ms")
+            ax.axhline(
+                np.percentile(ms, q),
+                color="0.3",
+                ls=style,
+                lw=1,
+                label=f"{'median' if q == 50 else 'p95'} {np.percentile(ms, q):.2f} ms",
+            )
     ax.set_yscale("log")
     ax.set_ylabel("solve time (ms)")
     ax.set_xlabel("t (s)")
@@ -188,9 +217,11 @@ def plot_energy(traj: Trajectory, plant: DoublePendulumCart) -> Figure:
     energy = plant.energy(table[:, 1:7])
     fig = new_figure(7.0, 3.6)
     (ax,) = _axes_column(fig, 1)
-    for values, label, style in ((energy.kinetic, "kinetic", "-"),
-                                 (energy.potential, "potential", "-"),
-                                 (energy.total, "total", "--")):
+    for values, label, style in (
+        (energy.kinetic, "kinetic", "-"),
+        (energy.potential, "potential", "-"),
+        (energy.total, "total", "--"),
+    ):
         ax.plot(table[:, 0], values, style, label=label)
     ax.set_ylabel("energy (J)")
     ax.grid(True, alpha=0.3)
@@ -226,14 +257,15 @@ def _curves(history: Mapping[str, Any] | Any) -> dict[str, np.ndarray]:
         items = {str(k): np.asarray(v, dtype=float) for k, v in history.items()}
     else:
         arr = np.asarray(history, dtype=float)
-        items = ({"best": arr} if arr.ndim == 1
-                 else {f"run {i + 1}": row for i, row in enumerate(arr)})
+        items = {"best": arr} if arr.ndim == 1 else {f"run {i + 1}": row for i, row in enumerate(arr)}
     if not items:
         raise DipcontrolError("convergence history is empty; give at least one curve")
     for name, arr in items.items():
         if arr.ndim != 1 or arr.size == 0:
-            raise DipcontrolError(f"convergence curve {name!r} must be a non-empty 1-D array of "
-                                  f"best objective per generation, got shape {arr.shape}")
+            raise DipcontrolError(
+                f"convergence curve {name!r} must be a non-empty 1-D array of "
+                f"best objective per generation, got shape {arr.shape}"
+            )
     return items
 
 
@@ -266,8 +298,9 @@ def plot_convergence(history: Mapping[str, Any] | Any) -> Figure:
     return fig
 
 
-def save_figure(fig: Figure, path_without_suffix: str | Path, formats: Sequence[str] = ("png",),
-                dpi: int = 100) -> list[Path]:
+def save_figure(
+    fig: Figure, path_without_suffix: str | Path, formats: Sequence[str] = ("png",), dpi: int = 100
+) -> list[Path]:
     """Write ``fig`` as ``<path>.png`` and/or ``<path>.svg`` (parent folders created).
 
     ``formats`` is "png", "svg" or a sequence of them. SVG text is drawn as paths and the file
@@ -277,8 +310,7 @@ def save_figure(fig: Figure, path_without_suffix: str | Path, formats: Sequence[
     formats = (formats,) if isinstance(formats, str) else tuple(formats)
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
-        raise DipcontrolError(f"unknown figure format(s) {bad or list(formats)}; "
-                              "use png and/or svg")
+        raise DipcontrolError(f"unknown figure format(s) {bad or list(formats)}; use png and/or svg")
     if not (isinstance(dpi, (int, float)) and dpi > 0):
         raise DipcontrolError(f"dpi must be a positive number, got {dpi!r}")
     base = Path(path_without_suffix)
@@ -287,8 +319,7 @@ def save_figure(fig: Figure, path_without_suffix: str | Path, formats: Sequence[
     with matplotlib.rc_context({"svg.hashsalt": "dipcontrol", "svg.fonttype": "path"}):
         for fmt in formats:
             path = base.with_name(f"{base.name}.{fmt}")
-            fig.savefig(path, format=fmt, dpi=dpi,
-                        metadata={"Date": None} if fmt == "svg" else None)
+            fig.savefig(path, format=fmt, dpi=dpi, metadata={"Date": None} if fmt == "svg" else None)
             paths.append(path)
     return paths
 
@@ -303,8 +334,13 @@ def is_passive(traj: Trajectory) -> bool:
     return bool(np.all(finite_table(traj)[:, 7] == 0.0))
 
 
-def write_plots(traj: Trajectory, out_dir: str | Path, formats: Sequence[str] = ("png",),
-                dpi: int = 100, plant: DoublePendulumCart | None = None) -> list[Path]:
+def write_plots(
+    traj: Trajectory,
+    out_dir: str | Path,
+    formats: Sequence[str] = ("png",),
+    dpi: int = 100,
+    plant: DoublePendulumCart | None = None,
+) -> list[Path]:
     """Write ``states``, ``velocities``, ``control`` and, for a passive run, ``energy`` plots
     (and ``solve_time`` for a controller that records its solve times, the NMPC).
 
@@ -318,18 +354,21 @@ def write_plots(traj: Trajectory, out_dir: str | Path, formats: Sequence[str] = 
     The energy plot is written when :func:`is_passive` holds and a plant is known.
     """
     out = Path(out_dir)
-    figures = {"states": plot_states(traj), "velocities": plot_velocities(traj),
-               "control": plot_control(traj)}
+    figures = {
+        "states": plot_states(traj),
+        "velocities": plot_velocities(traj),
+        "control": plot_control(traj),
+    }
     if plant is None and traj.inputs.get("params") is not None:
         plant = DoublePendulumCart(Params.from_dict(traj.inputs["params"]))
     if plant is not None and is_passive(traj):
         figures["energy"] = plot_energy(traj, plant)
     times = traj.inputs.get("controller", {}).get("solve_times")
     if times:  # an optimising controller recorded its per-step solve times
-        figures["solve_time"] = plot_solve_times(times["t"], times["seconds"],
-                                                 traj.inputs["controller"]["sample_time"])
-    return [path for name, fig in figures.items()
-            for path in save_figure(fig, out / name, formats, dpi)]
+        figures["solve_time"] = plot_solve_times(
+            times["t"], times["seconds"], traj.inputs["controller"]["sample_time"]
+        )
+    return [path for name, fig in figures.items() for path in save_figure(fig, out / name, formats, dpi)]
 
 
 def plot_roa(result: Any) -> Figure:
@@ -348,10 +387,10 @@ def plot_roa(result: Any) -> Figure:
     cmap = ListedColormap(["#d9f2d9", "#f5d67a", "#e07b6a", "#8a6fd1", "#444444"])
     ax.pcolormesh(t2, t1, code, cmap=cmap, vmin=-0.5, vmax=4.5, shading="nearest")
     tilt = result.max_equal_tilt_deg
-    ax.plot([t1[0], t1[-1]], [t1[0], t1[-1]], color="black", lw=0.8, ls="--",
-            label="equal tilt theta1 = theta2")
-    ax.plot([tilt, -tilt], [tilt, -tilt], "o", color="black",
-            label=f"largest equal tilt {tilt:.2f} deg")
+    ax.plot(
+        [t1[0], t1[-1]], [t1[0], t1[-1]], color="black", lw=0.8, ls="--", label="equal tilt theta1 = theta2"
+    )
+    ax.plot([tilt, -tilt], [tilt, -tilt], "o", color="black", label=f"largest equal tilt {tilt:.2f} deg")
     for idx, name in enumerate(("recovered", "not back in time", "fell", "left track", "diverged")):
         ax.plot([], [], "s", color=cmap(idx), label=name)
     ax.set_xlabel("initial theta2 (deg)")
@@ -373,13 +412,21 @@ def plot_monte_carlo(result: Any) -> Figure:
     ax2.hist(result.peak_force[result.success], bins=30, color="#dd8452")
     ax2.set_xlabel("peak |u| (N)")
     ax2.set_ylabel("samples")
-    fig.suptitle(f"{result.controller}: {result.success_rate:.1%} of {result.samples} plants "
-                 f"(+-{result.spread:.0%} parameters) recovered")
+    fig.suptitle(
+        f"{result.controller}: {result.success_rate:.1%} of {result.samples} plants "
+        f"(+-{result.spread:.0%} parameters) recovered"
+    )
     return fig
 
 
-def plot_plan_tracking(t_plan: np.ndarray, x_plan: np.ndarray, u_plan: np.ndarray, traj: Trajectory,
-                       u_max: float | None = None, x_max: float | None = None) -> Figure:
+def plot_plan_tracking(
+    t_plan: np.ndarray,
+    x_plan: np.ndarray,
+    u_plan: np.ndarray,
+    traj: Trajectory,
+    u_max: float | None = None,
+    x_max: float | None = None,
+) -> Figure:
     """A planned trajectory against the closed loop that tracked it, and the force with its limit.
 
     ``t_plan`` (n,) s, ``x_plan`` (n, 6) planned states, ``u_plan`` (n,) planned forces (N);
@@ -408,8 +455,13 @@ def plot_plan_tracking(t_plan: np.ndarray, x_plan: np.ndarray, u_plan: np.ndarra
     return fig
 
 
-def plot_pareto(front: Any, labels: Sequence[str], designs: Mapping[str, Any] | None = None,
-                picked: int | None = None, title: str = "Pareto front") -> Figure:
+def plot_pareto(
+    front: Any,
+    labels: Sequence[str],
+    designs: Mapping[str, Any] | None = None,
+    picked: int | None = None,
+    title: str = "Pareto front",
+) -> Figure:
     """Pairwise scatter of a Pareto front, with named designs placed on the same axes.
 
     Parameters
@@ -424,8 +476,10 @@ def plot_pareto(front: Any, labels: Sequence[str], designs: Mapping[str, Any] | 
     """
     F = np.asarray(front, dtype=float)
     if F.ndim != 2 or F.shape[1] < 2 or F.shape[1] != len(labels) or len(F) == 0:
-        raise DipcontrolError(f"front must be (m, k) with k = len(labels) >= 2 and m >= 1, "
-                              f"got shape {F.shape} for {len(labels)} labels")
+        raise DipcontrolError(
+            f"front must be (m, k) with k = len(labels) >= 2 and m >= 1, "
+            f"got shape {F.shape} for {len(labels)} labels"
+        )
     k = F.shape[1]
     pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
     cols = min(3, len(pairs))
@@ -438,14 +492,21 @@ def plot_pareto(front: Any, labels: Sequence[str], designs: Mapping[str, Any] | 
         order = np.argsort(F[:, i])
         ax.plot(F[order, i], F[order, j], ".", color="tab:blue", ms=4, label="front")
         if picked is not None:
-            ax.plot(F[picked, i], F[picked, j], "o", mfc="none", mec="tab:red", ms=10,
-                    mew=2, label=f"picked point {picked + 1}")
+            ax.plot(
+                F[picked, i],
+                F[picked, j],
+                "o",
+                mfc="none",
+                mec="tab:red",
+                ms=10,
+                mew=2,
+                label=f"picked point {picked + 1}",
+            )
         for name, v in placed.items():
             if name in failed:
                 continue
             ax.plot(v[i], v[j], "x", color="black", ms=7)
-            ax.annotate(name, (v[i], v[j]), textcoords="offset points", xytext=(4, 4),
-                        fontsize="x-small")
+            ax.annotate(name, (v[i], v[j]), textcoords="offset points", xytext=(4, 4), fontsize="x-small")
         ax.set_xlabel(labels[i])
         ax.set_ylabel(labels[j])
         for c, set_scale in ((i, ax.set_xscale), (j, ax.set_yscale)):
@@ -454,15 +515,16 @@ def plot_pareto(front: Any, labels: Sequence[str], designs: Mapping[str, Any] | 
                 set_scale("log")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="x-small")
-    for ax in axes[len(pairs):]:
+    for ax in axes[len(pairs) :]:
         ax.set_visible(False)
     note = f"\nfell from the paper's x0, not shown: {', '.join(failed)}" if failed else ""
     fig.suptitle(f"{title}: {len(F)} points{note}", fontsize="small")
     return fig
 
 
-def plot_swingup_robustness(summary: Mapping[str, Any], peak_force: np.ndarray,
-                            success: np.ndarray) -> Figure:
+def plot_swingup_robustness(
+    summary: Mapping[str, Any], peak_force: np.ndarray, success: np.ndarray
+) -> Figure:
     """The ten swing-up cases (peak |x| in m, peak |u| in N, against the limits) and the Monte Carlo.
 
     ``summary`` is the dict of :func:`dipcontrol.swingup.swingup_robustness`; ``peak_force``
@@ -473,8 +535,10 @@ def plot_swingup_robustness(summary: Mapping[str, Any], peak_force: np.ndarray,
     cases = summary["cases"]
     y = np.arange(len(cases))
     colors = ["tab:green" if c["success"] else "tab:red" for c in cases]
-    for ax, key, limit, label in ((ax1, "max_abs_x", summary["x_max"], "peak |x| (m)"),
-                                  (ax2, "max_abs_u", summary["u_max"], "peak |u| (N)")):
+    for ax, key, limit, label in (
+        (ax1, "max_abs_x", summary["x_max"], "peak |x| (m)"),
+        (ax2, "max_abs_u", summary["u_max"], "peak |u| (N)"),
+    ):
         ax.barh(y, [c[key] for c in cases], color=colors)
         if limit is not None:
             ax.axvline(limit, color="tab:red", ls=":", lw=1)
@@ -483,12 +547,19 @@ def plot_swingup_robustness(summary: Mapping[str, Any], peak_force: np.ndarray,
         ax.invert_yaxis()
     ax1.set_yticklabels([c["case"] for c in cases], fontsize="small")
     ax2.set_yticklabels([])
-    ax3.hist([peak_force[success], peak_force[~success]], bins=20, stacked=True,
-             color=["tab:green", "tab:red"], label=["recovered", "failed"])
+    ax3.hist(
+        [peak_force[success], peak_force[~success]],
+        bins=20,
+        stacked=True,
+        color=["tab:green", "tab:red"],
+        label=["recovered", "failed"],
+    )
     ax3.set_xlabel("peak |u| (N), Monte Carlo")
     ax3.set_ylabel("plants")
     ax3.legend(loc="best", fontsize="small")
     mc = summary["monte_carlo"]
-    fig.suptitle(f"swing-up robustness: {summary['cases_passed']} of {len(cases)} cases; "
-                 f"{mc['success_rate']:.0%} of {mc['samples']} plants (+-{100 * mc['spread']:g} %)")
+    fig.suptitle(
+        f"swing-up robustness: {summary['cases_passed']} of {len(cases)} cases; "
+        f"{mc['success_rate']:.0%} of {mc['samples']} plants (+-{100 * mc['spread']:g} %)"
+    )
     return fig

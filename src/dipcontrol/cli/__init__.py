@@ -42,8 +42,10 @@ COMMANDS = ("linearize", "run", "compare", "tune", "analyze", "swingup", "report
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 #: Where the one-line internal-error message sends the user.
-REPORT_HINT = ("rerun with --debug for the traceback and report it to the dipcontrol maintainers "
-               "with the command and 'dipcontrol --version'")
+REPORT_HINT = (
+    "rerun with --debug for the traceback and report it to the dipcontrol maintainers "
+    "with the command and 'dipcontrol --version'"
+)
 
 
 class UsageError(DipcontrolError):
@@ -56,13 +58,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="dipcontrol",
-                     description="Model, simulate and balance a double inverted pendulum on a cart.",
-                     epilog="exit codes: 0 success, 1 internal error (a bug; rerun with --debug), "
-                            "2 bad input, 130 interrupted")
+    parser = _Parser(
+        prog="dipcontrol",
+        description="Model, simulate and balance a double inverted pendulum on a cart.",
+        epilog="exit codes: 0 success, 1 internal error (a bug; rerun with --debug), "
+        "2 bad input, 130 interrupted",
+    )
     parser.add_argument("--version", action="version", version=f"dipcontrol {__version__}")
-    parser.add_argument("--debug", action="store_true",
-                        help="show the Python traceback of an error (for bug reports)")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the Python traceback of an error (for bug reports)"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:

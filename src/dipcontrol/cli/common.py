@@ -19,9 +19,20 @@ from dipcontrol.presets import CONTROLLER_PRESETS
 from dipcontrol.scenario import controller_table, read_toml
 from dipcontrol.serialization import dumps
 
-__all__ = ["FIGURE_FORMATS", "NMPC_NAME", "add_controller_arguments", "add_format_argument",
-           "add_plant_arguments", "command_line", "controller_from_args", "dumps", "fmt_num",
-           "format_matrix", "params_from_args", "signal_table"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "NMPC_NAME",
+    "add_controller_arguments",
+    "add_format_argument",
+    "add_plant_arguments",
+    "command_line",
+    "controller_from_args",
+    "dumps",
+    "fmt_num",
+    "format_matrix",
+    "params_from_args",
+    "signal_table",
+]
 
 #: Image formats of ``--format``.
 FIGURE_FORMATS = ("png", "svg")
@@ -34,13 +45,17 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
     """``--preset NAME | --params FILE.toml | --mjcf FILE.xml`` (a MuJoCo model, read by
     :func:`dipcontrol.mujoco.params_from_model`)."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--preset", metavar="NAME",
-                       help=f"parameter preset: {', '.join(Params.presets())} "
-                            "(default habib-ayankoso)")
+    group.add_argument(
+        "--preset",
+        metavar="NAME",
+        help=f"parameter preset: {', '.join(Params.presets())} (default habib-ayankoso)",
+    )
     group.add_argument("--params", metavar="FILE", help="TOML file with the parameters")
-    group.add_argument("--mjcf", metavar="FILE",
-                       help="MuJoCo model (MJCF XML) of a cart with two hinged links; needs the "
-                            "mujoco extra")
+    group.add_argument(
+        "--mjcf",
+        metavar="FILE",
+        help="MuJoCo model (MJCF XML) of a cart with two hinged links; needs the mujoco extra",
+    )
 
 
 def params_from_args(args: argparse.Namespace) -> Params:
@@ -59,18 +74,26 @@ def add_controller_arguments(parser: argparse.ArgumentParser, default: str | Non
     either (None: the command has its own, e.g. the scenario file's)."""
     group = parser.add_mutually_exclusive_group()
     shown = f" (default {default})" if default else " (default: the scenario's, else report)"
-    group.add_argument("--controller", metavar="NAME", type=_controller_name,
-                       help=f"controller preset: {', '.join(CONTROLLER_PRESETS)}, or {NMPC_NAME} "
-                            f"(nonlinear MPC, limits from --u-max/--x-max){shown}")
-    group.add_argument("--controller-file", metavar="FILE",
-                       help="TOML file with a [controller] table (e.g. tune's tuned.toml)")
+    group.add_argument(
+        "--controller",
+        metavar="NAME",
+        type=_controller_name,
+        help=f"controller preset: {', '.join(CONTROLLER_PRESETS)}, or {NMPC_NAME} "
+        f"(nonlinear MPC, limits from --u-max/--x-max){shown}",
+    )
+    group.add_argument(
+        "--controller-file",
+        metavar="FILE",
+        help="TOML file with a [controller] table (e.g. tune's tuned.toml)",
+    )
     parser.set_defaults(controller_default=default)
 
 
 def _controller_name(name: str) -> str:
     if name not in CONTROLLER_PRESETS and name != NMPC_NAME:
-        raise argparse.ArgumentTypeError(f"unknown controller {name!r}; known: "
-                                         f"{', '.join(CONTROLLER_PRESETS)}, {NMPC_NAME}")
+        raise argparse.ArgumentTypeError(
+            f"unknown controller {name!r}; known: {', '.join(CONTROLLER_PRESETS)}, {NMPC_NAME}"
+        )
     return name
 
 
@@ -88,8 +111,13 @@ def controller_from_args(args: argparse.Namespace) -> dict[str, Any] | None:
 
 def add_format_argument(parser: argparse.ArgumentParser) -> None:
     """``--format png,svg``: ``args.format`` is a tuple of :data:`FIGURE_FORMATS`."""
-    parser.add_argument("--format", type=_formats, default="png", metavar="png,svg",
-                        help="plot formats, comma-separated: png, svg or png,svg (default png)")
+    parser.add_argument(
+        "--format",
+        type=_formats,
+        default="png",
+        metavar="png,svg",
+        help="plot formats, comma-separated: png, svg or png,svg (default png)",
+    )
 
 
 def _formats(text: str) -> tuple[str, ...]:
@@ -123,16 +151,23 @@ def signal_table(signals: dict[str, dict[str, Any]]) -> list[str]:
     """Lines of the per-signal metrics table (and the paper's values when the rows have them)."""
     with_paper = any(row.get("paper") for row in signals.values())
     paper_head = f"{'paper Tr/Ts/PA':>26}" if with_paper else ""
-    lines = [f"{'signal':<8}{'rise (s)':>10}{'Ts stepinfo':>12}{'Ts band':>10}{'peak':>10}"
-             f"{'ss error':>10}{paper_head}  Table II"]
+    lines = [
+        f"{'signal':<8}{'rise (s)':>10}{'Ts stepinfo':>12}{'Ts band':>10}{'peak':>10}"
+        f"{'ss error':>10}{paper_head}  Table II"
+    ]
     for name, row in signals.items():
         paper = row.get("paper")
-        ptxt = ("/".join(f"{paper[k]:g}" for k in ("rise_time", "settling_time", "peak"))
-                if paper else "-") if with_paper else ""
+        ptxt = (
+            ("/".join(f"{paper[k]:g}" for k in ("rise_time", "settling_time", "peak")) if paper else "-")
+            if with_paper
+            else ""
+        )
         verdict = ", ".join(f"{k}: {'pass' if ok else 'FAIL'}" for k, ok in row["requirements"].items())
-        lines.append(f"{name:<8}{fmt_num(row['rise_time']):>10}{fmt_num(row['settling_time']):>12}"
-                     f"{fmt_num(row.get('band_settling_time')):>10}{fmt_num(row['peak']):>10}"
-                     f"{fmt_num(row['steady_state_error']):>10}"
-                     f"{ptxt:>{26 if with_paper else 0}}  {verdict}")
+        lines.append(
+            f"{name:<8}{fmt_num(row['rise_time']):>10}{fmt_num(row['settling_time']):>12}"
+            f"{fmt_num(row.get('band_settling_time')):>10}{fmt_num(row['peak']):>10}"
+            f"{fmt_num(row['steady_state_error']):>10}"
+            f"{ptxt:>{26 if with_paper else 0}}  {verdict}"
+        )
     lines.append(f"settling time Ts, {SETTLING_DEFINITIONS['stepinfo']}; {SETTLING_DEFINITIONS['band']}")
     return lines

@@ -16,14 +16,25 @@ from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("compare", help="the paper's Tables III-V side by side with ours",
-                       description="Simulate every controller of the paper (pole placement, "
-                                   "Q1-Q4, GA, PSO) and compare with its printed tables.")
-    p.add_argument("--t-final", type=float, default=10.0, metavar="S",
-                   help="simulated time in s (default 10); yfinal = y(t_final)")
+    p = sub.add_parser(
+        "compare",
+        help="the paper's Tables III-V side by side with ours",
+        description="Simulate every controller of the paper (pole placement, "
+        "Q1-Q4, GA, PSO) and compare with its printed tables.",
+    )
+    p.add_argument(
+        "--t-final",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="simulated time in s (default 10); yfinal = y(t_final)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON list of rows")
-    p.add_argument("--plot", action="store_true",
-                   help="also write one overlay figure per signal (cart, theta1, theta2, u)")
+    p.add_argument(
+        "--plot",
+        action="store_true",
+        help="also write one overlay figure per signal (cart, theta1, theta2, u)",
+    )
     p.add_argument("--out", metavar="DIR", help="folder for --plot (default runs/<time>-compare)")
     add_format_argument(p)
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
@@ -39,8 +50,7 @@ def write_overlays(out_dir: Path, runs: dict, formats: tuple[str, ...]) -> list[
         for signal in ("cart", "theta1", "theta2", "u"):
             fig = overlay(trajs, signal)
             fig.suptitle(f"paper controllers, {plant} plant")
-            written += [p.name for p in save_figure(fig, out_dir / f"{plant}-{signal}",
-                                                     formats=formats)]
+            written += [p.name for p in save_figure(fig, out_dir / f"{plant}-{signal}", formats=formats)]
     return written
 
 

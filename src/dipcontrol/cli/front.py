@@ -46,43 +46,73 @@ def run_front(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None)
     out = check_out_dir(args.out or default_out_dir("tune-nsga2"), args.force)
     params = params_from_args(args)
     try:
-        result = pareto_front(objectives, args.population, args.generations, args.seed,
-                              args.space, args.scaling, lower=args.lb, upper=args.ub,
-                              u_max=args.u_max, params=params, t_final=args.t_final,
-                              tilts=tilts, max_points=args.max_points,
-                              time_limit=args.time_limit, progress=progress)
+        result = pareto_front(
+            objectives,
+            args.population,
+            args.generations,
+            args.seed,
+            args.space,
+            args.scaling,
+            lower=args.lb,
+            upper=args.ub,
+            u_max=args.u_max,
+            params=params,
+            t_final=args.t_final,
+            tilts=tilts,
+            max_points=args.max_points,
+            time_limit=args.time_limit,
+            progress=progress,
+        )
     finally:
         progress.close()
     row = result.pick(pick)
     spec = result.controller_spec(row, pick)
     reproduce = _reproduce(args, out / "tuned.toml", result.u_max, result.t_final)
     command = command_line(args)
-    document = {**result.to_dict(),
-                "pick": {"spec": pick, "point": row + 1, "controller": spec,
-                         "values": result.point(row), "reproduce": reproduce},
-                "command": command}
+    document = {
+        **result.to_dict(),
+        "pick": {
+            "spec": pick,
+            "point": row + 1,
+            "controller": spec,
+            "values": result.point(row),
+            "reproduce": reproduce,
+        },
+        "command": command,
+    }
     from dipcontrol.viz import plot_pareto, save_figure
 
     labels = [FRONT_OBJECTIVES[n].label for n in objectives]
-    designs = {name: [d["values"].get(FRONT_OBJECTIVES[n].column, np.nan) for n in objectives]
-               for name, d in result.designs.items()}
-    fig = plot_pareto(result.values, labels, designs, picked=row,
-                      title=f"NSGA-II front ({result.space} space"
-                            + (f", |u| <= {result.u_max:g} N)" if result.u_max else ")"))
-    header = "".join(f"# {line}\n" for line in (
-        command or "dipcontrol tune --method nsga2",
-        f"{spec['name']}: " + ", ".join(f"{c} = {document['pick']['values'][c]:.6g}"
-                                        for c in result.columns),
-        f"reproduce: {reproduce}"))
+    designs = {
+        name: [d["values"].get(FRONT_OBJECTIVES[n].column, np.nan) for n in objectives]
+        for name, d in result.designs.items()
+    }
+    fig = plot_pareto(
+        result.values,
+        labels,
+        designs,
+        picked=row,
+        title=f"NSGA-II front ({result.space} space"
+        + (f", |u| <= {result.u_max:g} N)" if result.u_max else ")"),
+    )
+    header = "".join(
+        f"# {line}\n"
+        for line in (
+            command or "dipcontrol tune --method nsga2",
+            f"{spec['name']}: "
+            + ", ".join(f"{c} = {document['pick']['values'][c]:.6g}" for c in result.columns),
+            f"reproduce: {reproduce}",
+        )
+    )
     with staged_folder(out) as tmp:
-        (tmp / "tuned.toml").write_text(header + tomli_w.dumps({"controller": spec}),
-                                        encoding="utf-8")
+        (tmp / "tuned.toml").write_text(header + tomli_w.dumps({"controller": spec}), encoding="utf-8")
         (tmp / "pareto.csv").write_text(result.csv_text(), encoding="utf-8")
         (tmp / "result.json").write_text(dumps(document), encoding="utf-8")
         (tmp / "history.csv").write_text(
             "generation,evaluations,front_size\n"
             + "".join(f"{int(g)},{int(e)},{int(m)}\n" for g, e, m in result.history),
-            encoding="utf-8")
+            encoding="utf-8",
+        )
         save_figure(fig, tmp / "pareto")
     if args.json:
         print(dumps({**document, "out_dir": str(out)}))
@@ -108,8 +138,9 @@ def _reproduce(args: argparse.Namespace, tuned: Path, u_max: float | None, t_fin
 def _values(result: ParetoResult, values: dict[str, float] | list[float]) -> str:
     if isinstance(values, dict):
         values = [values.get(c, np.nan) for c in result.columns]
-    return ", ".join(f"{n} {v:.4g} {FRONT_OBJECTIVES[n].unit}"
-                     for n, v in zip(result.objectives, values, strict=True))
+    return ", ".join(
+        f"{n} {v:.4g} {FRONT_OBJECTIVES[n].unit}" for n, v in zip(result.objectives, values, strict=True)
+    )
 
 
 def summary(result: ParetoResult, row: int, pick: str, out: Path | None, reproduce: str) -> str:
@@ -121,15 +152,22 @@ def summary(result: ParetoResult, row: int, pick: str, out: Path | None, reprodu
         + (f", |u| <= {r.u_max:g} N" if r.u_max else ""),
         f"stopped on {r.stop_reason} after {r.generations} generations, {r.evaluations} "
         f"evaluations, {r.seconds:.2f} s search + {r.check_seconds:.2f} s checks",
-        f"front: {r.size} points" + (f" (roa re-measured on DOP853; {r.dropped} dropped as "
-                                     "dominated then)" if r.roa_search is not None else ""),
+        f"front: {r.size} points"
+        + (
+            f" (roa re-measured on DOP853; {r.dropped} dropped as dominated then)"
+            if r.roa_search is not None
+            else ""
+        ),
     ]
     for j, name in enumerate(r.objectives):
         best = int(np.argmin(r.values[:, j] * FRONT_OBJECTIVES[name].sense))
         lines.append(f"  best {name}: point {best + 1}: {_values(r, r.values[best])}")
-    lines += [f"picked ({pick}): point {row + 1}: {_values(r, r.values[row])}",
-              "  Q = diag(" + ", ".join(f"{q:.6g}" for q in r.Q[row]) + f"), R = {r.R[row]:.6g}",
-              "", "paper's designs on the same definitions:"]
+    lines += [
+        f"picked ({pick}): point {row + 1}: {_values(r, r.values[row])}",
+        "  Q = diag(" + ", ".join(f"{q:.6g}" for q in r.Q[row]) + f"), R = {r.R[row]:.6g}",
+        "",
+        "paper's designs on the same definitions:",
+    ]
     for name, d in r.designs.items():
         if not d["stabilises"]:
             where = f"{d['status']} from the paper's x0"
@@ -144,8 +182,10 @@ def summary(result: ParetoResult, row: int, pick: str, out: Path | None, reprodu
     if r.seeded:
         lines.append(f"(seeded into the first population: {', '.join(r.seeded)})")
     if out is not None:
-        lines += [f"wrote pareto.csv, pareto.png, result.json, history.csv, tuned.toml to {out}",
-                  f"run the picked point: {reproduce}"]
+        lines += [
+            f"wrote pareto.csv, pareto.png, result.json, history.csv, tuned.toml to {out}",
+            f"run the picked point: {reproduce}",
+        ]
     return "\n".join(lines)
 
 

@@ -9,14 +9,23 @@ from dipcontrol.model import EQUILIBRIA, DoublePendulumCart
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("linearize", help="linear model at an equilibrium",
-                       description="Print the exact linearisation of the nonlinear model.")
+    p = sub.add_parser(
+        "linearize",
+        help="linear model at an equilibrium",
+        description="Print the exact linearisation of the nonlinear model.",
+    )
     add_plant_arguments(p)
-    p.add_argument("--at", default="upright", choices=list(EQUILIBRIA), metavar="EQUILIBRIUM",
-                   help=f"equilibrium: {', '.join(EQUILIBRIA)} (default upright)")
+    p.add_argument(
+        "--at",
+        default="upright",
+        choices=list(EQUILIBRIA),
+        metavar="EQUILIBRIUM",
+        help=f"equilibrium: {', '.join(EQUILIBRIA)} (default upright)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--symbolic", action="store_true",
-                   help="also print M(q), F(q, qd, u), A and B in LaTeX (uses SymPy)")
+    p.add_argument(
+        "--symbolic", action="store_true", help="also print M(q), F(q, qd, u), A and B in LaTeX (uses SymPy)"
+    )
     p.set_defaults(handler=run)
 
 
@@ -36,18 +45,20 @@ def run(args: argparse.Namespace) -> int:
             out["latex"] = latex
         print(dumps(out))
         return 0
-    print(f"Linearisation at the {args.at} equilibrium "
-          "(state [x, xdot, theta1, theta1dot, theta2, theta2dot], SI units)")
+    print(
+        f"Linearisation at the {args.at} equilibrium "
+        "(state [x, xdot, theta1, theta1dot, theta2, theta2dot], SI units)"
+    )
     for name in ("A", "B", "C", "D"):
         print(format_matrix(name, getattr(lin, name)))
-    poles = ", ".join(f"{p.real:.4f}{p.imag:+.4f}j" if p.imag else f"{p.real:.4f}"
-                      for p in lin.poles())
+    poles = ", ".join(f"{p.real:.4f}{p.imag:+.4f}j" if p.imag else f"{p.real:.4f}" for p in lin.poles())
     print(f"open-loop poles: {poles}")
-    print(f"controllable: {lin.is_controllable()} (rank {lin.controllability_rank()} of 6, "
-          f"condition number {lin.controllability_condition():.3g})")
+    print(
+        f"controllable: {lin.is_controllable()} (rank {lin.controllability_rank()} of 6, "
+        f"condition number {lin.controllability_condition():.3g})"
+    )
     print(f"observable from y = [x, theta1, theta2]: {lin.is_observable()}")
     if latex is not None:
         for key, text in latex.items():
             print(f"\n{key}:\n{text}")
     return 0
-

@@ -6,10 +6,13 @@ import argparse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="rebuild report.html of a run folder",
-                       description="Write RUN_DIR/report.html from the files of a run folder "
-                                   "(metrics.json, scenario.toml, trajectory.csv, plots, "
-                                   "animation.gif) without simulating again.")
+    p = sub.add_parser(
+        "report",
+        help="rebuild report.html of a run folder",
+        description="Write RUN_DIR/report.html from the files of a run folder "
+        "(metrics.json, scenario.toml, trajectory.csv, plots, "
+        "animation.gif) without simulating again.",
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by dipcontrol run")
     p.set_defaults(handler=run)
 

@@ -26,27 +26,43 @@ from dipcontrol.staging import default_out_dir
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="simulate one scenario and write its results",
-                       description="Design the controller, simulate the closed loop, print the "
-                                   "metrics and write scenario.toml, metrics.json, trajectory.csv, "
-                                   "plots, animation.gif and report.html into --out.")
+    p = sub.add_parser(
+        "run",
+        help="simulate one scenario and write its results",
+        description="Design the controller, simulate the closed loop, print the "
+        "metrics and write scenario.toml, metrics.json, trajectory.csv, "
+        "plots, animation.gif and report.html into --out.",
+    )
     p.add_argument("--config", metavar="FILE", help="scenario TOML file (flags override it)")
     add_plant_arguments(p)
     add_controller_arguments(p, default=None)
-    p.add_argument("--x0", metavar="X", type=float, nargs=6,
-                   help="initial state x xdot theta1 theta1dot theta2 theta2dot (SI, rad)")
+    p.add_argument(
+        "--x0",
+        metavar="X",
+        type=float,
+        nargs=6,
+        help="initial state x xdot theta1 theta1dot theta2 theta2dot (SI, rad)",
+    )
     p.add_argument("--setpoint", type=float, metavar="M", help="cart set-point in m (default 0.1)")
     p.add_argument("--t-final", type=float, metavar="S", help="simulated time in s (default 10)")
     p.add_argument("--u-max", type=float, metavar="N", help="force limit |u| <= N")
     p.add_argument("--x-max", type=float, metavar="M", help="track half-length |x| <= M")
     p.add_argument("--plant", choices=("nonlinear", "linear"), help="plant to simulate")
-    p.add_argument("--engine", choices=ENGINES,
-                   help="simulator: dipcontrol (default) or mujoco (MuJoCo's RK4 on to_mjcf of "
-                        "the parameters; needs the mujoco extra)")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help="simulator: dipcontrol (default) or mujoco (MuJoCo's RK4 on to_mjcf of "
+        "the parameters; needs the mujoco extra)",
+    )
     r = p.add_argument_group("rig effects (a real rig's loop; all off by default)")
     r.add_argument("--sample-time", type=float, metavar="S", help="controller period (ZOH), s")
-    r.add_argument("--noise-std", type=float, nargs=3, metavar=("X", "T1", "T2"),
-                   help="sensor noise std on x (m), theta1, theta2 (rad)")
+    r.add_argument(
+        "--noise-std",
+        type=float,
+        nargs=3,
+        metavar=("X", "T1", "T2"),
+        help="sensor noise std on x (m), theta1, theta2 (rad)",
+    )
     r.add_argument("--counts-per-rev", type=int, metavar="N", help="angle encoder counts per rev")
     r.add_argument("--cart-resolution", type=float, metavar="M", help="cart encoder m per count")
     r.add_argument("--delay", type=float, metavar="S", help="computation delay, s")
@@ -59,8 +75,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG/SVG plots")
     p.add_argument("--no-animation", action="store_true", help="skip animation.gif")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
-    p.add_argument("--mp4", action="store_true",
-                   help="also write animation.mp4 (needs the mp4 extra: pip install 'dipcontrol[mp4]')")
+    p.add_argument(
+        "--mp4",
+        action="store_true",
+        help="also write animation.mp4 (needs the mp4 extra: pip install 'dipcontrol[mp4]')",
+    )
     add_format_argument(p)
     p.add_argument("--fps", type=int, default=30, help="animation frames per second")
     p.add_argument("--speed", type=float, default=1.0, help="animation speed (1 = real time)")
@@ -77,19 +96,34 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     controller = controller_from_args(args)
     if controller is not None:
         changes["controller"] = controller
-    for flag, key in (("x0", "x0"), ("setpoint", "setpoint"), ("t_final", "t_final"),
-                      ("u_max", "u_max"), ("x_max", "x_max"), ("plant", "plant"),
-                      ("engine", "engine")):
+    for flag, key in (
+        ("x0", "x0"),
+        ("setpoint", "setpoint"),
+        ("t_final", "t_final"),
+        ("u_max", "u_max"),
+        ("x_max", "x_max"),
+        ("plant", "plant"),
+        ("engine", "engine"),
+    ):
         value = getattr(args, flag)
         if value is not None:
             changes[key] = tuple(value) if flag == "x0" else value
-    rig = {k: getattr(args, k) for k in ("sample_time", "noise_std", "counts_per_rev",
-                                          "cart_resolution", "delay", "actuator_tau", "seed")
-           if getattr(args, k) is not None}
+    rig = {
+        k: getattr(args, k)
+        for k in (
+            "sample_time",
+            "noise_std",
+            "counts_per_rev",
+            "cart_resolution",
+            "delay",
+            "actuator_tau",
+            "seed",
+        )
+        if getattr(args, k) is not None
+    }
     if rig:
         merged = {**(base.rig.to_dict() if base.rig else {}), **rig}
-        changes["rig"] = rig_from_dict({k: tuple(v) if k == "noise_std" else v
-                                        for k, v in merged.items()})
+        changes["rig"] = rig_from_dict({k: tuple(v) if k == "noise_std" else v for k, v in merged.items()})
     spec = changes.get("controller", base.controller)
     if args.name:
         name = args.name
@@ -110,10 +144,20 @@ def run(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     out = args.out or default_out_dir(scenario.name)
     command = command_line(args)
-    result = run_scenario(scenario, out, force=args.force, plots=not args.no_plots,
-                          animation=not args.no_animation, report=not args.no_report,
-                          formats=args.format, fps=args.fps, speed=args.speed, dpi=args.dpi,
-                          command=command, mp4=args.mp4)
+    result = run_scenario(
+        scenario,
+        out,
+        force=args.force,
+        plots=not args.no_plots,
+        animation=not args.no_animation,
+        report=not args.no_report,
+        formats=args.format,
+        fps=args.fps,
+        speed=args.speed,
+        dpi=args.dpi,
+        command=command,
+        mp4=args.mp4,
+    )
     if args.json:
         print(dumps(result.metrics))
     else:
@@ -126,24 +170,33 @@ def summary(result: RunResult) -> str:
     m, s, ctrl = result.metrics, result.scenario, result.controller
     if isinstance(ctrl, NMPC):
         st = m["solve_time"]
-        design = (f"NMPC: horizon {ctrl.horizon} x {ctrl.sample_time * 1e3:g} ms, solver {ctrl.solver}, "
-                  f"{ctrl.max_iter} SQP iteration(s) per step; solve time median {st['median_ms']:.2f} ms, "
-                  f"p95 {st['p95_ms']:.2f} ms, max {st['max_ms']:.2f} ms ({st['over_period']} of "
-                  f"{st['steps']} steps over the period, {st['fallbacks']} fallbacks)")
+        design = (
+            f"NMPC: horizon {ctrl.horizon} x {ctrl.sample_time * 1e3:g} ms, solver {ctrl.solver}, "
+            f"{ctrl.max_iter} SQP iteration(s) per step; solve time median {st['median_ms']:.2f} ms, "
+            f"p95 {st['p95_ms']:.2f} ms, max {st['max_ms']:.2f} ms ({st['over_period']} of "
+            f"{st['steps']} steps over the period, {st['fallbacks']} fallbacks)"
+        )
     else:
         design = format_matrix("K", ctrl.K)
-    lines = [f"scenario {s.name!r}: {s.plant} plant, controller {ctrl.name}, "
-             f"x0 = {[round(v, 4) for v in s.x0]}, set-point {s.setpoint} m, {s.t_final} s"
-             + (f", |u| <= {s.u_max} N" if s.u_max else ""),
-             design,
-             "closed-loop poles: " + ", ".join(f"{re:.3f}{im:+.3f}j" if im else f"{re:.3f}"
-                                               for re, im in m["closed_loop_poles"]),
-             f"status: {m['status']} ({m['message']})", "", *signal_table(m["signals"])]
+    lines = [
+        f"scenario {s.name!r}: {s.plant} plant, controller {ctrl.name}, "
+        f"x0 = {[round(v, 4) for v in s.x0]}, set-point {s.setpoint} m, {s.t_final} s"
+        + (f", |u| <= {s.u_max} N" if s.u_max else ""),
+        design,
+        "closed-loop poles: "
+        + ", ".join(f"{re:.3f}{im:+.3f}j" if im else f"{re:.3f}" for re, im in m["closed_loop_poles"]),
+        f"status: {m['status']} ({m['message']})",
+        "",
+        *signal_table(m["signals"]),
+    ]
     j = m["j_optim"]
-    lines += ["", f"max |u| = {fmt_num(m['max_abs_u'], 3)} N; J_optim = {fmt_num(j['total'], 5)} "
-                  f"(effort {fmt_num(j['effort'], 5)} + ITSE {fmt_num(j['itse'], 5)}); "
-                  f"quadratic cost = {fmt_num(m['quadratic'], 5)}",
-              f"Table II requirements: {'all pass' if m['requirements_pass'] else 'not all met'}"]
+    lines += [
+        "",
+        f"max |u| = {fmt_num(m['max_abs_u'], 3)} N; J_optim = {fmt_num(j['total'], 5)} "
+        f"(effort {fmt_num(j['effort'], 5)} + ITSE {fmt_num(j['itse'], 5)}); "
+        f"quadratic cost = {fmt_num(m['quadratic'], 5)}",
+        f"Table II requirements: {'all pass' if m['requirements_pass'] else 'not all met'}",
+    ]
     if result.out_dir is not None:
         lines.append(f"wrote {', '.join(result.files)} to {result.out_dir}")
     return "\n".join(lines)

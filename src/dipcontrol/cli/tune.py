@@ -45,65 +45,113 @@ from dipcontrol.tuning.search import (
 )
 
 #: Keys of the object ``--json`` prints first.
-JSON_KEYS = ("method", "seed", "Q", "R", "K", "objective", "evaluations", "seconds",
-             "nonlinear_status")
+JSON_KEYS = ("method", "seed", "Q", "R", "K", "objective", "evaluations", "seconds", "nonlinear_status")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tune", help="GA/PSO tuning of the LQR weights Q, R",
-                       description="Search the LQR weights (paper section III.D) with a "
-                                   "genetic algorithm or a particle swarm, check the winner "
-                                   "on the nonlinear plant and write tuned.toml, history.csv "
-                                   "and result.json into --out.")
-    p.add_argument("--method", default="pso", metavar="NAME",
-                   help=f"{' | '.join(METHODS + FRONT_METHODS)} (default pso); nsga2: the "
-                        "Pareto front of --objectives on the nonlinear plant")
+    p = sub.add_parser(
+        "tune",
+        help="GA/PSO tuning of the LQR weights Q, R",
+        description="Search the LQR weights (paper section III.D) with a "
+        "genetic algorithm or a particle swarm, check the winner "
+        "on the nonlinear plant and write tuned.toml, history.csv "
+        "and result.json into --out.",
+    )
+    p.add_argument(
+        "--method",
+        default="pso",
+        metavar="NAME",
+        help=f"{' | '.join(METHODS + FRONT_METHODS)} (default pso); nsga2: the "
+        "Pareto front of --objectives on the nonlinear plant",
+    )
     p.add_argument("--population", type=int, default=100, help="candidates per generation")
     p.add_argument("--generations", type=int, default=50, help="maximum generations")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--plant", metavar="NAME",
-                   help=f"{' | '.join(PLANTS)}: exact linear scores or batch RK4 of the "
-                        "nonlinear plant (default linear; nonlinear for roa, which needs it)")
-    p.add_argument("--objectives", metavar="A,B,...",
-                   help=f"nsga2: two or more of {', '.join(FRONT_OBJECTIVES)} "
-                        "(default settling,peak_force; roa needs --u-max)")
-    p.add_argument("--pick", default="knee", metavar="WHICH",
-                   help="nsga2: the front point written to tuned.toml: knee, min:NAME, max:NAME "
-                        "or a point number of pareto.csv (default knee)")
-    p.add_argument("--max-points", type=int, metavar="N",
-                   help="nsga2: thin the front to about N points (default the population)")
-    p.add_argument("--objective", default=None, metavar="NAME",
-                   help=f"{' | '.join(OBJECTIVES)} (default j_optim, paper eq. (30)); roa: "
-                        "maximise the equal tilt theta1_0 = theta2_0 recovered under --u-max, "
-                        "subject to settling < 3 s from the paper's initial state")
-    p.add_argument("--u-max", type=float, metavar="N",
-                   help="force limit in N (linear plant: constraint; nonlinear: saturation); "
-                        "--objective roa requires it (there is no default, e.g. --u-max 20)")
-    p.add_argument("--tilt-max", type=float, metavar="DEG",
-                   help="roa: largest equal tilt tried, deg (default 40)")
-    p.add_argument("--tilt-step", type=float, metavar="DEG",
-                   help="roa: the tilts tried are DEG, 2 DEG, ... up to --tilt-max, deg "
-                        "(default 1); the bracket found is then bisected")
-    p.add_argument("--space", default="paper", metavar="NAME",
-                   help=f"{' | '.join(SPACES)}: Q11, Q33, Q55, R or all of diag(Q) and R")
-    p.add_argument("--scaling", default="log", metavar="NAME",
-                   help="log (search log10 of the weights, default) | linear")
-    p.add_argument("--lb", type=float, nargs="+", metavar="V",
-                   help="lower bounds of the genes (Q entries, then R)")
-    p.add_argument("--ub", type=float, nargs="+", metavar="V",
-                   help="upper bounds of the genes (Q entries, then R)")
-    p.add_argument("--requirements", action="store_true",
-                   help="constrain to Table II: settling < 3 s, |angle| <= 20 deg")
-    p.add_argument("--t-final", type=float, default=10.0, metavar="S",
-                   help="horizon of time-domain scores and of the final check, s (default 10)")
+    p.add_argument(
+        "--plant",
+        metavar="NAME",
+        help=f"{' | '.join(PLANTS)}: exact linear scores or batch RK4 of the "
+        "nonlinear plant (default linear; nonlinear for roa, which needs it)",
+    )
+    p.add_argument(
+        "--objectives",
+        metavar="A,B,...",
+        help=f"nsga2: two or more of {', '.join(FRONT_OBJECTIVES)} "
+        "(default settling,peak_force; roa needs --u-max)",
+    )
+    p.add_argument(
+        "--pick",
+        default="knee",
+        metavar="WHICH",
+        help="nsga2: the front point written to tuned.toml: knee, min:NAME, max:NAME "
+        "or a point number of pareto.csv (default knee)",
+    )
+    p.add_argument(
+        "--max-points",
+        type=int,
+        metavar="N",
+        help="nsga2: thin the front to about N points (default the population)",
+    )
+    p.add_argument(
+        "--objective",
+        default=None,
+        metavar="NAME",
+        help=f"{' | '.join(OBJECTIVES)} (default j_optim, paper eq. (30)); roa: "
+        "maximise the equal tilt theta1_0 = theta2_0 recovered under --u-max, "
+        "subject to settling < 3 s from the paper's initial state",
+    )
+    p.add_argument(
+        "--u-max",
+        type=float,
+        metavar="N",
+        help="force limit in N (linear plant: constraint; nonlinear: saturation); "
+        "--objective roa requires it (there is no default, e.g. --u-max 20)",
+    )
+    p.add_argument(
+        "--tilt-max", type=float, metavar="DEG", help="roa: largest equal tilt tried, deg (default 40)"
+    )
+    p.add_argument(
+        "--tilt-step",
+        type=float,
+        metavar="DEG",
+        help="roa: the tilts tried are DEG, 2 DEG, ... up to --tilt-max, deg "
+        "(default 1); the bracket found is then bisected",
+    )
+    p.add_argument(
+        "--space",
+        default="paper",
+        metavar="NAME",
+        help=f"{' | '.join(SPACES)}: Q11, Q33, Q55, R or all of diag(Q) and R",
+    )
+    p.add_argument(
+        "--scaling", default="log", metavar="NAME", help="log (search log10 of the weights, default) | linear"
+    )
+    p.add_argument(
+        "--lb", type=float, nargs="+", metavar="V", help="lower bounds of the genes (Q entries, then R)"
+    )
+    p.add_argument(
+        "--ub", type=float, nargs="+", metavar="V", help="upper bounds of the genes (Q entries, then R)"
+    )
+    p.add_argument(
+        "--requirements", action="store_true", help="constrain to Table II: settling < 3 s, |angle| <= 20 deg"
+    )
+    p.add_argument(
+        "--t-final",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="horizon of time-domain scores and of the final check, s (default 10)",
+    )
     p.add_argument("--time-limit", type=float, metavar="S", help="stop after S s of search")
-    p.add_argument("--tol", type=float, metavar="TOL",
-                   help="stop when the best value improves by less than TOL (relative) "
-                        "over 10 generations")
+    p.add_argument(
+        "--tol",
+        type=float,
+        metavar="TOL",
+        help="stop when the best value improves by less than TOL (relative) over 10 generations",
+    )
     add_plant_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    p.add_argument("--out", metavar="DIR",
-                   help="results folder (default runs/<time>-tune-<method>)")
+    p.add_argument("--out", metavar="DIR", help="results folder (default runs/<time>-tune-<method>)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.set_defaults(handler=run)
 
@@ -146,21 +194,26 @@ class _ProgressLog:
             except ImportError:  # a dependency, but the bar is no reason to fail
                 pass
             else:
-                self.bar = tqdm(total=p.generations, desc="tune", unit="gen", file=self.stream,
-                                dynamic_ncols=True)
+                self.bar = tqdm(
+                    total=p.generations, desc="tune", unit="gen", file=self.stream, dynamic_ncols=True
+                )
         if self.bar is not None:
             self.bar.set_postfix_str(_state(p), refresh=False)
             self.bar.update(p.generation - self.bar.n)
             return
         done = self.WIDTH * p.generation // p.generations
-        self.stream.write(f"\r[{'#' * done}{'.' * (self.WIDTH - done)}] generation "
-                          f"{p.generation}/{p.generations}  {_state(p)}  {p.seconds:.1f} s")
+        self.stream.write(
+            f"\r[{'#' * done}{'.' * (self.WIDTH - done)}] generation "
+            f"{p.generation}/{p.generations}  {_state(p)}  {p.seconds:.1f} s"
+        )
         self.stream.flush()
         self.redrawn = True
 
     def _line(self, p: Progress | FrontProgress) -> None:
-        self.stream.write(f"generation {p.generation}/{p.generations}  {_state(p)}  "
-                          f"{p.evaluations} evaluations  {p.seconds:.1f} s\n")
+        self.stream.write(
+            f"generation {p.generation}/{p.generations}  {_state(p)}  "
+            f"{p.evaluations} evaluations  {p.seconds:.1f} s\n"
+        )
         self.stream.flush()
 
     def close(self) -> None:
@@ -187,12 +240,26 @@ def run(args: argparse.Namespace) -> int:
     tilts = tilts_from_args(args)
     bar = _ProgressLog()
     try:
-        result = tune(args.method, population=args.population, generations=args.generations,
-                      seed=args.seed, plant=args.plant, objective=args.objective,
-                      u_max=args.u_max, space=args.space, time_limit=args.time_limit,
-                      tol=args.tol, progress=bar, scaling=args.scaling,
-                      lower=args.lb, upper=args.ub, requirements=args.requirements,
-                      params=params, t_final=args.t_final, tilts=tilts)
+        result = tune(
+            args.method,
+            population=args.population,
+            generations=args.generations,
+            seed=args.seed,
+            plant=args.plant,
+            objective=args.objective,
+            u_max=args.u_max,
+            space=args.space,
+            time_limit=args.time_limit,
+            tol=args.tol,
+            progress=bar,
+            scaling=args.scaling,
+            lower=args.lb,
+            upper=args.ub,
+            requirements=args.requirements,
+            params=params,
+            t_final=args.t_final,
+            tilts=tilts,
+        )
     finally:
         bar.close()
     start = time.perf_counter()
@@ -206,7 +273,8 @@ def run(args: argparse.Namespace) -> int:
 
     with staged_folder(out) as tmp:
         (tmp / "tuned.toml").write_text(
-            header + tomli_w.dumps({"controller": result.controller_spec()}), encoding="utf-8")
+            header + tomli_w.dumps({"controller": result.controller_spec()}), encoding="utf-8"
+        )
         (tmp / "history.csv").write_text(_history_csv(result), encoding="utf-8")
         (tmp / "result.json").write_text(dumps(document), encoding="utf-8")
         fig = plot_convergence({f"{result.method} ({result.objective})": result.history[:, 1]})
@@ -234,16 +302,16 @@ def _tilts(args: argparse.Namespace, roa: bool) -> np.ndarray | None:
     if args.tilt_max is None and args.tilt_step is None:
         return None
     if not roa:
-        raise ConfigError("--tilt-max and --tilt-step go with --objective roa or "
-                          "--objectives ...,roa")
+        raise ConfigError("--tilt-max and --tilt-step go with --objective roa or --objectives ...,roa")
     top = ROA_TILTS[-1] if args.tilt_max is None else np.deg2rad(args.tilt_max)
     step = ROA_TILTS[0] if args.tilt_step is None else np.deg2rad(args.tilt_step)
     if not (np.isfinite(step) and step > 0 and np.isfinite(top) and top >= step):
-        raise ConfigError(f"--tilt-step must be > 0 deg and --tilt-max at least one step, got "
-                          f"{np.rad2deg(step):g} and {np.rad2deg(top):g} deg")
+        raise ConfigError(
+            f"--tilt-step must be > 0 deg and --tilt-max at least one step, got "
+            f"{np.rad2deg(step):g} and {np.rad2deg(top):g} deg"
+        )
     if top / step > 10_000:
-        raise ConfigError("--tilt-max / --tilt-step gives more than 10000 tilts; "
-                          "use a larger step")
+        raise ConfigError("--tilt-max / --tilt-step gives more than 10000 tilts; use a larger step")
     return step * np.arange(1, int(np.floor(top / step + 1e-9)) + 1)
 
 
@@ -263,27 +331,30 @@ def summary(result: TuneResult, paper: dict[str, str], out: Path | None = None) 
         f"evaluations, {r.seconds:.2f} s",
         "best Q = diag(" + ", ".join(f"{q:.6g}" for q in r.Q) + f"), R = {r.R:.6g}",
         format_matrix("K", r.K),
-        f"{r.objective} = {r.value:.6g} ({terms})"
-        + ("" if r.feasible else " -- misses the constraints"),
+        f"{r.objective} = {r.value:.6g} ({terms})" + ("" if r.feasible else " -- misses the constraints"),
         "",
         f"nonlinear check (DOP853 from the paper's x0 to 0.1 m): {r.nonlinear_status} "
         f"({r.metrics['message']})",
         *signal_table(r.metrics["signals"]),
     ]
     j = r.metrics["j_optim"]
-    lines += [f"max |u| = {fmt_num(r.metrics['max_abs_u'], 3)} N; J_optim = {fmt_num(j['total'], 6)}; "
-              f"Table II: {'all pass' if r.metrics['requirements_pass'] else 'not all met'}",
-              "paper's weights on the nonlinear plant: "
-              + ", ".join(f"{name} {status}" for name, status in paper.items())]
+    lines += [
+        f"max |u| = {fmt_num(r.metrics['max_abs_u'], 3)} N; J_optim = {fmt_num(j['total'], 6)}; "
+        f"Table II: {'all pass' if r.metrics['requirements_pass'] else 'not all met'}",
+        "paper's weights on the nonlinear plant: "
+        + ", ".join(f"{name} {status}" for name, status in paper.items()),
+    ]
     if r.roa is not None:
         roa = r.roa
         times = ", ".join(f"{k} {v:.3f}" for k, v in roa["settling_times"].items())
-        lines += [f"equal-tilt region of attraction under {r.u_max:g} N: "
-                  f"{roa['max_equal_tilt_deg']:.2f} deg exact (DOP853 bisection), "
-                  f"{roa['search_tilt_deg']:.2f} deg in the search (batch RK4)",
-                  f"settling from the paper's x0 (2 % / 0.5 deg bands, DOP853): "
-                  f"{roa['settling_time']:.3f} s ({times}) -- "
-                  + ("within 3 s" if roa["settles"] else "NOT within 3 s")]
+        lines += [
+            f"equal-tilt region of attraction under {r.u_max:g} N: "
+            f"{roa['max_equal_tilt_deg']:.2f} deg exact (DOP853 bisection), "
+            f"{roa['search_tilt_deg']:.2f} deg in the search (batch RK4)",
+            f"settling from the paper's x0 (2 % / 0.5 deg bands, DOP853): "
+            f"{roa['settling_time']:.3f} s ({times}) -- "
+            + ("within 3 s" if roa["settles"] else "NOT within 3 s"),
+        ]
     if out is not None:
         lines.append(f"wrote tuned.toml, history.csv, result.json, convergence.png to {out}")
     return "\n".join(lines)

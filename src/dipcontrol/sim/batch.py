@@ -129,8 +129,7 @@ from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model import solve_symmetric3
 from dipcontrol.params import Params
 
-__all__ = ["COMPLETED", "DIVERGED", "FELL", "LEFT_TRACK", "STATUS_NAMES", "BatchResult",
-           "simulate_batch"]
+__all__ = ["COMPLETED", "DIVERGED", "FELL", "LEFT_TRACK", "STATUS_NAMES", "BatchResult", "simulate_batch"]
 
 #: Row status names, indexed by the codes in :attr:`BatchResult.status`.
 STATUS_NAMES = ("completed", "fell", "left_track", "diverged")
@@ -232,10 +231,12 @@ def _sincos(a):
     r = ((a - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
     r = min(max(r, -0.8), 0.8)  # bounded (not exact) beyond |a| ~ 1.6e6 rad
     r2 = r * r
-    s = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (
-        _S13 + r2 * _S15))))))
-    c = 1.0 - 0.5 * r2 + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (
-        _C12 + r2 * (_C14 + r2 * _C16))))))
+    s = r + r * r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (_S11 + r2 * (_S13 + r2 * _S15))))))
+    c = (
+        1.0
+        - 0.5 * r2
+        + r2 * r2 * (_C4 + r2 * (_C6 + r2 * (_C8 + r2 * (_C10 + r2 * (_C12 + r2 * (_C14 + r2 * _C16))))))
+    )
     q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0..3 of a
     odd = (q == 1.0) | (q == 3.0)
     sa = c if odd else s
@@ -247,8 +248,21 @@ def _sincos(a):
 def _derivatives(PB, Z, F, s, D):
     """D[:, i] = dz/dt of lane i's state Z[:, i] under the force F[s, i] (one vectorised loop)."""
     for i in range(BLOCK):
-        p = (PB[0, i], PB[1, i], PB[2, i], PB[3, i], PB[4, i], PB[5, i], PB[6, i], PB[7, i],
-             PB[8, i], PB[9, i], PB[10, i], PB[11, i], PB[12, i])
+        p = (
+            PB[0, i],
+            PB[1, i],
+            PB[2, i],
+            PB[3, i],
+            PB[4, i],
+            PB[5, i],
+            PB[6, i],
+            PB[7, i],
+            PB[8, i],
+            PB[9, i],
+            PB[10, i],
+            PB[11, i],
+            PB[12, i],
+        )
         th1 = _Angle(*_sincos(Z[2, i]))
         th2 = _Angle(*_sincos(Z[4, i]))
         m = _mass_matrix(p, th1, th2)
@@ -332,12 +346,22 @@ def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
         while TT[knot + 1] <= t:
             knot += 1
         k, w = knot, (t - TT[knot]) / (TT[knot + 1] - TT[knot])
-    gain = ((1.0 - w) * TK[k, 0] + w * TK[k + 1, 0], (1.0 - w) * TK[k, 1] + w * TK[k + 1, 1],
-            (1.0 - w) * TK[k, 2] + w * TK[k + 1, 2], (1.0 - w) * TK[k, 3] + w * TK[k + 1, 3],
-            (1.0 - w) * TK[k, 4] + w * TK[k + 1, 4], (1.0 - w) * TK[k, 5] + w * TK[k + 1, 5])
-    ref = ((1.0 - w) * TX[k, 0] + w * TX[k + 1, 0], (1.0 - w) * TX[k, 1] + w * TX[k + 1, 1],
-           (1.0 - w) * TX[k, 2] + w * TX[k + 1, 2], (1.0 - w) * TX[k, 3] + w * TX[k + 1, 3],
-           (1.0 - w) * TX[k, 4] + w * TX[k + 1, 4], (1.0 - w) * TX[k, 5] + w * TX[k + 1, 5])
+    gain = (
+        (1.0 - w) * TK[k, 0] + w * TK[k + 1, 0],
+        (1.0 - w) * TK[k, 1] + w * TK[k + 1, 1],
+        (1.0 - w) * TK[k, 2] + w * TK[k + 1, 2],
+        (1.0 - w) * TK[k, 3] + w * TK[k + 1, 3],
+        (1.0 - w) * TK[k, 4] + w * TK[k + 1, 4],
+        (1.0 - w) * TK[k, 5] + w * TK[k + 1, 5],
+    )
+    ref = (
+        (1.0 - w) * TX[k, 0] + w * TX[k + 1, 0],
+        (1.0 - w) * TX[k, 1] + w * TX[k + 1, 1],
+        (1.0 - w) * TX[k, 2] + w * TX[k + 1, 2],
+        (1.0 - w) * TX[k, 3] + w * TX[k + 1, 3],
+        (1.0 - w) * TX[k, 4] + w * TX[k + 1, 4],
+        (1.0 - w) * TX[k, 5] + w * TX[k + 1, 5],
+    )
     u_ff = (1.0 - w) * TU[k] + w * TU[k + 1]
     for i in range(BLOCK):
         for j in range(6):
@@ -347,10 +371,44 @@ def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
 
 
 @numba.njit(fastmath=_FASTMATH, error_model="numpy")
-def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_steps, t_final,
-                    u_max, x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR,
-                    noise, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
-                    last_outside):
+def _simulate_block(
+    b,
+    P,
+    K,
+    X0,
+    XR,
+    UEQ,
+    QD,
+    R,
+    w,
+    band,
+    TT,
+    TK,
+    TU,
+    TX,
+    dt,
+    n_steps,
+    t_final,
+    u_max,
+    x_max,
+    fall_angle,
+    settle_tol,
+    n_sub,
+    Ts,
+    DELAY,
+    TAU,
+    QUANTUM,
+    SENSOR,
+    noise,
+    status,
+    t_end,
+    x_final,
+    max_abs_u,
+    effort,
+    itse,
+    quadratic,
+    last_outside,
+):
     """Run rows ``b BLOCK ...`` together, one lane each, and write their outputs.
 
     Lanes past the last row repeat it and are inactive from the start. A stopped lane keeps
@@ -436,9 +494,14 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
                     YOLD[0, i], YOLD[1, i], YOLD[2, i] = y0, y1, y2
             n_active = 0
             for i in range(BLOCK):  # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
-                u = LU[i] - ((XS[0, i] - LR[0, i]) * LK[0, i] + (XS[1, i] - LR[1, i]) * LK[1, i]
-                             + (XS[2, i] - LR[2, i]) * LK[2, i] + (XS[3, i] - LR[3, i]) * LK[3, i]
-                             + (XS[4, i] - LR[4, i]) * LK[4, i] + (XS[5, i] - LR[5, i]) * LK[5, i])
+                u = LU[i] - (
+                    (XS[0, i] - LR[0, i]) * LK[0, i]
+                    + (XS[1, i] - LR[1, i]) * LK[1, i]
+                    + (XS[2, i] - LR[2, i]) * LK[2, i]
+                    + (XS[3, i] - LR[3, i]) * LK[3, i]
+                    + (XS[4, i] - LR[4, i]) * LK[4, i]
+                    + (XS[5, i] - LR[5, i]) * LK[5, i]
+                )
                 bad = ACTIVE[i] and not np.isfinite(u)  # no step is taken on it
                 CODE[i] = DIVERGED if bad else CODE[i]
                 ACTIVE[i] = ACTIVE[i] and not bad
@@ -484,26 +547,48 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
                 ZN[r, i] = Z[r, i] + h / 6.0 * (D1[r, i] + 2.0 * (D2[r, i] + D3[r, i]) + D4[r, i])
         t_mid, t_new = t0 + 0.5 * h, t_final if step == n_steps - 1 else t0 + h
         for i in range(BLOCK):  # the step's integrals; branch-free, so that it vectorises
-            d_ise = h / 6.0 * (t0 * _weighted_square(Z, i, XRB, WB)
-                               + 2.0 * t_mid * (_weighted_square(Z2, i, XRB, WB)
-                                                + _weighted_square(Z3, i, XRB, WB))
-                               + (t0 + h) * _weighted_square(Z4, i, XRB, WB))
+            d_ise = (
+                h
+                / 6.0
+                * (
+                    t0 * _weighted_square(Z, i, XRB, WB)
+                    + 2.0 * t_mid * (_weighted_square(Z2, i, XRB, WB) + _weighted_square(Z3, i, XRB, WB))
+                    + (t0 + h) * _weighted_square(Z4, i, XRB, WB)
+                )
+            )
             d_eff = h * U2[i]
             d_quad = RB[i] * d_eff
             if with_q:
-                d_quad += h / 6.0 * (_weighted_square(Z, i, XRB, QB) + 2.0 * (
-                    _weighted_square(Z2, i, XRB, QB) + _weighted_square(Z3, i, XRB, QB))
-                    + _weighted_square(Z4, i, XRB, QB))
+                d_quad += (
+                    h
+                    / 6.0
+                    * (
+                        _weighted_square(Z, i, XRB, QB)
+                        + 2.0 * (_weighted_square(Z2, i, XRB, QB) + _weighted_square(Z3, i, XRB, QB))
+                        + _weighted_square(Z4, i, XRB, QB)
+                    )
+                )
             D_ISE[i], D_EFF[i], D_QUAD[i] = d_ise, d_eff, d_quad
-            finite = np.isfinite(ZN[0, i] + ZN[1, i] + ZN[2, i] + ZN[3, i] + ZN[4, i] + ZN[5, i]
-                                 + d_ise + d_quad + d_eff + FN[i])
+            finite = np.isfinite(
+                ZN[0, i]
+                + ZN[1, i]
+                + ZN[2, i]
+                + ZN[3, i]
+                + ZN[4, i]
+                + ZN[5, i]
+                + d_ise
+                + d_quad
+                + d_eff
+                + FN[i]
+            )
             CODE[i] = DIVERGED if ACTIVE[i] & (not finite) else CODE[i]  # the step is not taken
             TAKE[i] = ACTIVE[i] & finite
         if track_band:
             for j in range(6):
                 for i in range(BLOCK):
-                    last = _last_outside(LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i],
-                                         band[j], t0, h, t_new)
+                    last = _last_outside(
+                        LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i], band[j], t0, h, t_new
+                    )
                     LO[j, i] = last if TAKE[i] else LO[j, i]
         n_active = 0
         for i in range(BLOCK):  # take the step where it is taken, then the stop rules
@@ -519,8 +604,7 @@ def _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_
             fell = (abs(Z[2, i]) > fall_angle) | (abs(Z[4, i]) > fall_angle)
             left = abs(Z[0, i]) > x_max
             CODE[i] = (FELL if fell else LEFT_TRACK if left else CODE[i]) if take else CODE[i]
-            settled = ((abs(Z[1, i]) < settle_tol) & (abs(Z[3, i]) < settle_tol)
-                       & (abs(Z[5, i]) < settle_tol))
+            settled = (abs(Z[1, i]) < settle_tol) & (abs(Z[3, i]) < settle_tol) & (abs(Z[5, i]) < settle_tol)
             for j in range(6):
                 settled = settled & (abs(Z[j, i] - XRB[j, i]) < settle_tol)
             ACTIVE[i] = take & (not (fell | left | settled))
@@ -553,7 +637,23 @@ _PAD = 8  # the lane loop runs over a multiple of this (no scalar remainder; the
 # Rows of the lane table F (NF, LANES): state, gain, set-point, u_eq, r, step count, outputs,
 # quadratic weights, parameters, status code and row index of each lane.
 _Z, _K, _XR, _UEQ, _R, _STEP, _TEND, _PEAK, _EFF, _ISE, _QUAD, _LO, _QD, _P, _CODE, _ROW = (
-    0, 6, 12, 18, 19, 20, 21, 22, 23, 24, 25, 26, 32, 38, 51, 52)
+    0,
+    6,
+    12,
+    18,
+    19,
+    20,
+    21,
+    22,
+    23,
+    24,
+    25,
+    26,
+    32,
+    38,
+    51,
+    52,
+)
 _NF = 53
 
 
@@ -565,17 +665,28 @@ def _lane_params(P, F, i):
 def _lane_params_impl(P, F, i):
     if isinstance(P, numba.types.BaseTuple):
         return lambda P, F, i: P
-    return lambda P, F, i: (F[_P, i], F[_P + 1, i], F[_P + 2, i], F[_P + 3, i], F[_P + 4, i],
-                            F[_P + 5, i], F[_P + 6, i], F[_P + 7, i], F[_P + 8, i],
-                            F[_P + 9, i], F[_P + 10, i], F[_P + 11, i], F[_P + 12, i])
+    return lambda P, F, i: (
+        F[_P, i],
+        F[_P + 1, i],
+        F[_P + 2, i],
+        F[_P + 3, i],
+        F[_P + 4, i],
+        F[_P + 5, i],
+        F[_P + 6, i],
+        F[_P + 7, i],
+        F[_P + 8, i],
+        F[_P + 9, i],
+        F[_P + 10, i],
+        F[_P + 11, i],
+        F[_P + 12, i],
+    )
 
 
 @numba.njit(inline="always")
 def _quad_states(F, i, d_quad, h, z1, z2, z3, z4, xr):
     """``d_quad`` plus the state part of the quadratic over the step (zero weights: none)."""
     q = (F[_QD, i], F[_QD + 1, i], F[_QD + 2, i], F[_QD + 3, i], F[_QD + 4, i], F[_QD + 5, i])
-    return d_quad + h / 6.0 * (_ws(z1, xr, q) + 2.0 * (_ws(z2, xr, q) + _ws(z3, xr, q))
-                               + _ws(z4, xr, q))
+    return d_quad + h / 6.0 * (_ws(z1, xr, q) + 2.0 * (_ws(z2, xr, q) + _ws(z3, xr, q)) + _ws(z4, xr, q))
 
 
 @numba.njit(inline="always")
@@ -605,6 +716,7 @@ def _load_lane_impl(P, QD, F, i, row, X0, K, XR, UEQ, R):
         F[_UEQ, i], F[_R, i], F[_ROW, i] = UEQ[row], R[row], row
         for j in (_STEP, _TEND, _PEAK, _EFF, _ISE, _QUAD, _CODE):
             F[j, i] = 0.0
+
     return impl
 
 
@@ -631,8 +743,14 @@ def _rhs(p, z, u):
 @numba.njit(inline="always")
 def _stage(z, a, d):
     """z + a d of 6-tuples."""
-    return (z[0] + a * d[0], z[1] + a * d[1], z[2] + a * d[2], z[3] + a * d[3], z[4] + a * d[4],
-            z[5] + a * d[5])
+    return (
+        z[0] + a * d[0],
+        z[1] + a * d[1],
+        z[2] + a * d[2],
+        z[3] + a * d[3],
+        z[4] + a * d[4],
+        z[5] + a * d[5],
+    )
 
 
 @numba.njit(inline="always")
@@ -646,8 +764,7 @@ def _stops_at_start(X0, row, x_max, fall_angle):
 
 
 @numba.njit(inline="always")
-def _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
-                last_outside):
+def _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside):
     row = int(F[_ROW, i])
     status[row] = int(F[_CODE, i])
     t_end[row] = F[_TEND, i]
@@ -659,9 +776,35 @@ def _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic
 
 
 @numba.njit(fastmath=_FASTMATH, error_model="numpy")
-def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_steps, t_final,
-                 u_max, x_max, fall_angle, settle_tol, status, t_end, x_final, max_abs_u,
-                 effort, itse, quadratic, last_outside):
+def _ideal_chunk(
+    c,
+    n_chunks,
+    ORDER,
+    P,
+    K,
+    X0,
+    XR,
+    UEQ,
+    QD,
+    R,
+    w,
+    band,
+    dt,
+    n_steps,
+    t_final,
+    u_max,
+    x_max,
+    fall_angle,
+    settle_tol,
+    status,
+    t_end,
+    x_final,
+    max_abs_u,
+    effort,
+    itse,
+    quadratic,
+    last_outside,
+):
     """Run rows ``ORDER[c::n_chunks]`` of the ideal loop and write their outputs."""
     F = np.zeros((_NF, LANES))
     STOP = np.zeros(LANES, dtype=np.bool_)
@@ -690,17 +833,21 @@ def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_st
         for i in range(n_pad):  # one RK4 step of every lane (vectorised)
             p = _lane_params(P, F, i)
             z = (F[_Z, i], F[_Z + 1, i], F[_Z + 2, i], F[_Z + 3, i], F[_Z + 4, i], F[_Z + 5, i])
-            xr = (F[_XR, i], F[_XR + 1, i], F[_XR + 2, i], F[_XR + 3, i], F[_XR + 4, i],
-                  F[_XR + 5, i])
+            xr = (F[_XR, i], F[_XR + 1, i], F[_XR + 2, i], F[_XR + 3, i], F[_XR + 4, i], F[_XR + 5, i])
             k = F[_STEP, i]
             t0 = k * dt
             last = k == last_step
             h = t_final - t0 if last else dt
             t_mid, t_new = t0 + 0.5 * h, t_final if last else t0 + h
             # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
-            u = F[_UEQ, i] - ((z[0] - xr[0]) * F[_K, i] + (z[1] - xr[1]) * F[_K + 1, i]
-                              + (z[2] - xr[2]) * F[_K + 2, i] + (z[3] - xr[3]) * F[_K + 3, i]
-                              + (z[4] - xr[4]) * F[_K + 4, i] + (z[5] - xr[5]) * F[_K + 5, i])
+            u = F[_UEQ, i] - (
+                (z[0] - xr[0]) * F[_K, i]
+                + (z[1] - xr[1]) * F[_K + 1, i]
+                + (z[2] - xr[2]) * F[_K + 2, i]
+                + (z[3] - xr[3]) * F[_K + 3, i]
+                + (z[4] - xr[4]) * F[_K + 4, i]
+                + (z[5] - xr[5]) * F[_K + 5, i]
+            )
             u_ok = np.isfinite(u)
             u = min(max(u, -u_max), u_max)
             d1 = _rhs(p, z, u)
@@ -711,18 +858,24 @@ def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_st
             z4 = _stage(z, h, d3)
             d4 = _rhs(p, z4, u)
             a = h / 6.0
-            zn = (z[0] + a * (d1[0] + 2.0 * (d2[0] + d3[0]) + d4[0]),
-                  z[1] + a * (d1[1] + 2.0 * (d2[1] + d3[1]) + d4[1]),
-                  z[2] + a * (d1[2] + 2.0 * (d2[2] + d3[2]) + d4[2]),
-                  z[3] + a * (d1[3] + 2.0 * (d2[3] + d3[3]) + d4[3]),
-                  z[4] + a * (d1[4] + 2.0 * (d2[4] + d3[4]) + d4[4]),
-                  z[5] + a * (d1[5] + 2.0 * (d2[5] + d3[5]) + d4[5]))
-            d_ise = a * (t0 * _ws(z, xr, wt) + 2.0 * t_mid * (_ws(z2, xr, wt) + _ws(z3, xr, wt))
-                         + (t0 + h) * _ws(z4, xr, wt))
+            zn = (
+                z[0] + a * (d1[0] + 2.0 * (d2[0] + d3[0]) + d4[0]),
+                z[1] + a * (d1[1] + 2.0 * (d2[1] + d3[1]) + d4[1]),
+                z[2] + a * (d1[2] + 2.0 * (d2[2] + d3[2]) + d4[2]),
+                z[3] + a * (d1[3] + 2.0 * (d2[3] + d3[3]) + d4[3]),
+                z[4] + a * (d1[4] + 2.0 * (d2[4] + d3[4]) + d4[4]),
+                z[5] + a * (d1[5] + 2.0 * (d2[5] + d3[5]) + d4[5]),
+            )
+            d_ise = a * (
+                t0 * _ws(z, xr, wt)
+                + 2.0 * t_mid * (_ws(z2, xr, wt) + _ws(z3, xr, wt))
+                + (t0 + h) * _ws(z4, xr, wt)
+            )
             d_eff = h * (u * u)
             d_quad = _quad_states(F, i, F[_R, i] * d_eff, h, z, z2, z3, z4, xr)
-            take = u_ok & np.isfinite(zn[0] + zn[1] + zn[2] + zn[3] + zn[4] + zn[5] + d_ise
-                                      + d_quad + d_eff + u)  # else: not taken, diverged
+            take = u_ok & np.isfinite(
+                zn[0] + zn[1] + zn[2] + zn[3] + zn[4] + zn[5] + d_ise + d_quad + d_eff + u
+            )  # else: not taken, diverged
             _bands(band, F, i, z, zn, xr, t0, h, t_new, take)
             for j in range(6):
                 F[_Z + j, i] = zn[j] if take else z[j]
@@ -734,8 +887,7 @@ def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_st
             F[_QUAD, i] += d_quad if take else 0.0
             fell = (abs(zn[2]) > fall_angle) | (abs(zn[4]) > fall_angle)
             left = abs(zn[0]) > x_max
-            settled = ((abs(zn[1]) < settle_tol) & (abs(zn[3]) < settle_tol)
-                       & (abs(zn[5]) < settle_tol))
+            settled = (abs(zn[1]) < settle_tol) & (abs(zn[3]) < settle_tol) & (abs(zn[5]) < settle_tol)
             for j in range(6):
                 settled = settled & (abs(zn[j] - xr[j]) < settle_tol)
             code = FELL if fell else LEFT_TRACK if left else COMPLETED
@@ -748,8 +900,7 @@ def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_st
         for i in range(nl - 1, -1, -1):  # stopped lanes: outputs out, next row or last lane in
             if not STOP[i]:
                 continue
-            _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
-                        last_outside)
+            _write_lane(F, i, status, t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside)
             loaded = False
             while q < n_rows and not loaded:
                 row = ORDER[q]
@@ -771,41 +922,159 @@ def _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_st
 def _make_ideal_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
     """The parallel kernel of the ideal loop (``physics_key`` as in :func:`_make_kernel`)."""
 
-    def ideal_kernel(ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_steps, t_final, u_max,
-                     x_max, fall_angle, settle_tol, n_chunks, status, t_end, x_final, max_abs_u,
-                     effort, itse, quadratic, last_outside):
+    def ideal_kernel(
+        ORDER,
+        P,
+        K,
+        X0,
+        XR,
+        UEQ,
+        QD,
+        R,
+        w,
+        band,
+        dt,
+        n_steps,
+        t_final,
+        u_max,
+        x_max,
+        fall_angle,
+        settle_tol,
+        n_chunks,
+        status,
+        t_end,
+        x_final,
+        max_abs_u,
+        effort,
+        itse,
+        quadratic,
+        last_outside,
+    ):
         physics_key  # noqa: B018 - referenced so that it is a closure cell (the cache key)
         for c in numba.prange(n_chunks):
-            _ideal_chunk(c, n_chunks, ORDER, P, K, X0, XR, UEQ, QD, R, w, band, dt, n_steps,
-                         t_final, u_max, x_max, fall_angle, settle_tol, status, t_end, x_final,
-                         max_abs_u, effort, itse, quadratic, last_outside)
+            _ideal_chunk(
+                c,
+                n_chunks,
+                ORDER,
+                P,
+                K,
+                X0,
+                XR,
+                UEQ,
+                QD,
+                R,
+                w,
+                band,
+                dt,
+                n_steps,
+                t_final,
+                u_max,
+                x_max,
+                fall_angle,
+                settle_tol,
+                status,
+                t_end,
+                x_final,
+                max_abs_u,
+                effort,
+                itse,
+                quadratic,
+                last_outside,
+            )
 
-    return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(
-        ideal_kernel)
+    return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(ideal_kernel)
 
 
 def _make_kernel(physics_key: str) -> numba.core.registry.CPUDispatcher:
     """The parallel kernel; ``physics_key`` enters Numba's cache key (see module docstring)."""
 
-    def kernel(P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt, n_steps, t_final, u_max,
-               x_max, fall_angle, settle_tol, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise,
-               n_chunks, status, t_end, x_final, max_abs_u, effort, itse, quadratic,
-               last_outside):
+    def kernel(
+        P,
+        K,
+        X0,
+        XR,
+        UEQ,
+        QD,
+        R,
+        w,
+        band,
+        TT,
+        TK,
+        TU,
+        TX,
+        dt,
+        n_steps,
+        t_final,
+        u_max,
+        x_max,
+        fall_angle,
+        settle_tol,
+        n_sub,
+        Ts,
+        DELAY,
+        TAU,
+        QUANTUM,
+        SENSOR,
+        noise,
+        n_chunks,
+        status,
+        t_end,
+        x_final,
+        max_abs_u,
+        effort,
+        itse,
+        quadratic,
+        last_outside,
+    ):
         physics_key  # noqa: B018 - referenced so that it is a closure cell (the cache key)
         n_blocks = (P.shape[0] + BLOCK - 1) // BLOCK
         for chunk in numba.prange(n_chunks):
             for b in range(chunk, n_blocks, n_chunks):
-                _simulate_block(b, P, K, X0, XR, UEQ, QD, R, w, band, TT, TK, TU, TX, dt,
-                                n_steps, t_final, u_max, x_max, fall_angle, settle_tol, n_sub,
-                                Ts, DELAY, TAU, QUANTUM, SENSOR, noise, status, t_end, x_final,
-                                max_abs_u, effort, itse, quadratic, last_outside)
+                _simulate_block(
+                    b,
+                    P,
+                    K,
+                    X0,
+                    XR,
+                    UEQ,
+                    QD,
+                    R,
+                    w,
+                    band,
+                    TT,
+                    TK,
+                    TU,
+                    TX,
+                    dt,
+                    n_steps,
+                    t_final,
+                    u_max,
+                    x_max,
+                    fall_angle,
+                    settle_tol,
+                    n_sub,
+                    Ts,
+                    DELAY,
+                    TAU,
+                    QUANTUM,
+                    SENSOR,
+                    noise,
+                    status,
+                    t_end,
+                    x_final,
+                    max_abs_u,
+                    effort,
+                    itse,
+                    quadratic,
+                    last_outside,
+                )
 
     return numba.njit(cache=True, parallel=True, fastmath=_FASTMATH, error_model="numpy")(kernel)
 
 
-_PHYSICS_KEY = hashlib.sha256("".join(
-    inspect.getsource(f) for f in (gen.mass_matrix, gen.forcing, solve_symmetric3)
-).encode()).hexdigest()
+_PHYSICS_KEY = hashlib.sha256(
+    "".join(inspect.getsource(f) for f in (gen.mass_matrix, gen.forcing, solve_symmetric3)).encode()
+).hexdigest()
 _kernel = _make_kernel(_PHYSICS_KEY)
 _ideal_kernel = _make_ideal_kernel(_PHYSICS_KEY)
 
@@ -861,16 +1130,20 @@ def _noise_rows(noise, noise_std, seeds) -> dict[str, np.ndarray]:
     if noise is not None:
         arr = floats("noise", noise)
         if arr.ndim != 3 or arr.shape[2] != 3 or not np.all(np.isfinite(arr)):
-            raise ConfigError(f"noise must be a finite array (n, n_samples, 3) of noise on "
-                                  f"[x, theta1, theta2], got shape {arr.shape}")
+            raise ConfigError(
+                f"noise must be a finite array (n, n_samples, 3) of noise on "
+                f"[x, theta1, theta2], got shape {arr.shape}"
+            )
         return {"noise": arr}
     if (noise_std is None) != (seeds is None):
         raise ConfigError("noise_std and seeds go together: give both (or pass noise)")
     if noise_std is None:
         return {}
     std = _rows("noise_std", noise_std, 3, "(3,) or (n, 3) (m, rad, rad)")
-    return {"noise_std": _require("noise_std", std, std >= 0, ">= 0 (m, rad, rad)"),
-            "seeds": _seed_rows(seeds)}
+    return {
+        "noise_std": _require("noise_std", std, std >= 0, ">= 0 (m, rad, rad)"),
+        "seeds": _seed_rows(seeds),
+    }
 
 
 def _noise(drawn: dict[str, np.ndarray], n_samples: int) -> np.ndarray:
@@ -882,13 +1155,15 @@ def _noise(drawn: dict[str, np.ndarray], n_samples: int) -> np.ndarray:
     if "noise" in drawn:
         arr = drawn["noise"]
         if arr.shape[1] != n_samples:
-            raise ConfigError(f"noise must have shape (n, {n_samples}, 3): one row per "
-                                  f"controller sample, got {arr.shape}")
+            raise ConfigError(
+                f"noise must have shape (n, {n_samples}, 3): one row per controller sample, got {arr.shape}"
+            )
         return np.ascontiguousarray(arr)
     if not drawn:
         return np.zeros((0, 1, 3))
-    normal = np.stack([np.random.default_rng(int(seed)).normal(0.0, 1.0, (n_samples, 3))
-                       for seed in drawn["seeds"]])  # one generator per row: setup, not the loop
+    normal = np.stack(
+        [np.random.default_rng(int(seed)).normal(0.0, 1.0, (n_samples, 3)) for seed in drawn["seeds"]]
+    )  # one generator per row: setup, not the loop
     return np.ascontiguousarray(normal * drawn["noise_std"][:, None, :])
 
 
@@ -896,8 +1171,9 @@ def _param_rows(params: Params | np.ndarray) -> np.ndarray:
     """(m, 13) parameter rows; every distinct row must be a valid :class:`Params`."""
     if isinstance(params, Params):
         return np.array([params.as_tuple()])
-    arr = _rows("params", params, _N_PARAMS,
-                f"({_N_PARAMS},) or (n, {_N_PARAMS}) (rows of Params.as_tuple())")
+    arr = _rows(
+        "params", params, _N_PARAMS, f"({_N_PARAMS},) or (n, {_N_PARAMS}) (rows of Params.as_tuple())"
+    )
     unique, first = np.unique(arr, axis=0, return_index=True)
     for row, index in zip(unique, first, strict=True):
         try:
@@ -909,8 +1185,12 @@ def _param_rows(params: Params | np.ndarray) -> np.ndarray:
 
 def _vector6(name: str, value, allow_inf: bool, meaning: str) -> np.ndarray:
     arr = floats(name, value)
-    if (arr.shape != (6,) or np.any(np.isnan(arr)) or np.any(arr < 0)
-            or (not allow_inf and np.any(np.isinf(arr)))):
+    if (
+        arr.shape != (6,)
+        or np.any(np.isnan(arr))
+        or np.any(arr < 0)
+        or (not allow_inf and np.any(np.isinf(arr)))
+    ):
         raise ConfigError(f"{name} must be 6 numbers >= 0 ({meaning}), got {value!r}")
     return arr
 
@@ -923,25 +1203,41 @@ def _limit(name: str, value, unit: str) -> float:
 
 def _table(feedback: TimeVaryingFeedback) -> tuple[np.ndarray, ...]:
     """The knot tables (t, K (m, 6), u_ff, x_plan) of a time-varying law, C-ordered copies."""
-    return (np.array(feedback.t, dtype=float), np.array(feedback.K[:, 0, :], dtype=float),
-            np.array(feedback.u_ff, dtype=float), np.array(feedback.x_plan, dtype=float))
+    return (
+        np.array(feedback.t, dtype=float),
+        np.array(feedback.K[:, 0, :], dtype=float),
+        np.array(feedback.u_ff, dtype=float),
+        np.array(feedback.x_plan, dtype=float),
+    )
 
 
-def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.ndarray,
-                   t_final: float, dt: float = 1e-3, x_ref: np.ndarray | None = None,
-                   u_max: float | None = None, x_max: float | None = None,
-                   fall_angle: float = np.pi / 2,
-                   error_weight: np.ndarray | tuple = (1, 0, 1, 0, 1, 0),
-                   q_diag: np.ndarray | None = None, r: np.ndarray | float | None = None,
-                   band: np.ndarray | None = None,
-                   settle_tol: float | None = None, *, u_eq: np.ndarray | float | None = None,
-                   feedback: TimeVaryingFeedback | None = None,
-                   sample_time: float | None = None,
-                   delay: np.ndarray | float = 0.0, actuator_tau: np.ndarray | float = 0.0,
-                   noise: np.ndarray | None = None, noise_std: np.ndarray | None = None,
-                   seeds: np.ndarray | int | None = None,
-                   counts_per_rev: np.ndarray | int | None = None,
-                   cart_resolution: np.ndarray | float | None = None) -> BatchResult:
+def simulate_batch(
+    params: Params | np.ndarray,
+    K: np.ndarray | None,
+    x0: np.ndarray,
+    t_final: float,
+    dt: float = 1e-3,
+    x_ref: np.ndarray | None = None,
+    u_max: float | None = None,
+    x_max: float | None = None,
+    fall_angle: float = np.pi / 2,
+    error_weight: np.ndarray | tuple = (1, 0, 1, 0, 1, 0),
+    q_diag: np.ndarray | None = None,
+    r: np.ndarray | float | None = None,
+    band: np.ndarray | None = None,
+    settle_tol: float | None = None,
+    *,
+    u_eq: np.ndarray | float | None = None,
+    feedback: TimeVaryingFeedback | None = None,
+    sample_time: float | None = None,
+    delay: np.ndarray | float = 0.0,
+    actuator_tau: np.ndarray | float = 0.0,
+    noise: np.ndarray | None = None,
+    noise_std: np.ndarray | None = None,
+    seeds: np.ndarray | int | None = None,
+    counts_per_rev: np.ndarray | int | None = None,
+    cart_resolution: np.ndarray | float | None = None,
+) -> BatchResult:
     """Simulate n closed loops ``u = sat(u_eq - K (x - x_ref))`` on the nonlinear plant at once.
 
     Parameters
@@ -998,10 +1294,14 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
             K, u_eq = table[1][0], table[2][0]
             table = (np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
         if feedback.sample_time is not None:
-            if sample_time is not None and abs(sample_time - feedback.sample_time) > \
-                    1e-12 * feedback.sample_time:
-                raise ConfigError(f"the feedback was made for a {feedback.sample_time} s period; "
-                                  f"sample_time {sample_time} s differs")
+            if (
+                sample_time is not None
+                and abs(sample_time - feedback.sample_time) > 1e-12 * feedback.sample_time
+            ):
+                raise ConfigError(
+                    f"the feedback was made for a {feedback.sample_time} s period; "
+                    f"sample_time {sample_time} s differs"
+                )
             sample_time = feedback.sample_time
     else:
         if K is None:
@@ -1013,17 +1313,21 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
         "x0": _rows("x0", x0, 6, "(6,) or (n, 6)"),
         "x_ref": _rows("x_ref", np.zeros(6) if x_ref is None else x_ref, 6, "(6,) or (n, 6)"),
         "u_eq": _rows("u_eq", 0.0 if u_eq is None else u_eq, None, "scalar or (n,) (N)"),
-        "q_diag": _weight_rows("q_diag", np.zeros(6) if q_diag is None else q_diag, 6,
-                               "(6,) or (n, 6)"),
+        "q_diag": _weight_rows("q_diag", np.zeros(6) if q_diag is None else q_diag, 6, "(6,) or (n, 6)"),
         "r": _weight_rows("r", 0.0 if r is None else r, None, "scalar or (n,)"),
         "delay": _effect_rows("delay", delay, ">= 0 s (0: none)"),
         "actuator_tau": _effect_rows("actuator_tau", actuator_tau, ">= 0 s (0: no lag)"),
         "counts_per_rev": _effect_rows(
-            "counts_per_rev", 0 if counts_per_rev is None else counts_per_rev,
-            "a whole number >= 0 (0: exact angles)", whole=True),
+            "counts_per_rev",
+            0 if counts_per_rev is None else counts_per_rev,
+            "a whole number >= 0 (0: exact angles)",
+            whole=True,
+        ),
         "cart_resolution": _effect_rows(
-            "cart_resolution", 0 if cart_resolution is None else cart_resolution,
-            ">= 0 m (0: exact cart position)"),
+            "cart_resolution",
+            0 if cart_resolution is None else cart_resolution,
+            ">= 0 m (0: exact cart position)",
+        ),
     }
     drawn = _noise_rows(noise, noise_std, seeds)
     counts = {name: len(a) for name, a in {**per_row, **drawn}.items() if len(a) != 1}
@@ -1038,72 +1342,154 @@ def simulate_batch(params: Params | np.ndarray, K: np.ndarray | None, x0: np.nda
     h = Ts / n_sub
     n_steps = max(1, math.ceil(t_final / h - _STEP_SLACK))
     if n_steps > _MAX_STEPS:
-        raise ConfigError(f"t_final / dt = {t_final / h:.3g} steps per row is more than "
-                          f"{_MAX_STEPS:.0e}; increase dt or shorten t_final")
-    check_steps(float(n) * n_steps, f"simulate_batch of {n} rows x {n_steps} steps",
-                "simulate fewer rows per call (chunks), a larger dt or a shorter t_final")
+        raise ConfigError(
+            f"t_final / dt = {t_final / h:.3g} steps per row is more than "
+            f"{_MAX_STEPS:.0e}; increase dt or shorten t_final"
+        )
+    check_steps(
+        float(n) * n_steps,
+        f"simulate_batch of {n} rows x {n_steps} steps",
+        "simulate fewer rows per call (chunks), a larger dt or a shorter t_final",
+    )
     n_samples = (n_steps + n_sub - 1) // n_sub
     noise_rows = n if drawn and ("noise" not in drawn or len(drawn["noise"]) > 1) else 1
     # noise (and its draw) 2 x 24 bytes per row and sample; inputs, lanes and outputs per row
     planned = (48.0 * noise_rows * n_samples if drawn else 0.0) + 8.0 * n * (_N_PARAMS + 64)
-    check_memory(planned, f"simulate_batch of {n} rows x {n_samples} controller samples",
-                 "simulate fewer rows per call (chunks), or a longer sample_time")
+    check_memory(
+        planned,
+        f"simulate_batch of {n} rows x {n_samples} controller samples",
+        "simulate fewer rows per call (chunks), or a longer sample_time",
+    )
     # Fresh C-ordered writable copies: one Numba signature whatever the caller passed.
-    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C")
-            for name, a in per_row.items()}
+    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C") for name, a in per_row.items()}
     late = rows["delay"][rows["delay"] >= t_final]
     if late.size:
-        raise ConfigError(f"delay {late[0]:g} s is not shorter than t_final {t_final:g} s; "
-                          "shorten the delay or simulate longer")
+        raise ConfigError(
+            f"delay {late[0]:g} s is not shorter than t_final {t_final:g} s; "
+            "shorten the delay or simulate longer"
+        )
     noise_arr = _noise(drawn, n_samples)
     quantum = np.zeros((n, 2))  # cart (m) and angle (rad) quanta, 0: exact
     quantum[:, 0] = rows["cart_resolution"]
-    np.divide(2 * np.pi, rows["counts_per_rev"], out=quantum[:, 1],
-              where=rows["counts_per_rev"] > 0)
-    noisy = np.broadcast_to(np.any(noise_arr != 0, axis=(1, 2)), (n,)) if len(noise_arr) \
+    np.divide(2 * np.pi, rows["counts_per_rev"], out=quantum[:, 1], where=rows["counts_per_rev"] > 0)
+    noisy = (
+        np.broadcast_to(np.any(noise_arr != 0, axis=(1, 2)), (n,))
+        if len(noise_arr)
         else np.zeros(n, dtype=bool)
+    )
     sensor = noisy | np.any(quantum > 0, axis=1)  # without sensor effects: the true state
-    scalars = (_limit("u_max", u_max, "N"), _limit("x_max", x_max, "m"),
-               positive("fall_angle", fall_angle, allow_inf=True, unit="rad"),
-               0.0 if settle_tol is None else positive("settle_tol", settle_tol))
+    scalars = (
+        _limit("u_max", u_max, "N"),
+        _limit("x_max", x_max, "m"),
+        positive("fall_angle", fall_angle, allow_inf=True, unit="rad"),
+        0.0 if settle_tol is None else positive("settle_tol", settle_tol),
+    )
     w = _vector6("error_weight", error_weight, False, "the diagonal of W")
-    bands = np.full(6, np.inf) if band is None else _vector6("band", band, True,
-                                                            "inf: not tracked")
-    out = BatchResult(status=np.zeros(n, dtype=np.int8), t_end=np.zeros(n),
-                      x_final=np.zeros((n, 6)), max_abs_u=np.zeros(n), effort=np.zeros(n),
-                      itse=np.zeros(n), quadratic=np.zeros(n), last_outside=np.zeros((n, 6)))
+    bands = np.full(6, np.inf) if band is None else _vector6("band", band, True, "inf: not tracked")
+    out = BatchResult(
+        status=np.zeros(n, dtype=np.int8),
+        t_end=np.zeros(n),
+        x_final=np.zeros((n, 6)),
+        max_abs_u=np.zeros(n),
+        effort=np.zeros(n),
+        itse=np.zeros(n),
+        quadratic=np.zeros(n),
+        last_outside=np.zeros((n, 6)),
+    )
     delay_steps = np.rint(rows["delay"] / h).astype(np.int64)
-    ideal = (~sensor & (delay_steps == 0) & (rows["actuator_tau"] == 0.0) if n_sub == 1
-             and len(table[0]) == 0 and _ideal_kernel is not None else np.zeros(n, dtype=bool))
+    ideal = (
+        ~sensor & (delay_steps == 0) & (rows["actuator_tau"] == 0.0)
+        if n_sub == 1 and len(table[0]) == 0 and _ideal_kernel is not None
+        else np.zeros(n, dtype=bool)
+    )
     if ideal.any():
         order = np.flatnonzero(ideal)
         shared = len(per_row["params"]) == 1
-        _ideal_kernel(order, tuple(float(v) for v in rows["params"][0]) if shared
-                      else rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"],
-                      rows["q_diag"], rows["r"], w, bands, h, n_steps, t_final, *scalars,
-                      min(numba.get_num_threads(), -(-len(order) // _PAD)), out.status,
-                      out.t_end, out.x_final, out.max_abs_u, out.effort, out.itse,
-                      out.quadratic, out.last_outside)
+        _ideal_kernel(
+            order,
+            tuple(float(v) for v in rows["params"][0]) if shared else rows["params"],
+            rows["K"],
+            rows["x0"],
+            rows["x_ref"],
+            rows["u_eq"],
+            rows["q_diag"],
+            rows["r"],
+            w,
+            bands,
+            h,
+            n_steps,
+            t_final,
+            *scalars,
+            min(numba.get_num_threads(), -(-len(order) // _PAD)),
+            out.status,
+            out.t_end,
+            out.x_final,
+            out.max_abs_u,
+            out.effort,
+            out.itse,
+            out.quadratic,
+            out.last_outside,
+        )
     if not ideal.all():
         rest = np.flatnonzero(~ideal)
-        part = out if len(rest) == n else BatchResult(
-            status=np.zeros(len(rest), dtype=np.int8), t_end=np.zeros(len(rest)),
-            x_final=np.zeros((len(rest), 6)), max_abs_u=np.zeros(len(rest)),
-            effort=np.zeros(len(rest)), itse=np.zeros(len(rest)),
-            quadratic=np.zeros(len(rest)), last_outside=np.zeros((len(rest), 6)))
-        sub = {name: a if len(rest) == n else np.ascontiguousarray(a[rest])
-               for name, a in rows.items()}
-        _kernel(sub["params"], sub["K"], sub["x0"], sub["x_ref"], sub["u_eq"], sub["q_diag"],
-                sub["r"], w, bands, *table, h, n_steps, t_final, *scalars, n_sub, Ts,
-                delay_steps[rest], sub["actuator_tau"], np.ascontiguousarray(quantum[rest]),
-                sensor[rest], noise_arr if len(noise_arr) <= 1 or len(rest) == n
-                else np.ascontiguousarray(noise_arr[rest]),
-                min(numba.get_num_threads(), -(-len(rest) // BLOCK)), part.status, part.t_end,
-                part.x_final, part.max_abs_u, part.effort, part.itse, part.quadratic,
-                part.last_outside)
+        part = (
+            out
+            if len(rest) == n
+            else BatchResult(
+                status=np.zeros(len(rest), dtype=np.int8),
+                t_end=np.zeros(len(rest)),
+                x_final=np.zeros((len(rest), 6)),
+                max_abs_u=np.zeros(len(rest)),
+                effort=np.zeros(len(rest)),
+                itse=np.zeros(len(rest)),
+                quadratic=np.zeros(len(rest)),
+                last_outside=np.zeros((len(rest), 6)),
+            )
+        )
+        sub = {name: a if len(rest) == n else np.ascontiguousarray(a[rest]) for name, a in rows.items()}
+        _kernel(
+            sub["params"],
+            sub["K"],
+            sub["x0"],
+            sub["x_ref"],
+            sub["u_eq"],
+            sub["q_diag"],
+            sub["r"],
+            w,
+            bands,
+            *table,
+            h,
+            n_steps,
+            t_final,
+            *scalars,
+            n_sub,
+            Ts,
+            delay_steps[rest],
+            sub["actuator_tau"],
+            np.ascontiguousarray(quantum[rest]),
+            sensor[rest],
+            noise_arr if len(noise_arr) <= 1 or len(rest) == n else np.ascontiguousarray(noise_arr[rest]),
+            min(numba.get_num_threads(), -(-len(rest) // BLOCK)),
+            part.status,
+            part.t_end,
+            part.x_final,
+            part.max_abs_u,
+            part.effort,
+            part.itse,
+            part.quadratic,
+            part.last_outside,
+        )
         if part is not out:
-            for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse",
-                         "quadratic", "last_outside"):
+            for name in (
+                "status",
+                "t_end",
+                "x_final",
+                "max_abs_u",
+                "effort",
+                "itse",
+                "quadratic",
+                "last_outside",
+            ):
                 getattr(out, name)[rest] = getattr(part, name)
     if q_diag is None and r is None:
         out.quadratic[:] = np.nan

@@ -41,8 +41,7 @@ class WallTimeError(Exception):
     message = "the wall-time budget ran out (stiff or diverging run)"
 
 
-def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray,
-             h: float) -> np.ndarray:
+def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, h: float) -> np.ndarray:
     """One classical Runge-Kutta step of ``dz/dt = f(t, z)`` from ``(t, z)`` over ``h`` (s)."""
     k1 = f(t, z)
     k2 = f(t + h / 2, z + h / 2 * k1)
@@ -61,13 +60,13 @@ def _cost_weights(Q: Any, R: Any, W: Any) -> tuple[np.ndarray, float, np.ndarray
     except (TypeError, ValueError):
         raise ConfigError("cost weights must be numbers: Q (6x6 or 6), R (1), W (6)") from None
     if Qm.shape != (6, 6) or not np.all(np.isfinite(Qm)):
-        raise ConfigError(f"cost weight Q must be a finite 6x6 matrix or 6 diagonal entries, "
-                          f"got shape {Qm.shape}")
+        raise ConfigError(
+            f"cost weight Q must be a finite 6x6 matrix or 6 diagonal entries, got shape {Qm.shape}"
+        )
     if Rv.shape != (1,) or not np.isfinite(Rv[0]):
         raise ConfigError(f"cost weight R must be one finite number, got {R!r}")
     if Wv.shape != (6,) or not np.all(np.isfinite(Wv)) or np.any(Wv < 0):
-        raise ConfigError(f"error_weight must be 6 finite numbers >= 0 (the ITSE diagonal), "
-                          f"got {W!r}")
+        raise ConfigError(f"error_weight must be 6 finite numbers >= 0 (the ITSE diagonal), got {W!r}")
     return Qm, float(Rv[0]), Wv
 
 
@@ -96,22 +95,37 @@ class ClosedLoop:
     deadline: float
 
     @classmethod
-    def build(cls, plant: Plant, controller: Controller, x0: Any, t_final: float,
-              x_ref: Any = None, u_max: float | None = None, x_max: float | None = None,
-              dt_out: float = 0.01, fall_angle: float | None = np.pi / 2,
-              cost_weights: tuple[Any, Any] | None = None, max_wall_time: float = 20.0,
-              error_weight: Any = PAPER_ERROR_WEIGHT) -> ClosedLoop:
+    def build(
+        cls,
+        plant: Plant,
+        controller: Controller,
+        x0: Any,
+        t_final: float,
+        x_ref: Any = None,
+        u_max: float | None = None,
+        x_max: float | None = None,
+        dt_out: float = 0.01,
+        fall_angle: float | None = np.pi / 2,
+        cost_weights: tuple[Any, Any] | None = None,
+        max_wall_time: float = 20.0,
+        error_weight: Any = PAPER_ERROR_WEIGHT,
+    ) -> ClosedLoop:
         """Validate the arguments of :func:`dipcontrol.simulate` (one-line ConfigErrors)."""
         x0 = check.state("x0", x0)
         t_final = check.positive("t_final", t_final, unit="s")
         dt_out = check.positive("dt_out", dt_out, unit="s")
         samples = t_final / dt_out
         if samples > MAX_OUTPUT_SAMPLES:
-            raise ConfigError(f"t_final / dt_out = {samples:.3g} output samples is more than the "
-                              f"{MAX_OUTPUT_SAMPLES:.0e} one run records; choose a larger output "
-                              "period dt_out or a shorter t_final")
-        check.check_memory(samples * 8 * 14, "the recorded trajectory",
-                           "choose a larger output period dt_out or a shorter t_final")
+            raise ConfigError(
+                f"t_final / dt_out = {samples:.3g} output samples is more than the "
+                f"{MAX_OUTPUT_SAMPLES:.0e} one run records; choose a larger output "
+                "period dt_out or a shorter t_final"
+            )
+        check.check_memory(
+            samples * 8 * 14,
+            "the recorded trajectory",
+            "choose a larger output period dt_out or a shorter t_final",
+        )
         u_max = check.positive("u_max", u_max, allow_none=True, unit="N")
         x_max = check.positive("x_max", x_max, allow_none=True, unit="m")
         fall_angle = check.positive("fall_angle", fall_angle, allow_none=True, unit="rad")
@@ -122,8 +136,21 @@ class ClosedLoop:
         Q, R = weights if weights is not None else (np.eye(6), 1.0)
         Q, R, W = _cost_weights(Q, R, error_weight)
         budget = check.positive("max_wall_time", max_wall_time, unit="s")
-        return cls(plant, controller, x0, t_final, dt_out, u_max, x_max, ref, Q, R, W,
-                   fall_angle, time.monotonic() + budget)
+        return cls(
+            plant,
+            controller,
+            x0,
+            t_final,
+            dt_out,
+            u_max,
+            x_max,
+            ref,
+            Q,
+            R,
+            W,
+            fall_angle,
+            time.monotonic() + budget,
+        )
 
     def output_grid(self) -> np.ndarray:
         """Output times (s): every ``dt_out`` from 0, and ``t_final``."""
@@ -159,8 +186,7 @@ class ClosedLoop:
         if self.x_max is not None:
             x_max = self.x_max
             fns.append(lambda t, z: x_max - abs(z[0]))
-        fns.append(lambda t, z: 1.0 if np.all(np.isfinite(z)) and np.abs(z[:6]).max() < DIVERGED
-                   else -1.0)
+        fns.append(lambda t, z: 1.0 if np.all(np.isfinite(z)) and np.abs(z[:6]).max() < DIVERGED else -1.0)
         for f in fns:
             f.terminal, f.direction = True, -1
         return fns
@@ -174,9 +200,17 @@ class ClosedLoop:
             return "fell", f"link {which} passed {np.rad2deg(self.fall_angle):.0f} deg from upright"
         return "left_track", f"the cart left the track |x| <= {self.x_max} m"
 
-    def finish(self, ts: np.ndarray, zs: np.ndarray, us: np.ndarray, status: str | None,
-               message: str | None, t_event: float, x_est: np.ndarray | None = None,
-               **inputs: Any) -> Trajectory:
+    def finish(
+        self,
+        ts: np.ndarray,
+        zs: np.ndarray,
+        us: np.ndarray,
+        status: str | None,
+        message: str | None,
+        t_event: float,
+        x_est: np.ndarray | None = None,
+        **inputs: Any,
+    ) -> Trajectory:
         """Assemble the Trajectory: final status (when no event ended it), integrals, inputs."""
         xs = zs[:, :6]
         if status is None:
@@ -186,10 +220,28 @@ class ClosedLoop:
             "plant": "linear" if isinstance(self.plant, LinearModel) else "nonlinear",
             "params": self.plant.params.to_dict() if self.plant.params is not None else None,
             "controller": self.controller.describe(),
-            "x0": self.x0, "x_ref": self.ref, "t_final": self.t_final, "u_max": self.u_max,
-            "x_max": self.x_max, "fall_angle": self.fall_angle, "dt_out": self.dt_out, **inputs,
+            "x0": self.x0,
+            "x_ref": self.ref,
+            "t_final": self.t_final,
+            "u_max": self.u_max,
+            "x_max": self.x_max,
+            "fall_angle": self.fall_angle,
+            "dt_out": self.dt_out,
+            **inputs,
         }
-        return Trajectory(t=ts, x=xs, u=us, status=status, message=message, t_event=t_event,
-                          integrals={"effort": float(last[0]), "itse": float(last[1]),
-                                     "quadratic": float(last[2]), "R": self.R},
-                          inputs=record, x_est=x_est)
+        return Trajectory(
+            t=ts,
+            x=xs,
+            u=us,
+            status=status,
+            message=message,
+            t_event=t_event,
+            integrals={
+                "effort": float(last[0]),
+                "itse": float(last[1]),
+                "quadratic": float(last[2]),
+                "R": self.R,
+            },
+            inputs=record,
+            x_est=x_est,
+        )

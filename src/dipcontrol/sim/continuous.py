@@ -33,6 +33,7 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
     t_event = float("nan")
     for t0, t1 in itertools.pairwise(bounds):
         if sample_time is None:
+
             def fun(t, zz):
                 return loop.rhs(t, zz, loop.force(t, zz[:6]))
         else:
@@ -41,13 +42,15 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
 
             def fun(t, zz, u_hold=u_hold):
                 return loop.rhs(t, zz, u_hold)
+
         inside = grid[(grid > t0) & (grid <= t1)]
         on_grid = len(inside) and inside[-1] == t1
         t_eval = inside if on_grid else np.append(inside, t1)  # t1 for the next chunk's start
         try:
             with np.errstate(all="ignore"):
-                sol = solve_ivp(fun, (t0, t1), z, method="DOP853", rtol=rtol, atol=atol,
-                                events=fns, t_eval=t_eval)
+                sol = solve_ivp(
+                    fun, (t0, t1), z, method="DOP853", rtol=rtol, atol=atol, events=fns, t_eval=t_eval
+                )
         except WallTimeError:
             status, message, t_event = "diverged", WallTimeError.message, t0
             break
@@ -78,7 +81,9 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
         t_hold, u_hold = np.array(holds).T
         us = u_hold[np.clip(np.searchsorted(t_hold, t_all + 1e-12, side="right") - 1, 0, None)]
     else:
-        us = np.array([loop.force(t, x) if np.all(np.isfinite(x)) else np.nan
-                       for t, x in zip(t_all, xs, strict=True)])
-    return loop.finish(t_all, z_all, us, status, message, t_event, method="dop853", dt=None,
-                       rtol=rtol, atol=atol)
+        us = np.array(
+            [loop.force(t, x) if np.all(np.isfinite(x)) else np.nan for t, x in zip(t_all, xs, strict=True)]
+        )
+    return loop.finish(
+        t_all, z_all, us, status, message, t_event, method="dop853", dt=None, rtol=rtol, atol=atol
+    )

@@ -25,12 +25,25 @@ from dipcontrol.sim.sampled import METHODS, run_sampled
 from dipcontrol.sim.trajectory import Trajectory
 
 
-def simulate(plant: Plant, controller: Controller, x0: Any, t_final: float,
-             x_ref: Any = None, u_max: float | None = None, x_max: float | None = None,
-             dt_out: float = 0.01, method: str = "dop853", dt: float = 1e-3,
-             rtol: float = 1e-9, atol: float = 1e-11, fall_angle: float | None = np.pi / 2,
-             cost_weights: tuple[Any, Any] | None = None, max_wall_time: float = 20.0,
-             error_weight: Any = PAPER_ERROR_WEIGHT, effects: RigEffects | None = None) -> Trajectory:
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    x0: Any,
+    t_final: float,
+    x_ref: Any = None,
+    u_max: float | None = None,
+    x_max: float | None = None,
+    dt_out: float = 0.01,
+    method: str = "dop853",
+    dt: float = 1e-3,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
+    fall_angle: float | None = np.pi / 2,
+    cost_weights: tuple[Any, Any] | None = None,
+    max_wall_time: float = 20.0,
+    error_weight: Any = PAPER_ERROR_WEIGHT,
+    effects: RigEffects | None = None,
+) -> Trajectory:
     """Simulate the closed loop from ``x0`` for ``t_final`` seconds.
 
     Parameters
@@ -50,15 +63,27 @@ def simulate(plant: Plant, controller: Controller, x0: Any, t_final: float,
     effects : non-ideal effects of a real rig (sampling, noise, quantisation, delay, actuator lag)
     """
     if not isinstance(controller, Controller):
-        raise ConfigError(f"controller {type(controller).__name__} does not follow the controller "
-                          "contract (dipcontrol.contract.Controller); wrap a plain force or "
-                          "schedule in dipcontrol.controllers.OpenLoop")
+        raise ConfigError(
+            f"controller {type(controller).__name__} does not follow the controller "
+            "contract (dipcontrol.contract.Controller); wrap a plain force or "
+            "schedule in dipcontrol.controllers.OpenLoop"
+        )
     if method not in ("dop853", *METHODS):
         raise ConfigError(f"unknown method {method!r}; use dop853, rk4 or euler")
-    loop = ClosedLoop.build(plant, controller, x0, t_final, x_ref=x_ref, u_max=u_max,
-                            x_max=x_max, dt_out=dt_out, fall_angle=fall_angle,
-                            cost_weights=cost_weights, max_wall_time=max_wall_time,
-                            error_weight=error_weight)
+    loop = ClosedLoop.build(
+        plant,
+        controller,
+        x0,
+        t_final,
+        x_ref=x_ref,
+        u_max=u_max,
+        x_max=x_max,
+        dt_out=dt_out,
+        fall_angle=fall_angle,
+        cost_weights=cost_weights,
+        max_wall_time=max_wall_time,
+        error_weight=error_weight,
+    )
     effects = effects if effects is not None else RigEffects()
     if method == "dop853" and not effects.active and loop.controller.estimator is None:
         return run_continuous(loop, rtol=rtol, atol=atol)

@@ -47,13 +47,15 @@ class RigEffects:
             try:
                 std = tuple(float(v) for v in np.broadcast_to(np.asarray(self.noise_std, float), (3,)))
             except (TypeError, ValueError):
-                raise ConfigError(f"noise_std must be 3 numbers >= 0 (m, rad, rad), "
-                                  f"got {self.noise_std!r}") from None
+                raise ConfigError(
+                    f"noise_std must be 3 numbers >= 0 (m, rad, rad), got {self.noise_std!r}"
+                ) from None
             if not all(math.isfinite(v) and v >= 0 for v in std):
                 raise ConfigError(f"noise_std must be 3 numbers >= 0 (m, rad, rad), got {self.noise_std!r}")
             object.__setattr__(self, "noise_std", std)
-        if self.counts_per_rev is not None and not (isinstance(self.counts_per_rev, int)
-                                                    and self.counts_per_rev > 0):
+        if self.counts_per_rev is not None and not (
+            isinstance(self.counts_per_rev, int) and self.counts_per_rev > 0
+        ):
             raise ConfigError(f"counts_per_rev must be a whole number > 0, got {self.counts_per_rev!r}")
         positive("cart_resolution", self.cart_resolution, allow_none=True, unit="m")
         positive("delay", self.delay, allow_zero=True, unit="s")
@@ -61,13 +63,15 @@ class RigEffects:
 
     @property
     def sensor_effects(self) -> bool:
-        return bool(self.noise_std and any(self.noise_std)) or self.counts_per_rev is not None \
+        return (
+            bool(self.noise_std and any(self.noise_std))
+            or self.counts_per_rev is not None
             or self.cart_resolution is not None
+        )
 
     @property
     def active(self) -> bool:
-        return self.sensor_effects or self.delay > 0 or self.actuator_tau > 0 \
-            or self.sample_time is not None
+        return self.sensor_effects or self.delay > 0 or self.actuator_tau > 0 or self.sample_time is not None
 
     def measure(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """y = [x, theta1, theta2] with noise and quantisation."""

@@ -43,8 +43,7 @@ from dipcontrol.sim.trajectory import Trajectory
 METHODS = ("rk4", "euler")
 
 
-def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3,
-                method: str = "rk4") -> Trajectory:
+def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method: str = "rk4") -> Trajectory:
     """Run ``loop`` with fixed steps of at most ``dt`` (s) under ``effects``; see module docstring."""
     if method not in METHODS:
         raise ConfigError(f"unknown fixed-step method {method!r}; use {' or '.join(METHODS)}")
@@ -55,13 +54,16 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3,
     own = ctrl.sample_time
     Ts = effects.sample_time or own or dt
     if own is not None and estimator is None and abs(own - Ts) > 1e-12 * Ts:
-        raise ConfigError(f"the controller was designed for a {own} s period but the loop samples "
-                          f"at {Ts} s; use the same sample time")
+        raise ConfigError(
+            f"the controller was designed for a {own} s period but the loop samples "
+            f"at {Ts} s; use the same sample time"
+        )
     continuous_estimator = estimator is not None and estimator.sample_time is None
-    if estimator is not None and not continuous_estimator and \
-            abs(estimator.sample_time - Ts) > 1e-12 * Ts:
-        raise ConfigError(f"the discrete Kalman filter runs at {estimator.sample_time} s but the "
-                          f"loop samples at {Ts} s; design it for the loop's sample time")
+    if estimator is not None and not continuous_estimator and abs(estimator.sample_time - Ts) > 1e-12 * Ts:
+        raise ConfigError(
+            f"the discrete Kalman filter runs at {estimator.sample_time} s but the "
+            f"loop samples at {Ts} s; design it for the loop's sample time"
+        )
     if effects.delay >= loop.t_final:
         raise ConfigError(f"delay {effects.delay} s is not shorter than the horizon {loop.t_final} s")
     n_sub = max(1, math.ceil(Ts / dt - 1e-9))
@@ -143,8 +145,16 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3,
     inputs = {"method": method, "dt": h, "sample_time": Ts}
     if effects.active:
         inputs["rig"] = effects.to_dict()
-    return loop.finish(np.array(ts), np.array(zs), np.array(us), status, message, t_event,
-                       x_est=np.array(xe) if keep_estimate else None, **inputs)
+    return loop.finish(
+        np.array(ts),
+        np.array(zs),
+        np.array(us),
+        status,
+        message,
+        t_event,
+        x_est=np.array(xe) if keep_estimate else None,
+        **inputs,
+    )
 
 
 def _measured_state(y: np.ndarray, y_prev: np.ndarray | None, Ts: float) -> np.ndarray:

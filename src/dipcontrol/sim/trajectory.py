@@ -58,8 +58,7 @@ class Trajectory:
     def to_csv(self, path: str | None = None) -> str:
         """CSV text with a header row (also written to ``path`` if given)."""
         buf = io.StringIO()
-        np.savetxt(buf, self.table(), delimiter=",", header=",".join(self.COLUMNS),
-                   comments="", fmt="%.10g")
+        np.savetxt(buf, self.table(), delimiter=",", header=",".join(self.COLUMNS), comments="", fmt="%.10g")
         text = buf.getvalue()
         if path is not None:
             with open(path, "w", encoding="utf-8") as fh:
@@ -68,9 +67,19 @@ class Trajectory:
 
     def to_json(self) -> str:
         """JSON text of the whole trajectory (NaN as null)."""
-        return dumps({"status": self.status, "message": self.message, "t_event": self.t_event,
-                      "integrals": self.integrals, "inputs": self.inputs, "t": self.t, "x": self.x,
-                      "u": self.u}, indent=None)
+        return dumps(
+            {
+                "status": self.status,
+                "message": self.message,
+                "t_event": self.t_event,
+                "integrals": self.integrals,
+                "inputs": self.inputs,
+                "t": self.t,
+                "x": self.x,
+                "u": self.u,
+            },
+            indent=None,
+        )
 
     def to_pandas(self):
         """A pandas DataFrame of the COLUMNS indexed by nothing (needs pandas)."""

@@ -399,9 +399,9 @@ def _lyapunov_certificate(Acl: NDArray, S: NDArray) -> NDArray:
     AtS = Acl.swapaxes(1, 2) @ S
     s_norm = _fro(S)[:, None, None]
     eye = np.eye(nx)
-    return (_positive_definite(S - nx * _EPS * s_norm * eye)
-            & _positive_definite(-(AtS + AtS.swapaxes(1, 2))
-                                 - 4 * nx * _EPS * _fro(Acl)[:, None, None] * s_norm * eye))
+    return _positive_definite(S - nx * _EPS * s_norm * eye) & _positive_definite(
+        -(AtS + AtS.swapaxes(1, 2)) - 4 * nx * _EPS * _fro(Acl)[:, None, None] * s_norm * eye
+    )
 
 
 def _positive_definite(M: NDArray) -> NDArray:
@@ -573,8 +573,7 @@ def _candidate_weights(M: ArrayLike, size: int, name: str, n: int | None = None)
         M[:, np.arange(size), np.arange(size)] = diagonal
     elif M.ndim != 3 or M.shape[1:] != (size, size):
         raise DipcontrolError(
-            f"{name} must have shape (n, {size}, {size}) or (n, {size}) for diagonal "
-            f"weights, got {M.shape}"
+            f"{name} must have shape (n, {size}, {size}) or (n, {size}) for diagonal weights, got {M.shape}"
         )
     if n is not None and M.shape[0] != n:
         raise DipcontrolError(f"{name} holds {M.shape[0]} candidates but the batch has {n}")
@@ -590,9 +589,7 @@ def _input_weights(R: ArrayLike, nu: int, n: int) -> NDArray:
     return _candidate_weights(R, nu, "R", n)
 
 
-def _closed_loop(
-    A: ArrayLike, B: ArrayLike, K: ArrayLike, R: ArrayLike
-) -> tuple[NDArray, NDArray, NDArray]:
+def _closed_loop(A: ArrayLike, B: ArrayLike, K: ArrayLike, R: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
     """Checked ``A - B K`` (n, nx, nx), K (n, nu, nx) and R (n, nu, nu)."""
     A, B = _plant(A, B)
     nx, nu = B.shape

@@ -131,8 +131,13 @@ SETTLE_TOL = 1e-6
 
 _SIGNALS = (0, 2, 4)  # cart, theta1, theta2 in the state
 _CHUNK_SAMPLES = 250_000  # candidate-samples of the linear response held at once (~8 MB)
-_TERM_OF = {"j_optim": "j_optim", "itse": "itse", "quadratic": "quadratic",
-            "settling": "settling_time", "roa": "neg_max_equal_tilt_deg"}
+_TERM_OF = {
+    "j_optim": "j_optim",
+    "itse": "itse",
+    "quadratic": "quadratic",
+    "settling": "settling_time",
+    "roa": "neg_max_equal_tilt_deg",
+}
 
 #: Equal tilts theta1_0 = theta2_0 the ``roa`` objective tries by default: 1, 2, ... 40 deg.
 ROA_TILTS = np.deg2rad(np.arange(1.0, 41.0))
@@ -204,8 +209,7 @@ class Objective:
 
     def __post_init__(self) -> None:
         if self.name not in OBJECTIVES:
-            raise ConfigError(f"unknown objective {self.name!r}; "
-                              f"use one of {', '.join(OBJECTIVES)}")
+            raise ConfigError(f"unknown objective {self.name!r}; use one of {', '.join(OBJECTIVES)}")
         if self.plant is None:
             object.__setattr__(self, "plant", "nonlinear" if self.name == "roa" else "linear")
         if self.plant not in PLANTS:
@@ -216,21 +220,29 @@ class Objective:
         check.positive("dt", self.dt, unit="s")
         if self.name == "roa":
             if self.plant != "nonlinear":
-                raise ConfigError("objective roa needs the nonlinear plant (a linear loop "
-                                  "recovers any tilt); use plant='nonlinear'")
+                raise ConfigError(
+                    "objective roa needs the nonlinear plant (a linear loop "
+                    "recovers any tilt); use plant='nonlinear'"
+                )
             if self.u_max is None:
-                raise ConfigError("objective roa needs a force limit; give u_max in N "
-                                  "(e.g. --u-max 20)")
+                raise ConfigError("objective roa needs a force limit; give u_max in N (e.g. --u-max 20)")
         tilts = np.array(ROA_TILTS if self.tilts is None else self.tilts, dtype=float)
-        if (tilts.ndim != 1 or tilts.size == 0 or not np.isfinite(tilts).all()
-                or tilts[0] <= 0 or np.any(np.diff(tilts) <= 0)):
+        if (
+            tilts.ndim != 1
+            or tilts.size == 0
+            or not np.isfinite(tilts).all()
+            or tilts[0] <= 0
+            or np.any(np.diff(tilts) <= 0)
+        ):
             raise ConfigError(f"tilts must be increasing angles > 0 in rad, got {self.tilts!r}")
         tilts.setflags(write=False)
         object.__setattr__(self, "tilts", tilts)
-        if (isinstance(self.bisections, bool) or not isinstance(self.bisections, (int, np.integer))
-                or not 0 <= self.bisections <= 50):
-            raise ConfigError(f"bisections must be a whole number in 0 .. 50, "
-                              f"got {self.bisections!r}")
+        if (
+            isinstance(self.bisections, bool)
+            or not isinstance(self.bisections, (int, np.integer))
+            or not 0 <= self.bisections <= 50
+        ):
+            raise ConfigError(f"bisections must be a whole number in 0 .. 50, got {self.bisections!r}")
         for key in ("x0", "x_ref"):
             arr = np.array(getattr(self, key), dtype=float)
             if arr.shape != (6,) or not np.isfinite(arr).all():
@@ -240,8 +252,10 @@ class Objective:
         linear = DoublePendulumCart(self.params).linearize()
         drift = linear.A @ (self.x_ref - linear.x_eq)
         if np.abs(drift).max() > 1e-12 * max(1.0, np.abs(linear.A).max()):
-            raise ConfigError("x_ref must be an equilibrium of the upright linearisation "
-                              "(a cart position with zero angles and velocities)")
+            raise ConfigError(
+                "x_ref must be an equilibrium of the upright linearisation "
+                "(a cart position with zero angles and velocities)"
+            )
         object.__setattr__(self, "linear", linear)
 
     def warm_up(self) -> None:
@@ -253,8 +267,11 @@ class Objective:
     @property
     def needs_response(self) -> bool:
         """Whether a time response is needed (settling, roa, Table II, or a force limit)."""
-        return (self.name in ("settling", "roa") or self.requirements
-                or (self.plant == "linear" and self.u_max is not None))
+        return (
+            self.name in ("settling", "roa")
+            or self.requirements
+            or (self.plant == "linear" and self.u_max is not None)
+        )
 
     def __call__(self, Q: ArrayLike, R: ArrayLike) -> Scores:
         """Score candidates: Q (n, 6) diagonals, R (n,) input weights.
@@ -291,11 +308,18 @@ class Objective:
         objective = terms.get(_TERM_OF[self.name], np.full(n, np.nan))
         failed |= ~np.isfinite(objective) & (violation == 0)  # infeasible: ranked by violation
         value = np.where(failed, FAILED, np.where(violation > 0, INFEASIBLE + violation, objective))
-        return Scores(value=value, objective=objective, terms=terms, K=care.K, failed=failed,
-                      violation=np.where(failed, np.nan, violation))
+        return Scores(
+            value=value,
+            objective=objective,
+            terms=terms,
+            K=care.K,
+            failed=failed,
+            violation=np.where(failed, np.nan, violation),
+        )
 
-    def _linear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray, poles: NDArray
-                ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
+    def _linear(
+        self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray, poles: NDArray
+    ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
         A, B = self.linear.A, self.linear.B
         z0 = self.x0 - self.x_ref
         terms: dict[str, NDArray] = {}
@@ -306,8 +330,9 @@ class Objective:
             terms["quadratic"] = np.einsum("i,nij,j->n", z0, S, z0)
         violation = np.zeros(len(R))
         if self.needs_response:
-            terms.update(linear_response(A - B @ K, K, z0, settling_bands(self.x0, self.x_ref),
-                                         self.t_final, self.dt))
+            terms.update(
+                linear_response(A - B @ K, K, z0, settling_bands(self.x0, self.x_ref), self.t_final, self.dt)
+            )
             if self.requirements:
                 violation += _excess(terms["settling_time"], SETTLING_LIMIT)
                 violation += _excess(terms["max_angle"], OVERSHOOT_LIMIT)
@@ -315,20 +340,30 @@ class Objective:
                 violation += _excess(terms["max_abs_u"], self.u_max)
         return terms, np.zeros(len(R), dtype=bool), violation
 
-    def _nonlinear(self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray
-                   ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
+    def _nonlinear(
+        self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray
+    ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
         from dipcontrol.sim.batch import COMPLETED, FELL, simulate_batch  # Numba: load on first use
 
         quadratic = self.name == "quadratic"
         band = settling_bands(self.x0, self.x_ref) if self.needs_response else None
         res = simulate_batch(
-            self.params, K, self.x0, self.t_final, dt=self.dt, x_ref=self.x_ref,
-            u_max=self.u_max, fall_angle=OVERSHOOT_LIMIT if self.requirements else np.pi / 2,
-            error_weight=PAPER_ERROR_WEIGHT, q_diag=Q if quadratic else None,
-            r=R if quadratic else None, band=band, settle_tol=SETTLE_TOL)
+            self.params,
+            K,
+            self.x0,
+            self.t_final,
+            dt=self.dt,
+            x_ref=self.x_ref,
+            u_max=self.u_max,
+            fall_angle=OVERSHOOT_LIMIT if self.requirements else np.pi / 2,
+            error_weight=PAPER_ERROR_WEIGHT,
+            q_diag=Q if quadratic else None,
+            r=R if quadratic else None,
+            band=band,
+            settle_tol=SETTLE_TOL,
+        )
         effort = 0.5 * R * res.effort
-        terms = {"effort": effort, "itse": res.itse, "j_optim": effort + res.itse,
-                 "max_abs_u": res.max_abs_u}
+        terms = {"effort": effort, "itse": res.itse, "j_optim": effort + res.itse, "max_abs_u": res.max_abs_u}
         if quadratic:
             terms["quadratic"] = res.quadratic
         completed = res.status == COMPLETED
@@ -336,8 +371,7 @@ class Objective:
         violation = np.zeros(len(R))
         if band is not None:
             # A row stopped before t_final without settling has not settled within the horizon.
-            settling = np.where(completed, res.last_outside[:, _SIGNALS].max(axis=1),
-                                self.t_final)
+            settling = np.where(completed, res.last_outside[:, _SIGNALS].max(axis=1), self.t_final)
             terms["settling_time"] = settling
             if self.requirements or self.name == "roa":
                 limit = SETTLING_LIMIT - (ROA_SETTLING_MARGIN if self.name == "roa" else 0.0)
@@ -346,9 +380,18 @@ class Objective:
             run = np.flatnonzero(completed & (violation == 0))
             tilt = np.full(len(R), np.nan)
             if run.size:
-                tilt[run] = np.rad2deg(max_recovered_tilt(
-                    self.params, K[run], self.tilts, self.t_final, self.dt, self.u_max,
-                    self.bisections, settle_tol=SETTLE_TOL))
+                tilt[run] = np.rad2deg(
+                    max_recovered_tilt(
+                        self.params,
+                        K[run],
+                        self.tilts,
+                        self.t_final,
+                        self.dt,
+                        self.u_max,
+                        self.bisections,
+                        settle_tol=SETTLE_TOL,
+                    )
+                )
             terms.update(max_equal_tilt_deg=tilt, neg_max_equal_tilt_deg=-tilt)
         return terms, ~(completed | missed_angle), violation
 
@@ -359,9 +402,15 @@ def _blas() -> ThreadpoolController:
     return ThreadpoolController()
 
 
-def equal_tilt_recovery(params: Params, K: ArrayLike, tilts: ArrayLike, t_final: float,
-                        dt: float, u_max: float | None,
-                        settle_tol: float | None = None) -> NDArray[np.bool_]:
+def equal_tilt_recovery(
+    params: Params,
+    K: ArrayLike,
+    tilts: ArrayLike,
+    t_final: float,
+    dt: float,
+    u_max: float | None,
+    settle_tol: float | None = None,
+) -> NDArray[np.bool_]:
     """Which equal tilts each gain recovers to ``x = 0``: (n, m) bool.
 
     Parameters
@@ -376,13 +425,21 @@ def equal_tilt_recovery(params: Params, K: ArrayLike, tilts: ArrayLike, t_final:
     K = np.asarray(K, dtype=float).reshape(-1, 6)
     tilts = np.asarray(tilts, dtype=float)
     n, m = len(K), len(tilts)
-    return _recovers(params, np.repeat(K, m, axis=0), np.tile(tilts, n), t_final, dt, u_max,
-                     settle_tol).reshape(n, m)
+    return _recovers(
+        params, np.repeat(K, m, axis=0), np.tile(tilts, n), t_final, dt, u_max, settle_tol
+    ).reshape(n, m)
 
 
-def max_recovered_tilt(params: Params, K: ArrayLike, tilts: ArrayLike, t_final: float,
-                       dt: float, u_max: float | None, bisections: int = 0,
-                       settle_tol: float | None = None) -> NDArray[np.float64]:
+def max_recovered_tilt(
+    params: Params,
+    K: ArrayLike,
+    tilts: ArrayLike,
+    t_final: float,
+    dt: float,
+    u_max: float | None,
+    bisections: int = 0,
+    settle_tol: float | None = None,
+) -> NDArray[np.float64]:
     """Largest equal tilt each gain recovers, rad (n,): grid bracket, then batched bisection.
 
     The bracket is the last tilt of the run of recovered ``tilts`` from the first one (0 if
@@ -399,12 +456,22 @@ def max_recovered_tilt(params: Params, K: ArrayLike, tilts: ArrayLike, t_final: 
     if rows.size:
         lo[rows] = bisect_recovery(
             lambda j, tilt: _recovers(params, K[rows[j]], tilt, t_final, dt, u_max, settle_tol),
-            lo[rows], hi[rows], bisections)
+            lo[rows],
+            hi[rows],
+            bisections,
+        )
     return lo
 
 
-def _recovers(params: Params, K: NDArray, tilt: NDArray, t_final: float, dt: float,
-              u_max: float | None, settle_tol: float | None) -> NDArray[np.bool_]:
+def _recovers(
+    params: Params,
+    K: NDArray,
+    tilt: NDArray,
+    t_final: float,
+    dt: float,
+    u_max: float | None,
+    settle_tol: float | None,
+) -> NDArray[np.bool_]:
     """Row i: does gain K[i] (6,) recover the equal tilt tilt[i] (rad)? One batch call."""
     from dipcontrol.sim.batch import COMPLETED, simulate_batch  # Numba: load on first use
 
@@ -419,8 +486,9 @@ def _excess(value: NDArray, limit: float) -> NDArray:
     return np.nan_to_num(np.maximum(value / limit - 1.0, 0.0), nan=1.0)
 
 
-def linear_response(Acl: NDArray, K: NDArray, z0: NDArray, band: NDArray, t_final: float,
-                    dt: float) -> dict[str, NDArray]:
+def linear_response(
+    Acl: NDArray, K: NDArray, z0: NDArray, band: NDArray, t_final: float, dt: float
+) -> dict[str, NDArray]:
     """Settling time, peak angle and peak force of ``z' = Acl z``, ``u = -K z`` from ``z0``.
 
     Parameters
@@ -462,7 +530,7 @@ def linear_response(Acl: NDArray, K: NDArray, z0: NDArray, band: NDArray, t_fina
     chunk = max(1, _CHUNK_SAMPLES // (n * m))  # blocks per chunk, bounding the memory
     for j in range(0, n_blocks, chunk):
         first = j * m
-        y = np.abs(starts[:, None, j:j + chunk] @ G).reshape(n, 4, -1)[..., :n_samples - first]
+        y = np.abs(starts[:, None, j : j + chunk] @ G).reshape(n, 4, -1)[..., : n_samples - first]
         peak = np.maximum(peak, y.max(axis=2))
         outside = y[:, :3] > signal_band[:, None]
         latest = first + y.shape[2] - 1 - np.argmax(outside[..., ::-1], axis=2)
@@ -476,5 +544,8 @@ def linear_response(Acl: NDArray, K: NDArray, z0: NDArray, band: NDArray, t_fina
     y_next = np.abs(np.einsum("nab,nsb->nsa", step, z_k)[:, np.arange(3), list(_SIGNALS)])
     entry = band_entry(k * h, (k + 1) * h, y_k, y_next, signal_band)
     settling = np.where(last < 0, 0.0, np.where(last >= n_samples - 1, t_final, entry))
-    return {"settling_time": settling.max(axis=1), "max_angle": peak[:, 1:3].max(axis=1),
-            "max_abs_u": peak[:, 3]}
+    return {
+        "settling_time": settling.max(axis=1),
+        "max_angle": peak[:, 1:3].max(axis=1),
+        "max_abs_u": peak[:, 3],
+    }

@@ -141,27 +141,32 @@ class FrontObjective:
 
 
 #: The objectives :func:`pareto_front` offers, by name (see the module docstring).
-FRONT_OBJECTIVES: dict[str, FrontObjective] = {o.name: o for o in (
-    FrontObjective("settling", "settling_s", "s", 1, "settling time, band (s)"),
-    FrontObjective("peak_force", "peak_force_N", "N", 1, "peak force max |u| (N)"),
-    FrontObjective("roa", "roa_deg", "deg", -1, "equal-tilt ROA (deg), larger is better"),
-    FrontObjective("effort", "effort_N2s", "N^2 s", 1, "effort ∫u² dt (N² s)"),
-    FrontObjective("itse", "itse", "m^2 s^2 + rad^2 s^2", 1, "ITSE ∫t e² dt"),
-)}
+FRONT_OBJECTIVES: dict[str, FrontObjective] = {
+    o.name: o
+    for o in (
+        FrontObjective("settling", "settling_s", "s", 1, "settling time, band (s)"),
+        FrontObjective("peak_force", "peak_force_N", "N", 1, "peak force max |u| (N)"),
+        FrontObjective("roa", "roa_deg", "deg", -1, "equal-tilt ROA (deg), larger is better"),
+        FrontObjective("effort", "effort_N2s", "N^2 s", 1, "effort ∫u² dt (N² s)"),
+        FrontObjective("itse", "itse", "m^2 s^2 + rad^2 s^2", 1, "ITSE ∫t e² dt"),
+    )
+}
 
 
 def parse_objectives(objectives: str | Sequence[str]) -> tuple[str, ...]:
     """Objective names from ``"settling,peak_force"`` or a sequence: at least two, no repeats."""
-    names = [n.strip() for n in (objectives.split(",") if isinstance(objectives, str)
-                                 else objectives)]
+    names = [n.strip() for n in (objectives.split(",") if isinstance(objectives, str) else objectives)]
     names = [n for n in names if n]
     unknown = [n for n in names if n not in FRONT_OBJECTIVES]
     if unknown:
-        raise ConfigError(f"unknown objective(s) {', '.join(unknown)}; use two or more of "
-                          f"{', '.join(FRONT_OBJECTIVES)}")
+        raise ConfigError(
+            f"unknown objective(s) {', '.join(unknown)}; use two or more of {', '.join(FRONT_OBJECTIVES)}"
+        )
     if len(set(names)) != len(names) or len(names) < 2:
-        raise ConfigError(f"give at least two different objectives (of "
-                          f"{', '.join(FRONT_OBJECTIVES)}), got {','.join(names) or 'none'}")
+        raise ConfigError(
+            f"give at least two different objectives (of "
+            f"{', '.join(FRONT_OBJECTIVES)}), got {','.join(names) or 'none'}"
+        )
     return tuple(names)
 
 
@@ -178,9 +183,9 @@ def non_dominated(F: ArrayLike, against: ArrayLike | None = None) -> NDArray[np.
         return keep
     chunk = max(1, 2_000_000 // (len(other) * F.shape[1]))
     for i in range(0, len(F), chunk):
-        a = F[i:i + chunk, None, :]
+        a = F[i : i + chunk, None, :]
         dominated = (np.all(other[None] <= a, axis=2) & np.any(other[None] < a, axis=2)).any(axis=1)
-        keep[i:i + chunk] = ~dominated
+        keep[i : i + chunk] = ~dominated
     return keep
 
 
@@ -208,7 +213,7 @@ def thin_front(F: ArrayLike, size: int) -> NDArray[np.intp]:
     while len(rows) > size:
         excess = len(rows) - size
         d = crowding_distance(F[rows])
-        drop = np.argsort(d, kind="stable")[:max(1, excess // 10)]
+        drop = np.argsort(d, kind="stable")[: max(1, excess // 10)]
         rows = np.delete(rows, drop)
     return rows
 
@@ -268,8 +273,13 @@ class FrontObjectives:
         if "roa" in self.objectives and self.u_max is None:
             raise ConfigError("objective roa needs a force limit; give u_max in N (e.g. --u-max 20)")
         tilts = np.array(ROA_TILTS if self.tilts is None else self.tilts, dtype=float)
-        if (tilts.ndim != 1 or tilts.size == 0 or not np.isfinite(tilts).all()
-                or tilts[0] <= 0 or np.any(np.diff(tilts) <= 0)):
+        if (
+            tilts.ndim != 1
+            or tilts.size == 0
+            or not np.isfinite(tilts).all()
+            or tilts[0] <= 0
+            or np.any(np.diff(tilts) <= 0)
+        ):
             raise ConfigError(f"tilts must be increasing angles > 0 in rad, got {self.tilts!r}")
         tilts.setflags(write=False)
         object.__setattr__(self, "tilts", tilts)
@@ -304,22 +314,44 @@ class FrontObjectives:
         rows = np.flatnonzero(ok)
         if rows.size:
             x_ref = paper_setpoint()
-            res = simulate_batch(self.params, K[rows], PAPER_X0, self.t_final, dt=self.dt,
-                                 x_ref=x_ref, u_max=self.u_max, error_weight=PAPER_ERROR_WEIGHT,
-                                 band=settling_bands(PAPER_X0, x_ref), settle_tol=SETTLE_TOL)
+            res = simulate_batch(
+                self.params,
+                K[rows],
+                PAPER_X0,
+                self.t_final,
+                dt=self.dt,
+                x_ref=x_ref,
+                u_max=self.u_max,
+                error_weight=PAPER_ERROR_WEIGHT,
+                band=settling_bands(PAPER_X0, x_ref),
+                settle_tol=SETTLE_TOL,
+            )
             completed = res.status == COMPLETED
             failed = rows[~completed]
             violation[failed] = _FAILED_RUN + (1.0 - res.t_end[~completed] / self.t_final)
             status[failed] = [STATUS_NAMES[c] for c in res.status[~completed]]
-            measured = {"settling": res.last_outside[:, _SIGNALS].max(axis=1),
-                        "peak_force": res.max_abs_u, "effort": res.effort, "itse": res.itse}
+            measured = {
+                "settling": res.last_outside[:, _SIGNALS].max(axis=1),
+                "peak_force": res.max_abs_u,
+                "effort": res.effort,
+                "itse": res.itse,
+            }
             good = rows[completed]
             for j, name in enumerate(self.objectives):
                 if name == "roa":
                     if good.size:
-                        values[good, j] = np.rad2deg(max_recovered_tilt(
-                            self.params, K[good], self.tilts, self.t_final, self.dt, self.u_max,
-                            self.bisections, settle_tol=SETTLE_TOL))
+                        values[good, j] = np.rad2deg(
+                            max_recovered_tilt(
+                                self.params,
+                                K[good],
+                                self.tilts,
+                                self.t_final,
+                                self.dt,
+                                self.u_max,
+                                self.bisections,
+                                settle_tol=SETTLE_TOL,
+                            )
+                        )
                 else:
                     values[good, j] = measured[name][completed]
         feasible = violation == 0
@@ -328,9 +360,15 @@ class FrontObjectives:
         return FrontScores(values=values, F=F, violation=violation, K=K, status=status)
 
 
-def exact_roa(params: Params, K: ArrayLike, u_max: float, t_final: float = 10.0,
-              dt: float = 1e-3, tilts: ArrayLike | None = None,
-              tol_deg: float = ROA_TOL_DEG) -> float:
+def exact_roa(
+    params: Params,
+    K: ArrayLike,
+    u_max: float,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    tilts: ArrayLike | None = None,
+    tol_deg: float = ROA_TOL_DEG,
+) -> float:
     """Largest equal tilt (deg) the gain K (6,) recovers on the exact simulator (DOP853).
 
     The bracket comes from the batch kernel on ``0, tilts`` (rad, default ``ROA_TILTS``); then
@@ -342,8 +380,9 @@ def exact_roa(params: Params, K: ArrayLike, u_max: float, t_final: float = 10.0,
     angles = np.r_[0.0, ROA_TILTS if tilts is None else np.asarray(tilts, dtype=float)]
     diagonal = equal_tilt_recovery(params, K, angles, t_final, dt, u_max)[0]
     ctrl = StateFeedback(K=K, x_ref=np.zeros(6), name="front-point")
-    return max_equal_tilt(params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max,
-                          x_max=None, tol_deg=tol_deg)
+    return max_equal_tilt(
+        params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max, x_max=None, tol_deg=tol_deg
+    )
 
 
 def check_pick(spec: str, objectives: Sequence[str]) -> str:
@@ -353,8 +392,10 @@ def check_pick(spec: str, objectives: Sequence[str]) -> str:
     kind, _, name = spec.partition(":")
     if spec == "knee" or spec.isdigit() or (kind in ("min", "max") and name in objectives):
         return spec
-    raise ConfigError(f"pick must be knee, min:NAME, max:NAME (NAME one of "
-                      f"{', '.join(objectives)}) or a point number, got {spec!r}")
+    raise ConfigError(
+        f"pick must be knee, min:NAME, max:NAME (NAME one of "
+        f"{', '.join(objectives)}) or a point number, got {spec!r}"
+    )
 
 
 def front_point_name(point: int, size: int, pick: str, objectives: Sequence[str]) -> str:
@@ -432,7 +473,7 @@ class ParetoResult:
             F = self.values * np.array([FRONT_OBJECTIVES[n].sense for n in self.objectives])
             span = F.max(axis=0) - F.min(axis=0)
             scaled = (F - F.min(axis=0)) / np.where(span > 0, span, 1.0)
-            return int(np.argmin(np.sqrt((scaled ** 2).sum(axis=1))))
+            return int(np.argmin(np.sqrt((scaled**2).sum(axis=1))))
         if spec.isdigit():
             point = int(spec)
             if not 1 <= point <= self.size:
@@ -444,8 +485,12 @@ class ParetoResult:
 
     def controller_spec(self, row: int, pick: str) -> dict[str, Any]:
         """The ``[controller]`` table (type lqr) of front row ``row``, named after the point."""
-        return {"type": "lqr", "name": front_point_name(row + 1, self.size, pick, self.objectives),
-                "Q": [float(q) for q in self.Q[row]], "R": float(self.R[row])}
+        return {
+            "type": "lqr",
+            "name": front_point_name(row + 1, self.size, pick, self.objectives),
+            "Q": [float(q) for q in self.Q[row]],
+            "R": float(self.R[row]),
+        }
 
     def point(self, row: int) -> dict[str, Any]:
         """Front row ``row`` as a JSON-ready dict (point number 1-based)."""
@@ -462,38 +507,65 @@ class ParetoResult:
         import io
         import json
 
-        head = ["point", *self.columns] + (["roa_search_deg"] if self.roa_search is not None
-                                           else []) + ["Q", "R", "K"]
+        head = (
+            ["point", *self.columns]
+            + (["roa_search_deg"] if self.roa_search is not None else [])
+            + ["Q", "R", "K"]
+        )
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
         writer.writerow(head)
         for i in range(self.size):
             p = self.point(i)
-            writer.writerow([p["point"], *(repr(p[c]) for c in head[1:-3]),
-                             json.dumps(p["Q"]), repr(p["R"]), json.dumps(p["K"])])
+            writer.writerow(
+                [
+                    p["point"],
+                    *(repr(p[c]) for c in head[1:-3]),
+                    json.dumps(p["Q"]),
+                    repr(p["R"]),
+                    json.dumps(p["K"]),
+                ]
+            )
         return buf.getvalue()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (NaN becomes null through :func:`dipcontrol.serialization.jsonable`)."""
         return {
-            "method": self.method, "seed": self.seed, "space": self.space,
-            "scaling": self.scaling, "u_max": self.u_max, "t_final": self.t_final,
-            "objectives": [{"name": n, "column": FRONT_OBJECTIVES[n].column,
-                            "unit": FRONT_OBJECTIVES[n].unit,
-                            "sense": "min" if FRONT_OBJECTIVES[n].sense > 0 else "max"}
-                           for n in self.objectives],
+            "method": self.method,
+            "seed": self.seed,
+            "space": self.space,
+            "scaling": self.scaling,
+            "u_max": self.u_max,
+            "t_final": self.t_final,
+            "objectives": [
+                {
+                    "name": n,
+                    "column": FRONT_OBJECTIVES[n].column,
+                    "unit": FRONT_OBJECTIVES[n].unit,
+                    "sense": "min" if FRONT_OBJECTIVES[n].sense > 0 else "max",
+                }
+                for n in self.objectives
+            ],
             "settling_definition": SETTLING_DEFINITIONS["band"],
             "simulator": "batch kernel, RK4 with a 1 ms zero-order hold, from the paper's x0 "
-                         "to the 0.1 m set-point" + (
-                             "; roa_deg re-measured on DOP853 (bisection to "
-                             f"{ROA_TOL_DEG} deg), roa_search_deg the batch value"
-                             if self.roa_search is not None else ""),
-            "front_size": self.size, "dropped_after_exact_roa": self.dropped,
+            "to the 0.1 m set-point"
+            + (
+                "; roa_deg re-measured on DOP853 (bisection to "
+                f"{ROA_TOL_DEG} deg), roa_search_deg the batch value"
+                if self.roa_search is not None
+                else ""
+            ),
+            "front_size": self.size,
+            "dropped_after_exact_roa": self.dropped,
             "front": [self.point(i) for i in range(self.size)],
-            "paper_designs": self.designs, "seeded_designs": list(self.seeded),
-            "evaluations": self.evaluations, "generations": self.generations,
-            "seconds": self.seconds, "check_seconds": self.check_seconds,
-            "stop_reason": self.stop_reason, "history": self.history.tolist(),
+            "paper_designs": self.designs,
+            "seeded_designs": list(self.seeded),
+            "evaluations": self.evaluations,
+            "generations": self.generations,
+            "seconds": self.seconds,
+            "check_seconds": self.check_seconds,
+            "stop_reason": self.stop_reason,
+            "history": self.history.tolist(),
         }
 
 
@@ -506,8 +578,13 @@ def _front_problem() -> type:
     from pymoo.core.problem import Problem
 
     class FrontProblem(Problem):
-        def __init__(self, lower: NDArray, upper: NDArray, n_obj: int,
-                     evaluate: Callable[[NDArray], tuple[NDArray, NDArray]]) -> None:
+        def __init__(
+            self,
+            lower: NDArray,
+            upper: NDArray,
+            n_obj: int,
+            evaluate: Callable[[NDArray], tuple[NDArray, NDArray]],
+        ) -> None:
             super().__init__(n_var=len(lower), n_obj=n_obj, n_ieq_constr=1, xl=lower, xu=upper)
             self.score = evaluate
 
@@ -544,8 +621,13 @@ def _covers(front_F: NDArray, F: NDArray) -> NDArray[np.bool_]:
 
 def _design_F(entry: dict[str, Any], score: FrontObjectives) -> NDArray[np.float64]:
     """The minimised objectives (k,) of a placed design (NaN if it has none)."""
-    return np.array([entry["values"].get(FRONT_OBJECTIVES[n].column, np.nan) * FRONT_OBJECTIVES[n].sense
-                     for n in score.objectives], dtype=float)
+    return np.array(
+        [
+            entry["values"].get(FRONT_OBJECTIVES[n].column, np.nan) * FRONT_OBJECTIVES[n].sense
+            for n in score.objectives
+        ],
+        dtype=float,
+    )
 
 
 def _compare(front_F: NDArray, F: NDArray) -> dict[str, Any]:
@@ -557,19 +639,34 @@ def _compare(front_F: NDArray, F: NDArray) -> dict[str, Any]:
     covers = _covers(front_F, F)
     equal = covers & _covers(-front_F, -F)
     by = np.flatnonzero(covers & ~equal)
-    return {"covered": bool(covers.any()), "on_front": bool(equal.any()),
-            "dominated_by": [int(i) + 1 for i in by[:10]] if by.size else None}
+    return {
+        "covered": bool(covers.any()),
+        "on_front": bool(equal.any()),
+        "dominated_by": [int(i) + 1 for i in by[:10]] if by.size else None,
+    }
 
 
-def pareto_front(objectives: str | Sequence[str] = ("settling", "peak_force"),
-                 population: int = 100, generations: int = 50, seed: int = 0,
-                 space: str = "paper", scaling: str = "log", *,
-                 lower: ArrayLike | None = None, upper: ArrayLike | None = None,
-                 u_max: float | None = None, params: Params | None = None,
-                 t_final: float = 10.0, dt: float = 1e-3, tilts: ArrayLike | None = None,
-                 bisections: int = ROA_BISECTIONS, seed_designs: bool = True,
-                 max_points: int | None = None, time_limit: float | None = None,
-                 progress: Callable[[FrontProgress], None] | None = None) -> ParetoResult:
+def pareto_front(
+    objectives: str | Sequence[str] = ("settling", "peak_force"),
+    population: int = 100,
+    generations: int = 50,
+    seed: int = 0,
+    space: str = "paper",
+    scaling: str = "log",
+    *,
+    lower: ArrayLike | None = None,
+    upper: ArrayLike | None = None,
+    u_max: float | None = None,
+    params: Params | None = None,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    tilts: ArrayLike | None = None,
+    bisections: int = ROA_BISECTIONS,
+    seed_designs: bool = True,
+    max_points: int | None = None,
+    time_limit: float | None = None,
+    progress: Callable[[FrontProgress], None] | None = None,
+) -> ParetoResult:
     """NSGA-II search of the Pareto front of LQR weights on the nonlinear plant.
 
     Parameters
@@ -599,21 +696,38 @@ def pareto_front(objectives: str | Sequence[str] = ("settling", "peak_force"),
     if time_limit is not None:
         check.positive("time_limit", time_limit, unit="s")
     params = params if params is not None else Params()
-    score = FrontObjectives(parse_objectives(objectives), params, u_max=u_max, t_final=t_final,
-                            dt=dt, tilts=tilts, bisections=bisections)
+    score = FrontObjectives(
+        parse_objectives(objectives),
+        params,
+        u_max=u_max,
+        t_final=t_final,
+        dt=dt,
+        tilts=tilts,
+        bisections=bisections,
+    )
     search_space = SearchSpace(space, scaling, lower, upper)
     steps = population * generations * t_final / dt
     if "roa" in score.objectives:
         steps *= len(score.tilts) + bisections + 1
-    check.check_steps(steps, f"{population} x {generations} candidates on the nonlinear plant",
-                      "use a smaller population, fewer generations or a larger dt")
-    check.check_memory(population * check.BATCH_ROW_BYTES * len(score.tilts),
-                       f"a population of {population}", "use a smaller population")
+    check.check_steps(
+        steps,
+        f"{population} x {generations} candidates on the nonlinear plant",
+        "use a smaller population, fewer generations or a larger dt",
+    )
+    check.check_memory(
+        population * check.BATCH_ROW_BYTES * len(score.tilts),
+        f"a population of {population}",
+        "use a smaller population",
+    )
 
     k = len(score.objectives)
     # the non-dominated feasible candidates scored so far
-    archive = {"Y": np.zeros((0, search_space.lower.size)), "F": np.zeros((0, k)),
-               "values": np.zeros((0, k)), "K": np.zeros((0, 1, 6))}
+    archive = {
+        "Y": np.zeros((0, search_space.lower.size)),
+        "F": np.zeros((0, k)),
+        "values": np.zeros((0, k)),
+        "K": np.zeros((0, 1, 6)),
+    }
     front_F = np.zeros((0, k))
     front_size = 0
     evaluations = 0
@@ -660,8 +774,10 @@ def pareto_front(objectives: str | Sequence[str] = ("settling", "peak_force"),
 
     check_start = time.perf_counter()
     if len(archive["Y"]) == 0:
-        raise ConfigError("no candidate of the search stabilised the plant from the paper's "
-                          "initial state; widen the bounds or raise --u-max")
+        raise ConfigError(
+            "no candidate of the search stabilised the plant from the paper's "
+            "initial state; widen the bounds or raise --u-max"
+        )
     _, unique = np.unique(archive["Y"], axis=0, return_index=True)
     Y, F, values, K = (archive[key][np.sort(unique)] for key in ("Y", "F", "values", "K"))
     designs = _place_designs(score, params)
@@ -689,12 +805,28 @@ def pareto_front(objectives: str | Sequence[str] = ("settling", "peak_force"),
     for entry in designs.values():
         entry.update(_compare(values * sense, _design_F(entry, score)))
     return ParetoResult(
-        objectives=score.objectives, method="nsga2", seed=seed, space=space, scaling=scaling,
-        u_max=None if u_max is None else float(u_max), t_final=float(t_final), Q=Q, R=R, K=K,
-        values=values, roa_search=roa_search, designs=designs, evaluations=evaluations,
-        generations=len(history), seconds=seconds,
-        check_seconds=time.perf_counter() - check_start, stop_reason=stop_reason,
-        history=np.array(history, dtype=float), seeded=tuple(seeded), dropped=dropped)
+        objectives=score.objectives,
+        method="nsga2",
+        seed=seed,
+        space=space,
+        scaling=scaling,
+        u_max=None if u_max is None else float(u_max),
+        t_final=float(t_final),
+        Q=Q,
+        R=R,
+        K=K,
+        values=values,
+        roa_search=roa_search,
+        designs=designs,
+        evaluations=evaluations,
+        generations=len(history),
+        seconds=seconds,
+        check_seconds=time.perf_counter() - check_start,
+        stop_reason=stop_reason,
+        history=np.array(history, dtype=float),
+        seeded=tuple(seeded),
+        dropped=dropped,
+    )
 
 
 def _place_designs(score: FrontObjectives, params: Params) -> dict[str, dict[str, Any]]:
@@ -704,13 +836,16 @@ def _place_designs(score: FrontObjectives, params: Params) -> dict[str, dict[str
     s = score.score_gains(K)
     out = {}
     for i, name in enumerate(names):
-        vals = {FRONT_OBJECTIVES[o].column: float(v)
-                for o, v in zip(score.objectives, s.values[i], strict=True)}
+        vals = {
+            FRONT_OBJECTIVES[o].column: float(v) for o, v in zip(score.objectives, s.values[i], strict=True)
+        }
         if "roa" in score.objectives and s.feasible[i]:
             vals["roa_search_deg"] = vals["roa_deg"]
-            vals["roa_deg"] = exact_roa(params, K[i], score.u_max, score.t_final, score.dt,
-                                        score.tilts)
-        out[name] = {"values": vals, "status": str(s.status[i]),
-                     "stabilises": bool(s.feasible[i]),
-                     "description": CONTROLLER_PRESETS[name]}
+            vals["roa_deg"] = exact_roa(params, K[i], score.u_max, score.t_final, score.dt, score.tilts)
+        out[name] = {
+            "values": vals,
+            "status": str(s.status[i]),
+            "stabilises": bool(s.feasible[i]),
+            "description": CONTROLLER_PRESETS[name],
+        }
     return out

@@ -144,14 +144,18 @@ class SearchSpace:
             given = getattr(self, key)
             arr = np.array(default if given is None else given, dtype=float)
             if arr.shape != (d,) or not np.isfinite(arr).all():
-                raise ConfigError(f"{key} bounds of space {self.name} need {d} finite numbers "
-                                  f"(Q entries then R), got {given!r}")
+                raise ConfigError(
+                    f"{key} bounds of space {self.name} need {d} finite numbers "
+                    f"(Q entries then R), got {given!r}"
+                )
             arr.setflags(write=False)
             object.__setattr__(self, key, arr)
         if np.any(self.lower > self.upper):
             i = int(np.argmax(self.lower > self.upper))
-            raise ConfigError(f"lower bound {self.lower[i]:g} > upper bound {self.upper[i]:g} "
-                              f"for gene {i + 1} of {self.genes()}")
+            raise ConfigError(
+                f"lower bound {self.lower[i]:g} > upper bound {self.upper[i]:g} "
+                f"for gene {i + 1} of {self.genes()}"
+            )
         if self.lower[-1] <= 0 or np.any(self.lower[:-1] < 0):
             raise ConfigError("bounds must keep R > 0 and Q >= 0")
         if self.scaling == "log" and np.any(self.lower <= 0):
@@ -170,7 +174,7 @@ class SearchSpace:
     def weights(self, Y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Q (n, 6) diagonals and R (n,) from search coordinates Y (n, d)."""
         Y = np.asarray(Y, dtype=float)
-        Z = 10.0 ** Y if self.scaling == "log" else Y
+        Z = 10.0**Y if self.scaling == "log" else Y
         Z = np.clip(Z, self.lower, self.upper)  # 10 ** log10(b) can miss b by an ulp
         Q = np.ones((len(Z), 6))
         Q[:, list(SPACES[self.name])] = Z[:, :-1]
@@ -238,22 +242,39 @@ class TuneResult:
 
     def controller_spec(self, name: str | None = None) -> dict[str, Any]:
         """The ``[controller]`` table (type lqr, 6 diagonal Q entries, R) of the winner."""
-        return {"type": "lqr", "name": name or f"tuned-{self.method}",
-                "Q": [float(q) for q in self.Q], "R": float(self.R)}
+        return {
+            "type": "lqr",
+            "name": name or f"tuned-{self.method}",
+            "Q": [float(q) for q in self.Q],
+            "R": float(self.R),
+        }
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (see :func:`dipcontrol.serialization.jsonable` for NaN)."""
         return {
-            "method": self.method, "seed": self.seed, "plant": self.plant,
-            "space": self.space, "scaling": self.scaling,
-            "Q": self.Q.tolist(), "R": self.R, "K": self.K.tolist(),
-            "objective": {"name": self.objective, "value": self.value, "terms": self.terms,
-                          "feasible": self.feasible},
-            "evaluations": self.evaluations, "generations": self.generations,
-            "seconds": self.seconds, "check_seconds": self.check_seconds,
+            "method": self.method,
+            "seed": self.seed,
+            "plant": self.plant,
+            "space": self.space,
+            "scaling": self.scaling,
+            "Q": self.Q.tolist(),
+            "R": self.R,
+            "K": self.K.tolist(),
+            "objective": {
+                "name": self.objective,
+                "value": self.value,
+                "terms": self.terms,
+                "feasible": self.feasible,
+            },
+            "evaluations": self.evaluations,
+            "generations": self.generations,
+            "seconds": self.seconds,
+            "check_seconds": self.check_seconds,
             "stop_reason": self.stop_reason,
-            "history": self.history.tolist(), "u_max": self.u_max,
-            "nonlinear_status": self.nonlinear_status, "metrics": self.metrics,
+            "history": self.history.tolist(),
+            "u_max": self.u_max,
+            "nonlinear_status": self.nonlinear_status,
+            "metrics": self.metrics,
             "roa": self.roa,
         }
 
@@ -269,8 +290,9 @@ class _ParticleSwarm:
     INERTIA = 1.0 / (2.0 * math.log(2.0))
     ACCELERATION = 0.5 + math.log(2.0)
 
-    def __init__(self, lower: NDArray, upper: NDArray, population: int, seed: int,
-                 evaluate: Evaluate) -> None:
+    def __init__(
+        self, lower: NDArray, upper: NDArray, population: int, seed: int, evaluate: Evaluate
+    ) -> None:
         self._lower, self._span = lower, upper - lower
         self._n, self._d = population, len(lower)
         self._rng = np.random.default_rng(seed)
@@ -287,8 +309,11 @@ class _ParticleSwarm:
         else:
             g = self._p[np.argmin(self._pf)]
             r1, r2 = rng.random((2, self._n, self._d))
-            self._v = (self.INERTIA * self._v + self.ACCELERATION * r1 * (self._p - self._x)
-                       + self.ACCELERATION * r2 * (g - self._x))
+            self._v = (
+                self.INERTIA * self._v
+                + self.ACCELERATION * r1 * (self._p - self._x)
+                + self.ACCELERATION * r2 * (g - self._x)
+            )
             x = self._x + self._v
             wall = (x < 0.0) | (x > 1.0)
             self._x = np.clip(x, 0.0, 1.0)
@@ -324,8 +349,9 @@ def _batch_problem() -> type:
 class _Genetic:
     """pymoo's GA with its default operators, one ask/tell round per generation."""
 
-    def __init__(self, lower: NDArray, upper: NDArray, population: int, seed: int,
-                 evaluate: Evaluate) -> None:
+    def __init__(
+        self, lower: NDArray, upper: NDArray, population: int, seed: int, evaluate: Evaluate
+    ) -> None:
         from pymoo.algorithms.soo.nonconvex.ga import GA
 
         self._problem = _batch_problem()(lower, upper, evaluate)
@@ -348,14 +374,29 @@ _OPTIMISERS = {"pso": _ParticleSwarm, "ga": _Genetic}
 # --- the search -------------------------------------------------------------------------
 
 
-def tune(method: str = "pso", population: int = 100, generations: int = 50, seed: int = 0,
-         plant: str | None = None, objective: str = "j_optim", u_max: float | None = None,
-         space: str = "paper", time_limit: float | None = None, tol: float | None = None,
-         progress: Callable[[Progress], None] | None = None, *, scaling: str = "log",
-         lower: ArrayLike | None = None, upper: ArrayLike | None = None,
-         requirements: bool = False, params: Params | None = None, t_final: float = 10.0,
-         dt: float = 1e-3, tilts: ArrayLike | None = None,
-         bisections: int = ROA_BISECTIONS) -> TuneResult:
+def tune(
+    method: str = "pso",
+    population: int = 100,
+    generations: int = 50,
+    seed: int = 0,
+    plant: str | None = None,
+    objective: str = "j_optim",
+    u_max: float | None = None,
+    space: str = "paper",
+    time_limit: float | None = None,
+    tol: float | None = None,
+    progress: Callable[[Progress], None] | None = None,
+    *,
+    scaling: str = "log",
+    lower: ArrayLike | None = None,
+    upper: ArrayLike | None = None,
+    requirements: bool = False,
+    params: Params | None = None,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    tilts: ArrayLike | None = None,
+    bisections: int = ROA_BISECTIONS,
+) -> TuneResult:
     """Search the LQR weights that minimise ``objective``, then check the winner on the
     nonlinear plant.
 
@@ -386,18 +427,30 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
         raise ConfigError(f"unknown objective {objective!r}; use one of {', '.join(OBJECTIVES)}")
     population = check.count("population", population, 2)
     generations = check.count("generations", generations, 1)
-    check.check_memory(population * check.CANDIDATE_BYTES, f"a population of {population}",
-                       "use a smaller population")
-    check.check_steps(population * generations * t_final / dt if plant != "linear" else 0.0,
-                      f"{population} x {generations} candidates on the nonlinear plant",
-                      "use a smaller population, fewer generations or a larger dt")
+    check.check_memory(
+        population * check.CANDIDATE_BYTES, f"a population of {population}", "use a smaller population"
+    )
+    check.check_steps(
+        population * generations * t_final / dt if plant != "linear" else 0.0,
+        f"{population} x {generations} candidates on the nonlinear plant",
+        "use a smaller population, fewer generations or a larger dt",
+    )
     seed = check.count("seed", seed, 0)
     time_limit = check.positive("time_limit", time_limit, allow_none=True, unit="s")
     tol = check.positive("tol", tol, allow_none=True, allow_zero=True)
     search_space = SearchSpace(space, scaling, lower, upper)
     params = params if params is not None else Params()
-    score = Objective(objective, plant, params, u_max=u_max, requirements=requirements,
-                      t_final=t_final, dt=dt, tilts=tilts, bisections=bisections)
+    score = Objective(
+        objective,
+        plant,
+        params,
+        u_max=u_max,
+        requirements=requirements,
+        t_final=t_final,
+        dt=dt,
+        tilts=tilts,
+        bisections=bisections,
+    )
     evaluations = 0
 
     def evaluate(Y: NDArray) -> NDArray:
@@ -422,8 +475,11 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
         if time_limit is not None and elapsed >= time_limit:
             stop_reason = "time_limit"
             break
-        if (tol is not None and generation > STALL_GENERATIONS
-                and history[-1 - STALL_GENERATIONS][1] - best <= tol * abs(best)):
+        if (
+            tol is not None
+            and generation > STALL_GENERATIONS
+            and history[-1 - STALL_GENERATIONS][1] - best <= tol * abs(best)
+        ):
             stop_reason = "tolerance"
             break
     seconds = time.perf_counter() - start
@@ -432,30 +488,50 @@ def tune(method: str = "pso", population: int = 100, generations: int = 50, seed
     winner = score(Q, R)
     terms = {k: float(v[0]) for k, v in winner.terms.items()}
     try:
-        traj_status, metrics = nonlinear_check(Q[0], float(R[0]), u_max=u_max, params=params,
-                                               t_final=t_final)
+        traj_status, metrics = nonlinear_check(Q[0], float(R[0]), u_max=u_max, params=params, t_final=t_final)
     except DesignError as exc:  # every candidate failed, e.g. Q = 0 allowed by the bounds
-        raise ConfigError(f"the best weights found admit no LQR design ({exc}); "
-                          "change the bounds") from None
+        raise ConfigError(f"the best weights found admit no LQR design ({exc}); change the bounds") from None
     roa = None
     if objective == "roa":
-        roa = {"search_tilt_deg": terms["max_equal_tilt_deg"],
-               **roa_check(Q[0], float(R[0]), u_max, params=params, t_final=t_final,
-                           tilts=score.tilts, dt=dt)}
+        roa = {
+            "search_tilt_deg": terms["max_equal_tilt_deg"],
+            **roa_check(Q[0], float(R[0]), u_max, params=params, t_final=t_final, tilts=score.tilts, dt=dt),
+        }
     check_seconds = time.perf_counter() - check_start
     return TuneResult(
-        method=method, seed=seed, plant=score.plant, objective=objective, space=space,
-        scaling=scaling, Q=Q[0], R=float(R[0]), K=winner.K[0], value=float(winner.objective[0]),
-        terms=terms, feasible=bool(not winner.failed[0] and winner.violation[0] == 0),
-        evaluations=evaluations, generations=len(history), seconds=seconds,
-        check_seconds=check_seconds, stop_reason=stop_reason, history=np.array(history, dtype=float),
-        nonlinear_status=traj_status, metrics=metrics,
-        u_max=None if u_max is None else float(u_max), roa=roa)
+        method=method,
+        seed=seed,
+        plant=score.plant,
+        objective=objective,
+        space=space,
+        scaling=scaling,
+        Q=Q[0],
+        R=float(R[0]),
+        K=winner.K[0],
+        value=float(winner.objective[0]),
+        terms=terms,
+        feasible=bool(not winner.failed[0] and winner.violation[0] == 0),
+        evaluations=evaluations,
+        generations=len(history),
+        seconds=seconds,
+        check_seconds=check_seconds,
+        stop_reason=stop_reason,
+        history=np.array(history, dtype=float),
+        nonlinear_status=traj_status,
+        metrics=metrics,
+        u_max=None if u_max is None else float(u_max),
+        roa=roa,
+    )
 
 
-def nonlinear_check(Q: ArrayLike, R: float, u_max: float | None = None,
-                    params: Params | None = None, t_final: float = 10.0,
-                    name: str = "tuned") -> tuple[str, dict[str, Any]]:
+def nonlinear_check(
+    Q: ArrayLike,
+    R: float,
+    u_max: float | None = None,
+    params: Params | None = None,
+    t_final: float = 10.0,
+    name: str = "tuned",
+) -> tuple[str, dict[str, Any]]:
     """Simulate the LQR of weights (Q, R) on the nonlinear plant from the paper's start.
 
     Designs :class:`~dipcontrol.controllers.LQR` on the upright linearisation, runs
@@ -469,9 +545,16 @@ def nonlinear_check(Q: ArrayLike, R: float, u_max: float | None = None,
     return traj.status, evaluate(traj)
 
 
-def roa_check(Q: ArrayLike, R: float, u_max: float, params: Params | None = None,
-              t_final: float = 10.0, tilts: ArrayLike | None = None, dt: float = 1e-3,
-              tol_deg: float = 0.01) -> dict[str, Any]:
+def roa_check(
+    Q: ArrayLike,
+    R: float,
+    u_max: float,
+    params: Params | None = None,
+    t_final: float = 10.0,
+    tilts: ArrayLike | None = None,
+    dt: float = 1e-3,
+    tol_deg: float = 0.01,
+) -> dict[str, Any]:
     """The exact check of an ``roa`` design: equal-tilt region of attraction and settling.
 
     Designs :class:`~dipcontrol.controllers.LQR` (SciPy CARE) of weights (Q, R); Q is (6,)
@@ -495,28 +578,34 @@ def roa_check(Q: ArrayLike, R: float, u_max: float, params: Params | None = None
     ctrl = LQR(checked.linear, Q, R, x_ref=np.zeros(6), name="roa-check")
     angles = np.r_[0.0, checked.tilts]
     diagonal = equal_tilt_recovery(params, ctrl.K, angles, t_final, dt, u_max)[0]
-    tilt = max_equal_tilt(params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max,
-                          x_max=None, tol_deg=tol_deg)
+    tilt = max_equal_tilt(
+        params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max, x_max=None, tol_deg=tol_deg
+    )
     x_ref = paper_setpoint()
-    traj = simulate(plant, ctrl.with_setpoint(x_ref), PAPER_X0, t_final, u_max=u_max,
-                    dt_out=1e-3)
+    traj = simulate(plant, ctrl.with_setpoint(x_ref), PAPER_X0, t_final, u_max=u_max, dt_out=1e-3)
     settling = band_settling_times(traj.t, traj.x, x_ref, settling_bands(PAPER_X0, x_ref))
     if traj.status not in ("stabilized", "not_settled"):
         settling[:] = t_final
-    return {"max_equal_tilt_deg": tilt, "settling_time": float(settling.max()),
-            "settling_times": dict(zip(("cart", "theta1", "theta2"), settling.tolist(), strict=True)),
-            "settles": bool(settling.max() < SETTLING_LIMIT), "paper_status": traj.status,
-            "tilts_deg": np.rad2deg(angles[[1, -1]]).tolist(),
-            "seconds": time.perf_counter() - start}
+    return {
+        "max_equal_tilt_deg": tilt,
+        "settling_time": float(settling.max()),
+        "settling_times": dict(zip(("cart", "theta1", "theta2"), settling.tolist(), strict=True)),
+        "settles": bool(settling.max() < SETTLING_LIMIT),
+        "paper_status": traj.status,
+        "tilts_deg": np.rad2deg(angles[[1, -1]]).tolist(),
+        "seconds": time.perf_counter() - start,
+    }
 
 
-def paper_weights_status(u_max: float | None = None, params: Params | None = None,
-                         t_final: float = 10.0) -> dict[str, str]:
+def paper_weights_status(
+    u_max: float | None = None, params: Params | None = None, t_final: float = 10.0
+) -> dict[str, str]:
     """Status of :func:`nonlinear_check` for the paper's GA and PSO weights (Table V)."""
     linear = DoublePendulumCart(params if params is not None else Params()).linearize()
     status = {}
     for name in PAPER_TUNED:
         ctrl = controller_preset(name, linear)
-        status[name] = nonlinear_check(ctrl.Q, float(ctrl.R[0, 0]), u_max=u_max, params=params,
-                                       t_final=t_final, name=name)[0]
+        status[name] = nonlinear_check(
+            ctrl.Q, float(ctrl.R[0, 0]), u_max=u_max, params=params, t_final=t_final, name=name
+        )[0]
     return status
