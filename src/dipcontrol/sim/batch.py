@@ -10,7 +10,11 @@ a Numba kernel (``cache=True``, ``parallel=True``). It steps ``BLOCK = 32`` rows
 structure-of-arrays lanes (state ``(6, 32)``, each RK4 stage one loop over the lanes that
 LLVM vectorises); blocks are dealt round-robin to the threads. Rows stop independently: a
 stopped lane is masked (still computed, never taken) and a block ends when all its rows have
-stopped. ``fastmath`` is limited to ``contract, nsz, arcp, afn``: no ``nnan``/``ninf`` (the
+stopped. Rows without rig effects (tuning, ROA grids, Monte Carlo over parameters) take a
+second, leaner kernel, the "ideal loop" (see the comment above ``LANES``): the whole RK4 step
+in one loop over up to 32 rows in flight per thread, a stopped row's lane refilled at once.
+A batch that mixes both sends each row to its own kernel; each row's result is the same as
+alone. ``fastmath`` is limited to ``contract, nsz, arcp, afn``: no ``nnan``/``ninf`` (the
 kernel tests for non-finite states) and no ``reassoc`` (it would undo the Cody-Waite reduction).
 
 Hand-written here, and why
@@ -629,9 +633,10 @@ def _simulate_block(
 # the front of its lanes, and steps them by one loop over the lanes that holds the whole RK4
 # step (four derivatives, integrals, bands and stop rules) in registers. A lane whose row stops
 # takes the thread's next row (rows keep their own step count) or the last lane's row, so the
-# cost follows the rows still running. The shared parameter row, the quadratic weights and
-# the bands are compile-time choices (their argument types), so a loop pays only for what it
-# uses.
+# cost follows the rows still running. A shared parameter row is a compile-time choice (a
+# tuple of scalars instead of a per-lane table: its argument type); the quadratic weights and
+# the bands always run (zero weights and inf bands when unused), so that only two variants
+# of this kernel are compiled.
 LANES = 32  # rows in flight per thread
 _PAD = 8  # the lane loop runs over a multiple of this (no scalar remainder; the rest repeat)
 # Rows of the lane table F (NF, LANES): state, gain, set-point, u_eq, r, step count, outputs,
