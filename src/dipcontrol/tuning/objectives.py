@@ -117,6 +117,7 @@ __all__ = [
     "equal_tilt_recovery",
     "linear_response",
     "max_recovered_tilt",
+    "roa_tilts",
 ]
 
 OBJECTIVES = ("j_optim", "itse", "quadratic", "settling", "roa")
@@ -146,6 +147,21 @@ ROA_TILTS = np.deg2rad(np.arange(1.0, 41.0))
 ROA_SETTLING_MARGIN = 0.01
 #: Batched bisections of the bracket by default: 1 deg / 2^6, a 0.016 deg resolution.
 ROA_BISECTIONS = 6
+
+
+def roa_tilts(tilts: ArrayLike | None) -> NDArray[np.float64]:
+    """The equal tilts (m,) an ``roa`` score tries, rad, read-only (None: ``ROA_TILTS``)."""
+    arr = np.array(ROA_TILTS if tilts is None else tilts, dtype=float)
+    if (
+        arr.ndim != 1
+        or arr.size == 0
+        or not np.isfinite(arr).all()
+        or arr[0] <= 0
+        or np.any(np.diff(arr) <= 0)
+    ):
+        raise ConfigError(f"tilts must be increasing angles > 0 in rad, got {tilts!r}")
+    arr.setflags(write=False)
+    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,17 +242,7 @@ class Objective:
                 )
             if self.u_max is None:
                 raise ConfigError("objective roa needs a force limit; give u_max in N (e.g. --u-max 20)")
-        tilts = np.array(ROA_TILTS if self.tilts is None else self.tilts, dtype=float)
-        if (
-            tilts.ndim != 1
-            or tilts.size == 0
-            or not np.isfinite(tilts).all()
-            or tilts[0] <= 0
-            or np.any(np.diff(tilts) <= 0)
-        ):
-            raise ConfigError(f"tilts must be increasing angles > 0 in rad, got {self.tilts!r}")
-        tilts.setflags(write=False)
-        object.__setattr__(self, "tilts", tilts)
+        object.__setattr__(self, "tilts", roa_tilts(self.tilts))
         if (
             isinstance(self.bisections, bool)
             or not isinstance(self.bisections, (int, np.integer))

@@ -93,6 +93,7 @@ from dipcontrol.tuning.objectives import (
     SETTLE_TOL,
     equal_tilt_recovery,
     max_recovered_tilt,
+    roa_tilts,
 )
 from dipcontrol.tuning.search import SPACES, SearchSpace
 
@@ -272,17 +273,7 @@ class FrontObjectives:
         check.positive("dt", self.dt, unit="s")
         if "roa" in self.objectives and self.u_max is None:
             raise ConfigError("objective roa needs a force limit; give u_max in N (e.g. --u-max 20)")
-        tilts = np.array(ROA_TILTS if self.tilts is None else self.tilts, dtype=float)
-        if (
-            tilts.ndim != 1
-            or tilts.size == 0
-            or not np.isfinite(tilts).all()
-            or tilts[0] <= 0
-            or np.any(np.diff(tilts) <= 0)
-        ):
-            raise ConfigError(f"tilts must be increasing angles > 0 in rad, got {self.tilts!r}")
-        tilts.setflags(write=False)
-        object.__setattr__(self, "tilts", tilts)
+        object.__setattr__(self, "tilts", roa_tilts(self.tilts))
         check.count("bisections", self.bisections, 0)
         object.__setattr__(self, "linear", DoublePendulumCart(self.params).linearize())
 
