@@ -114,6 +114,7 @@ printed by ``benchmarks/bench_batch.py``, measured in the same run as a plain ba
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import inspect
 import math
@@ -1485,17 +1486,8 @@ def simulate_batch(
             part.last_outside,
         )
         if part is not out:
-            for name in (
-                "status",
-                "t_end",
-                "x_final",
-                "max_abs_u",
-                "effort",
-                "itse",
-                "quadratic",
-                "last_outside",
-            ):
-                getattr(out, name)[rest] = getattr(part, name)
+            for field in dataclasses.fields(BatchResult):
+                getattr(out, field.name)[rest] = getattr(part, field.name)
     if q_diag is None and r is None:
         out.quadratic[:] = np.nan
     if band is None:
