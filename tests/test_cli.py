@@ -501,3 +501,18 @@ def test_inputs_beyond_the_machine_exit_2_one_line_nothing_written(tmp_path, arg
     code, out, err = new_user(tmp_path, *args)
     assert err.startswith("error: ") and err.count("\n") == 1 and "internal error" not in err, err
     assert code == 2 and out == "" and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--mjcf", "/nonexistent.xml"], "/nonexistent.xml"),  # the plant flag is not ignored
+        (["--sample-time", "0"], "sample_time must be > 0"),  # 0 is not "the default period"
+    ],
+)
+def test_swingup_refuses_bad_plant_and_rig_flags_before_planning(tmp_path, capsys, args, needle):
+    out = tmp_path / "o"
+    assert main(["swingup", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and err.count("\n") == 1
+    assert not out.exists()

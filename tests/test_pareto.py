@@ -91,8 +91,11 @@ def test_every_row_is_non_dominated_and_has_its_columns(front):
 
 
 def test_paper_designs_against_the_front(front):
-    """Every paper LQR design in the search space that stabilises is matched or beaten by a
-    point of pareto.csv in both objectives; the flags of result.json say the same."""
+    """Every paper LQR design inside the search space (seeded into the search) that stabilises
+    is matched or beaten by a point of pareto.csv in both objectives. The designs outside it
+    (pole placement, not an LQR of diagonal Q; Q3, whose 1e-3 weights are below the bounds) are
+    compared, not assumed: their ``covered`` flag in result.json must equal an independent
+    dominance check against the file (pole placement is not covered: a finding, README)."""
     rows = _read_csv(front / "pareto.csv")
     F = np.array([(float(r["settling_s"]), float(r["peak_force_N"])) for r in rows])
     doc = json.loads((front / "result.json").read_text())

@@ -67,10 +67,10 @@ def positive(
     return float(value)
 
 
-def count(name: str, value: Any, minimum: int = 0) -> int:
+def count(name: str, value: Any, minimum: int = 0, error: type[DipcontrolError] = ConfigError) -> int:
     """``value`` as a whole number >= ``minimum`` (booleans refused)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ConfigError(f"{name} must be a whole number >= {minimum}, got {value!r}")
+        raise error(f"{name} must be a whole number >= {minimum}, got {value!r}")
     return int(value)
 
 

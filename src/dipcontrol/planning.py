@@ -109,11 +109,6 @@ class SolverStats:
     objective: float
     bisection: tuple[tuple[float, bool], ...] = ()
 
-    @property
-    def convergence_rate(self) -> float:
-        """Fraction of the multi-start's initial guesses that converged (NaN without starts)."""
-        return self.starts_converged / self.starts_tried if self.starts_tried else float("nan")
-
     def to_dict(self) -> dict[str, Any]:
         return {
             "converged": self.converged,
@@ -584,7 +579,7 @@ def plan_swingup(
     T_lo, T_easy = (float(v) for v in T_bounds)
     if T is not None:
         T = check.positive("T", T, unit="s", error=PlanningError)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check.count("seed", seed, error=PlanningError))
     clock = time.perf_counter()
     solves = 0
 

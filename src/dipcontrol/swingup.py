@@ -60,17 +60,17 @@ class SwingUp:
 
     @property
     def t_caught(self) -> float:
-        """First time (s) from which the run stays within 1 cm / 0.5 deg... of the end state
-        (the "stabilized" bands of :mod:`dipcontrol.metrics`); NaN if it never does."""
-        from dipcontrol.metrics import ANGLE_TOL, CART_TOL
+        """Time (s) the run enters, for good, the "stabilized" bands of :mod:`dipcontrol.metrics`
+        (1 cm, 0.5 deg) about the plan's end state: the band settling time of those bands,
+        interpolated; NaN if it ends outside them."""
+        from dipcontrol.metrics import ANGLE_TOL, CART_TOL, band_settling_times
 
         traj = self.trajectory
-        err = traj.x - self.plan.x_goal
-        inside = (np.abs(err[:, 0]) <= CART_TOL) & (np.abs(err[:, [2, 4]]).max(axis=1) <= ANGLE_TOL)
-        if not inside[-1]:
+        bands = np.array([CART_TOL, np.inf, ANGLE_TOL, np.inf, ANGLE_TOL, np.inf])
+        end_error = np.abs(traj.x[-1] - self.plan.x_goal)
+        if np.any(end_error > bands):
             return float("nan")
-        outside = np.flatnonzero(~inside)
-        return float(traj.t[0] if outside.size == 0 else traj.t[outside[-1] + 1])
+        return float(band_settling_times(traj.t, traj.x, self.plan.x_goal, bands).max())
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``dipcontrol swingup --json``."""

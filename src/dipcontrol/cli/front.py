@@ -128,6 +128,8 @@ def _reproduce(args: argparse.Namespace, tuned: Path, u_max: float | None, t_fin
         words += ["--preset", args.preset]
     if args.params:
         words += ["--params", args.params]
+    if args.mjcf:
+        words += ["--mjcf", args.mjcf]
     if u_max is not None:
         words += ["--u-max", f"{u_max:g}"]
     if t_final != 10.0:

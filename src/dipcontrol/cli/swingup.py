@@ -114,7 +114,7 @@ def options_from_args(args: argparse.Namespace) -> tuple[Params, dict[str, Any]]
         opts.update(table)
         if "params" in data:
             params = Params.from_dict(data["params"])
-    if args.preset or args.params:
+    if args.preset or args.params or args.mjcf:
         params = params_from_args(args)
     if args.start is not None:
         if len(args.start) == 1:
@@ -142,7 +142,7 @@ def _effects(opts: dict[str, Any]) -> Any:
         return None
     default_period = 0.02 if opts["tracker"] == "nmpc" else 0.005  # the NMPC's own period
     return RigEffects(
-        sample_time=opts["sample_time"] or default_period,
+        sample_time=default_period if opts["sample_time"] is None else opts["sample_time"],
         delay=float(opts["delay"]),
         noise_std=None if opts["noise_std"] is None else tuple(opts["noise_std"]),
         seed=int(opts["seed"]),
