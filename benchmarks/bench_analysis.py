@@ -12,8 +12,8 @@ import time
 import numpy as np
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.presets import controller_preset
-from dipcontrol.robustness import monte_carlo, region_of_attraction
+from dipcontrol.analysis.robustness import monte_carlo, region_of_attraction
+from dipcontrol.control.presets import controller_preset
 from dipcontrol.sim import simulate
 from dipcontrol.sim.batch import simulate_batch
 

@@ -28,12 +28,13 @@ import time
 
 import numpy as np
 
-from dipcontrol import _generated as gen
-from dipcontrol.model import DoublePendulumCart, solve_symmetric3
-from dipcontrol.params import Params
-from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
+from dipcontrol.control.presets import PAPER_X0, paper_setpoint
+from dipcontrol.model import _generated as gen
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart, solve_symmetric3
 from dipcontrol.sim import batch as batch_module
 from dipcontrol.sim.batch import simulate_batch
+from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
 from dipcontrol.tuning.linear_batch import care_batch
 from dipcontrol.tuning.objectives import SETTLE_TOL
 from dipcontrol.tuning.search import SearchSpace

@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.nmpc import NMPC
-from dipcontrol.params import Params
-from dipcontrol.planning import plan_swingup
+from dipcontrol.control.nmpc import NMPC
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.planning.plan import plan_swingup
 from dipcontrol.sim import simulate
 
 ANCHORS = [

@@ -15,8 +15,12 @@ import time
 
 import numpy as np
 
-from dipcontrol.planning import PlanningError, plan_swingup
-from dipcontrol.swingup import monte_carlo_swingup, robustness_cases, robustness_cases_batch
+from dipcontrol.analysis.swingup_robustness import (
+    monte_carlo_swingup,
+    robustness_cases,
+    robustness_cases_batch,
+)
+from dipcontrol.planning.plan import PlanningError, plan_swingup
 
 ANCHORS = [
     "zcartpole 0.16 (Opti + IPOPT, HS N=100, TVLQR): T 2.2/2.0/1.8/1.6 s at 20/19.9/34.4/80 N, "

@@ -37,10 +37,11 @@ import scipy.linalg as sl
 from scipy.integrate import solve_ivp
 from threadpoolctl import threadpool_limits
 
-from dipcontrol.metrics import settling_bands
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.params import Params
-from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
+from dipcontrol.control.presets import PAPER_X0, paper_setpoint
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
+from dipcontrol.sim.outcome import settling_bands
 from dipcontrol.tuning.linear_batch import care_batch, j_optim_terms
 from dipcontrol.tuning.objectives import Objective, linear_response
 from dipcontrol.tuning.search import SearchSpace, _batch_problem, _ParticleSwarm, tune

@@ -1,6 +1,6 @@
 """A dipcontrol DLQR balances Gymnasium's own MuJoCo InvertedDoublePendulum-v5.
 
-The parameters come from the env's MuJoCo model (dipcontrol.mujoco.params_from_model), the
+The parameters come from the env's MuJoCo model (dipcontrol.interop.mujoco.params_from_model), the
 DLQR is designed at the env's period (0.05 s = timestep 0.01 s x frame_skip 5), and the adapter
 maps the env's observation (MuJoCo's relative hinge angles as sines and cosines) onto
 dipcontrol's state and the force onto the motor's ctrl (force / gear 500).
@@ -18,8 +18,8 @@ import gymnasium as gym
 import numpy as np
 
 from dipcontrol import DoublePendulumCart
-from dipcontrol.controllers import DLQR
-from dipcontrol.gym import ControllerPolicy, InvertedDoublePendulumAdapter
+from dipcontrol.control.state_feedback import DLQR
+from dipcontrol.interop.gym import ControllerPolicy, InvertedDoublePendulumAdapter
 
 #: DLQR weights (state order [x, xdot, theta1, theta1dot, theta2, theta2dot]; R in 1/N^2).
 Q = [100, 10, 100, 10, 100, 10]

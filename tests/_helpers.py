@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dipcontrol.metrics import ANGLE_TOL as SETTLE_ANGLE_TOL
+from dipcontrol.sim.outcome import ANGLE_TOL as SETTLE_ANGLE_TOL
 
 #: Settling bands of the tuning objectives, written out: cart 2 % of the 0.1 m step, angles 0.5 deg.
 BANDS = np.array([0.02 * 0.1, SETTLE_ANGLE_TOL, SETTLE_ANGLE_TOL])

@@ -1,4 +1,4 @@
-"""Tests of dipcontrol.animation: frame count and times, drawn geometry, GIF / MP4 / HTML output.
+"""Tests of dipcontrol.viz.animation: frame count and times, drawn geometry, GIF / MP4 / HTML output.
 
 The drawn points are compared with ``DoublePendulumCart.positions`` of the state interpolated
 here from the trajectory at the documented frame times; the GIF is read back with Pillow.
@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from dipcontrol.animation import Animator
-from dipcontrol.controllers import LQR, OpenLoop
+from dipcontrol.control.state_feedback import LQR
+from dipcontrol.control.time_varying import OpenLoop
 from dipcontrol.sim import simulate
+from dipcontrol.viz.animation import Animator
 
 X0 = [0.0, 0.0, 0.0873, 0.0, 0.0873, 0.0]
 

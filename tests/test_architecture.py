@@ -1,7 +1,8 @@
-"""The package's architecture: imports run one way, and no private name crosses a module.
+"""The package's architecture: layers import one way, no cycle, no private name crosses a module.
 
 The import graph is read from the source with :mod:`ast` (every ``import`` statement,
-function-level ones included; only imports under ``if TYPE_CHECKING:`` are left out, as they
+function-level ones included, and the module paths of ``lazy_exports(__name__, {...})`` tables,
+which are imports on first use; only imports under ``if TYPE_CHECKING:`` are left out, as they
 never run). Importing ``a.b.c`` also runs the package ``a.b``, so that edge is counted too,
 except from a module inside ``a.b`` itself (Python has initialised a package before any of its
 submodules runs, so those edges cannot close a cycle at import time).
@@ -51,6 +52,15 @@ def _imports(name: str, path: Path) -> set[str]:
                 anchor = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
                 base = f"{anchor}.{base}" if base else anchor
             targets = [base] + [f"{base}.{alias.name}" for alias in node.names]
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "lazy_exports":
+            table = node.args[1]
+            if isinstance(table, ast.Name):  # a module-level dict given by name
+                table = next(
+                    n.value
+                    for n in ast.parse(path.read_text(encoding="utf-8")).body
+                    if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", None) == table.id
+                )
+            targets = [v.value for v in table.values if isinstance(v, ast.Constant)]
         for target in targets:
             while target.startswith("dipcontrol.") and not name.startswith(target + "."):
                 if target in MODULES:
@@ -95,41 +105,71 @@ def _cycles() -> list[list[str]]:
     return comps
 
 
-def test_the_graph_sees_function_level_imports():
-    """A check of the checker: known function-level imports are edges."""
-    assert "dipcontrol.viz" in GRAPH["dipcontrol.sim.trajectory"]  # Trajectory.plot
-    assert "dipcontrol.sim.batch" in GRAPH["dipcontrol.robustness"]
-    assert "dipcontrol.sim" in GRAPH["dipcontrol.robustness"]  # the parent package of sim.batch
+#: The layers, bottom first. A module may import its own layer and the layers below it; within
+#: a layer the graph must have no cycle (test_no_import_cycle). The package ``dipcontrol`` itself
+#: (the short public surface, and the aliases of the old paths) sits on top.
+LAYERS: list[tuple[str, ...]] = [
+    ("dipcontrol.errors", "dipcontrol.validation", "dipcontrol.formats", "dipcontrol.lazy"),
+    ("dipcontrol.model",),
+    ("dipcontrol.control", "dipcontrol.estimation"),
+    ("dipcontrol.sim",),
+    ("dipcontrol.planning", "dipcontrol.analysis", "dipcontrol.tuning"),
+    ("dipcontrol.interop", "dipcontrol.viz", "dipcontrol.io"),
+    ("dipcontrol.workflows",),
+    ("dipcontrol.cli", "dipcontrol.__main__"),
+    ("dipcontrol", "dipcontrol._deprecated"),
+]
+
+
+def _layer(name: str) -> int:
+    """Index in LAYERS of the longest package prefix of ``name``."""
+    best, best_len = None, -1
+    for i, layer in enumerate(LAYERS):
+        for prefix in layer:
+            if (name == prefix or name.startswith(prefix + ".")) and len(prefix) > best_len:
+                best, best_len = i, len(prefix)
+    assert best is not None, f"{name} is in no layer: add it to LAYERS"
+    return best
+
+
+def test_the_graph_sees_function_level_and_lazy_imports():
+    """A check of the checker: known function-level and lazy imports are edges."""
+    assert "dipcontrol.sim.batch" in GRAPH["dipcontrol.analysis.robustness"]
+    assert "dipcontrol.sim" in GRAPH["dipcontrol.analysis.robustness"]  # the parent package of sim.batch
     assert "dipcontrol.sim" not in GRAPH["dipcontrol.sim.core"]  # ... but not from inside it
+    assert "dipcontrol.interop.mujoco" in GRAPH["dipcontrol.workflows.run"]  # a function-level import
+    assert "dipcontrol.analysis.robustness" in GRAPH["dipcontrol.analysis"]  # a lazy_exports table
+
+
+def test_the_layer_checker_finds_an_upward_import():
+    """A check of the checker: an import of viz from sim (as Trajectory.plot once did) is upward."""
+    assert _layer("dipcontrol.viz.plots") > _layer("dipcontrol.sim.trajectory")
+    assert _layer("dipcontrol.model.plant") == _layer("dipcontrol.model")
+    assert _layer("dipcontrol.errors") == 0
 
 
 def test_no_import_cycle():
     assert _cycles() == []
 
 
-def test_simulation_stages_import_only_to_their_left():
-    """model -> linearisation -> controllers -> sim -> metrics; sim does not import the CLI,
-    the runner, tuning or the robustness analyses."""
-    later = (
-        "dipcontrol.cli",
-        "dipcontrol.runner",
-        "dipcontrol.tuning",
-        "dipcontrol.robustness",
-        "dipcontrol.report",
-        "dipcontrol.scenario",
-    )
-    for name, deps in GRAPH.items():
-        if name.startswith(
-            (
-                "dipcontrol.sim",
-                "dipcontrol.controllers",
-                "dipcontrol.model",
-                "dipcontrol.metrics",
-                "dipcontrol.estimation",
-            )
-        ):
-            assert not [d for d in deps if d.startswith(later)], name
-    assert not [d for d in GRAPH["dipcontrol.tuning.objectives"] if d in ("dipcontrol.robustness",)]
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_imports_go_down_the_layers(name):
+    upward = sorted(d for d in GRAPH[name] if _layer(d) > _layer(name))
+    assert not upward, f"{name} (layer {_layer(name)}) imports from higher layers: {upward}"
+
+
+def test_package_folders_hold_at_most_twelve_modules():
+    for folder in [SRC, *(p for p in SRC.rglob("*") if p.is_dir() and (p / "__init__.py").exists())]:
+        modules = [p for p in folder.glob("*.py") if p.name not in ("__init__.py", "__main__.py")]
+        assert len(modules) <= 12, f"{folder.relative_to(SRC.parent)} holds {len(modules)} modules"
+
+
+def test_no_hand_written_module_is_over_650_lines():
+    for path in SRC.rglob("*.py"):
+        if path.name.startswith("_generated"):
+            continue  # written by dipcontrol.model.codegen
+        lines = len(path.read_text(encoding="utf-8").splitlines())
+        assert lines <= 650, f"{path.relative_to(SRC.parent)} has {lines} lines"
 
 
 @pytest.mark.parametrize("name", sorted(MODULES))
@@ -140,6 +180,8 @@ def test_no_private_name_is_imported_across_modules(name):
             private = [
                 a.name
                 for a in node.names
-                if a.name.startswith("_") and node.module != "dipcontrol" and a.name != "__version__"
+                if a.name.startswith("_")
+                and f"{node.module}.{a.name}" not in MODULES  # a private module, not a private name
+                and a.name != "__version__"
             ]
             assert not private, f"{name} imports {private} from {node.module}"

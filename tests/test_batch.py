@@ -10,7 +10,8 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.controllers import StateFeedback, TimeVaryingFeedback
+from dipcontrol.control.state_feedback import StateFeedback
+from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.sim import RigEffects, simulate
 from dipcontrol.sim import batch as batch_module

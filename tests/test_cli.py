@@ -14,8 +14,9 @@ import pytest
 
 from dipcontrol import DoublePendulumCart
 from dipcontrol.cli import main
-from dipcontrol.params import Params
-from dipcontrol.scenario import Scenario, build_controller
+from dipcontrol.io.controller_spec import build_controller
+from dipcontrol.io.scenario import Scenario
+from dipcontrol.model.params import Params
 
 NO_MEDIA = ["--no-plots", "--no-animation", "--no-report"]
 
@@ -179,9 +180,8 @@ def test_compare_json_rows_and_paper_peaks(capsys):
 
 def test_q1_settling_times_on_the_paper_horizon():
     """The paper's Q1 settling times are stepinfo on a 5 s record (yfinal = y(5 s))."""
-    from dipcontrol.comparison import paper_trajectories
-    from dipcontrol.metrics import step_info
-    from dipcontrol.presets import PAPER_RESULTS
+    from dipcontrol.analysis.metrics import step_info
+    from dipcontrol.analysis.paper import PAPER_RESULTS, paper_trajectories
 
     traj = paper_trajectories(5.0, "linear")["paper-q1"]
     for i, sig in enumerate(("cart", "theta1", "theta2")):
@@ -448,7 +448,7 @@ def new_user(tmp_path, *args, stdin=subprocess.DEVNULL, timeout=180):
     it. Its address space is capped (POSIX) at what ``check_memory`` allows plus 2 GiB for the
     interpreter, so that a missing bound fails the test with a MemoryError instead of taking
     the machine's memory, while anything the bounds let through still fits."""
-    from dipcontrol._validation import MEMORY_FRACTION, physical_memory
+    from dipcontrol.validation import MEMORY_FRACTION, physical_memory
 
     cap = int(MEMORY_FRACTION * physical_memory()) + (2 << 30)
 

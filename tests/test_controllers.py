@@ -8,8 +8,8 @@ import pytest
 import scipy.linalg
 
 from dipcontrol import LinearModel
-from dipcontrol.controllers import DLQR, LQR, DesignError, PolePlacement, StateFeedback, zoh
-from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_POLES, controller_preset
+from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_POLES, controller_preset
+from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, PolePlacement, StateFeedback, zoh
 
 
 def _lin(A, B) -> LinearModel:

@@ -13,15 +13,15 @@ from scipy.integrate import quad_vec, solve_ivp
 from scipy.optimize import linear_sum_assignment
 
 from dipcontrol import LinearModel
-from dipcontrol.contract import Controller
-from dipcontrol.controllers import DLQR, LQR, DesignError, StateFeedback, zoh
-from dipcontrol.estimation import (
-    LQG,
+from dipcontrol.control.contract import Controller
+from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, StateFeedback, zoh
+from dipcontrol.estimation.kalman import (
     DiscreteKalmanFilter,
     KalmanFilter,
     _stable_poles,
     process_noise_covariance,
 )
+from dipcontrol.estimation.output_feedback import LQG
 
 # encoder-like measurement noise (m^2, rad^2) and process noise on the accelerations
 V_DIP = np.array([1e-6, 1e-5, 1e-5])

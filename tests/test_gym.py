@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dipcontrol import DoublePendulumCart, Params, RigEffects, simulate
-from dipcontrol.controllers import DLQR
+from dipcontrol.control.state_feedback import DLQR
 from dipcontrol.errors import ConfigError
 
 gym = pytest.importorskip("gymnasium", reason="the gym extra is not installed")
@@ -19,7 +19,7 @@ pytest.importorskip("mujoco", reason="the mujoco extra is not installed")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from dipcontrol.gym import (  # noqa: E402
+from dipcontrol.interop.gym import (  # noqa: E402
     ENV_ID,
     ControllerPolicy,
     DoublePendulumCartEnv,
@@ -61,7 +61,7 @@ def test_seeded_resets_are_reproducible():
 
 
 def test_module_prefix_registers_the_env():
-    env = gym.make("dipcontrol.gym:" + ENV_ID, preset="uniform-rods")
+    env = gym.make("dipcontrol.interop.gym:" + ENV_ID, preset="uniform-rods")
     assert env.unwrapped.params == Params.preset("uniform-rods")
 
 

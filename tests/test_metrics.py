@@ -1,4 +1,4 @@
-"""Tests of dipcontrol.metrics against closed forms, SciPy root finding and python-control."""
+"""Tests of dipcontrol.analysis.metrics against closed forms, SciPy root finding and python-control."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from dipcontrol.metrics import StepInfo, max_abs, steady_state_error, step_info
+from dipcontrol.analysis.metrics import StepInfo, max_abs, steady_state_error, step_info
 
 DT = 1e-3  # sample step of the fine grids; interpolated crossings are O(DT^2) accurate
 

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, LinearModel, Params
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.model import EQUILIBRIA
+from dipcontrol.model.plant import EQUILIBRIA
 
 
 def test_paper_linear_model_entries(paper_linear):
@@ -294,7 +294,7 @@ def test_single_link_reduction_is_cart_pole():
     """m2 = J2 = b2 = 0 in the symbolic derivation leaves the classic cart-pole equations."""
     import sympy as sp
 
-    from dipcontrol.symbolic import derive
+    from dipcontrol.model.symbolic import derive
 
     s = derive()
     P = s.params
@@ -411,7 +411,7 @@ def test_generated_module_is_current(backend):
     """Regenerate the NumPy and CasADi code from the Lagrangian: each must equal its committed module."""
     import sympy
 
-    from dipcontrol import codegen
+    from dipcontrol.model import codegen
 
     target = codegen.TARGET if backend == "numpy" else codegen.CASADI_TARGET
     committed = target.read_text(encoding="utf-8")
@@ -424,7 +424,7 @@ def test_generated_module_matches_fresh_lambdify(rng):
     """Independent of SymPy's printer: lambdify the derivation and compare numerically."""
     import sympy as sp
 
-    from dipcontrol.symbolic import PARAM_NAMES, derive
+    from dipcontrol.model.symbolic import PARAM_NAMES, derive
 
     s = derive()
     syms = [s.params[n] for n in PARAM_NAMES] + list(s.state) + [s.u]

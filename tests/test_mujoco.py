@@ -15,19 +15,19 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dipcontrol import DoublePendulumCart, Params, simulate
-from dipcontrol.controllers import DLQR, LQR
+from dipcontrol.control.state_feedback import DLQR, LQR
 from dipcontrol.errors import ConfigError, ParameterError
 
 mujoco = pytest.importorskip("mujoco", reason="the mujoco extra is not installed")
 gymnasium = pytest.importorskip("gymnasium", reason="the gym extra is not installed")
 
-from dipcontrol.mujoco import (  # noqa: E402
+from dipcontrol.interop.mujoco import (  # noqa: E402
     load_model,
     model_layout,
     params_from_model,
     to_mjcf,
 )
-from dipcontrol.mujoco import simulate as simulate_mujoco  # noqa: E402
+from dipcontrol.interop.mujoco import simulate as simulate_mujoco  # noqa: E402
 
 GYM_XML = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "inverted_double_pendulum.xml"
 

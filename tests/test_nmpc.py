@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dipcontrol import nmpc
-from dipcontrol.contract import Controller
-from dipcontrol.controllers import DLQR
-from dipcontrol.metrics import recovered
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.params import Params
-from dipcontrol.presets import CONTROLLER_PRESETS, controller_preset
+from dipcontrol.control import nmpc
+from dipcontrol.control.contract import Controller
+from dipcontrol.control.presets import CONTROLLER_PRESETS, controller_preset
+from dipcontrol.control.state_feedback import DLQR
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim import RigEffects, simulate
+from dipcontrol.sim.outcome import recovered
 
 U_MAX, X_MAX = 20.0, 0.5
 PLANT = DoublePendulumCart(Params())
@@ -210,7 +210,8 @@ def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):
     import json
 
     from dipcontrol import cli
-    from dipcontrol.scenario import Scenario, build_controller
+    from dipcontrol.io.controller_spec import build_controller
+    from dipcontrol.io.scenario import Scenario
 
     out = tmp_path / "run"
     code = cli.main(
@@ -259,7 +260,7 @@ def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):
 
 def test_scenario_nmpc_table_errors(tmp_path):
     from dipcontrol.errors import ConfigError
-    from dipcontrol.scenario import build_controller
+    from dipcontrol.io.controller_spec import build_controller
 
     with pytest.raises(ConfigError, match="unknown controller key"):
         build_controller({"type": "nmpc", "horizons": 3}, PLANT.linearize())
@@ -270,7 +271,7 @@ def test_scenario_nmpc_table_errors(tmp_path):
 @pytest.mark.slow
 def test_equal_tilt_by_bisection_agrees_with_the_bracketed_search():
     """The exact-only bisection (used for the NMPC) finds what max_equal_tilt finds for an LQR."""
-    from dipcontrol.recovery import equal_tilt_by_bisection, max_equal_tilt
+    from dipcontrol.analysis.equal_tilt import equal_tilt_by_bisection, max_equal_tilt
 
     lqr = controller_preset("report", PLANT.linearize())
     tilts = np.deg2rad([0.0, 2.0, 4.0, 6.0, 8.0])

@@ -17,7 +17,7 @@ PLANTS = {
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_casadi_model_equals_dynamics(name, rng):
     """The CasADi expressions (generated from the same derivation) equal ``dynamics`` to 1e-12."""
-    from dipcontrol.casadi_model import dynamics_function
+    from dipcontrol.model.casadi_model import dynamics_function
 
     params = PLANTS[name]
     plant = DoublePendulumCart(params)
@@ -32,7 +32,7 @@ def test_casadi_jacobian_equals_linearize(rng):
     """CasADi's derivative of the generated model equals the exact Jacobians of ``linearize``."""
     import casadi as ca
 
-    from dipcontrol.casadi_model import dynamics_function
+    from dipcontrol.model.casadi_model import dynamics_function
 
     params = PLANTS["friction"]
     plant = DoublePendulumCart(params)
@@ -51,15 +51,15 @@ def test_import_dipcontrol_does_not_import_casadi():
     import subprocess
     import sys
 
-    code = "import sys, dipcontrol; from dipcontrol import controllers, sim; print('casadi' in sys.modules)"
+    code = "import sys, dipcontrol; from dipcontrol import control, sim; print('casadi' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
 
 # --- the planner ------------------------------------------------------------------------
 
-from dipcontrol.controllers import LQR  # noqa: E402
-from dipcontrol.planning import PlanningError, plan_swingup, winding_candidates  # noqa: E402
+from dipcontrol.control.state_feedback import LQR  # noqa: E402
+from dipcontrol.planning.plan import PlanningError, plan_swingup, winding_candidates  # noqa: E402
 from dipcontrol.sim import RigEffects  # noqa: E402
 
 U_MAX, X_MAX = 20.0, 0.5
@@ -125,7 +125,7 @@ def test_tvlqr_ends_in_the_upright_lqr_without_a_jump(plan, paper_plant):
 
 def test_riccati_of_a_resting_reference_stays_at_the_care_solution(paper_plant):
     """Integrating the Riccati ODE along upright rest must stay at its fixed point, the CARE's S."""
-    from dipcontrol.tvlqr import tvlqr
+    from dipcontrol.control.tvlqr import tvlqr
 
     ctrl = tvlqr(
         paper_plant.params, lambda t: np.zeros((np.size(t), 6)), lambda t: np.zeros(np.size(t)), 1.0, dt=0.01

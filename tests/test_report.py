@@ -1,4 +1,4 @@
-"""Tests of dipcontrol.report: a self-contained, escaped HTML page built from a run folder.
+"""Tests of dipcontrol.viz.report: a self-contained, escaped HTML page built from a run folder.
 
 The run folder is written here (simulation, plots, GIF, and a metrics.json in the schema of
 ``dipcontrol run``); the page is parsed with html.parser and, when Chromium is installed,
@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dipcontrol import viz
-from dipcontrol.animation import Animator
-from dipcontrol.controllers import LQR
-from dipcontrol.metrics import step_info
-from dipcontrol.report import build_report
+from dipcontrol.analysis.metrics import step_info
+from dipcontrol.control.state_feedback import LQR
 from dipcontrol.sim import simulate
+from dipcontrol.viz import plots as viz
+from dipcontrol.viz.animation import Animator
+from dipcontrol.viz.report import build_report
 
 EVIL = "<script>alert(1)</script>"
 COMMAND = "dipcontrol run scenarios/paper.toml --out runs/paper"
@@ -225,8 +225,8 @@ def test_the_run_comes_first(run):
 
 
 def test_scenario_arrays_print_on_one_line(tmp_path):
-    from dipcontrol.runner import run_scenario
-    from dipcontrol.scenario import Scenario
+    from dipcontrol.io.scenario import Scenario
+    from dipcontrol.workflows.run import run_scenario
 
     run_scenario(Scenario(t_final=0.5), tmp_path / "r", plots=False, animation=False)
     text = (tmp_path / "r" / "scenario.toml").read_text(encoding="utf-8")

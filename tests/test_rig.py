@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dipcontrol.controllers import StateFeedback
+from dipcontrol.control.presets import PAPER_X0, controller_preset
+from dipcontrol.control.state_feedback import StateFeedback
 from dipcontrol.errors import ConfigError
-from dipcontrol.presets import PAPER_X0, controller_preset
 from dipcontrol.sim import simulate
-from dipcontrol.sim.effects import RigEffects
+from dipcontrol.sim.rig import RigEffects
 
 REF = np.array([0.1, 0, 0, 0, 0, 0])
 
@@ -107,8 +107,9 @@ def test_delay_longer_than_horizon(paper_plant, paper_linear):
 
 
 def _lqg(lin, dt, W=1e-6, V=(1e-8, 1e-6, 1e-6)):
-    from dipcontrol.controllers import DLQR
-    from dipcontrol.estimation import LQG, DiscreteKalmanFilter
+    from dipcontrol.control.state_feedback import DLQR
+    from dipcontrol.estimation.kalman import DiscreteKalmanFilter
+    from dipcontrol.estimation.output_feedback import LQG
 
     sf = DLQR(lin, [1e4, 1, 1, 1, 1, 1], 1.0, dt, x_ref=REF)
     return LQG(sf, DiscreteKalmanFilter(lin, np.full(6, W), V, dt))
@@ -142,7 +143,7 @@ def test_lqg_sample_time_mismatch(paper_plant, paper_linear):
 
 def test_linear_plant_sampled_loop_equals_exact_discretisation(paper_linear):
     """Closed form: on the linear plant a 10 ms ZOH loop is x+ = (Ad - Bd K) x exactly."""
-    from dipcontrol.controllers import DLQR, zoh
+    from dipcontrol.control.state_feedback import DLQR, zoh
 
     c = DLQR(paper_linear, [1e4, 1, 1, 1, 1, 1], 1.0, 0.01, x_ref=REF)
     traj = simulate(paper_linear, c, PAPER_X0, 1.0, dt_out=0.01, effects=RigEffects(sample_time=0.01))
@@ -154,7 +155,7 @@ def test_linear_plant_sampled_loop_equals_exact_discretisation(paper_linear):
 
 
 def test_controller_period_must_match_the_loop(paper_plant, paper_linear):
-    from dipcontrol.controllers import DLQR
+    from dipcontrol.control.state_feedback import DLQR
 
     c = DLQR(paper_linear, np.eye(6), 1.0, 0.01)
     with pytest.raises(ConfigError, match="same sample time"):

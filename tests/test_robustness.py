@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 
 from dipcontrol import DoublePendulumCart, Params
+from dipcontrol.analysis.equal_tilt import exact_recovers
+from dipcontrol.analysis.robustness import monte_carlo, region_of_attraction, sample_params
 from dipcontrol.cli import main
-from dipcontrol.controllers import StateFeedback, TimeVaryingFeedback
+from dipcontrol.control.presets import controller_preset
+from dipcontrol.control.state_feedback import StateFeedback
+from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError
-from dipcontrol.metrics import recovered
-from dipcontrol.presets import controller_preset
-from dipcontrol.recovery import exact_recovers
-from dipcontrol.robustness import monte_carlo, region_of_attraction, sample_params
 from dipcontrol.sim import simulate
+from dipcontrol.sim.outcome import recovered
 
 
 @pytest.fixture(scope="module")

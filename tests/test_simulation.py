@@ -8,9 +8,9 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.controllers import DLQR, StateFeedback
+from dipcontrol.control.presets import PAPER_X0, controller_preset
+from dipcontrol.control.state_feedback import DLQR, StateFeedback
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.presets import PAPER_X0, controller_preset
 from dipcontrol.sim import simulate
 
 REF = np.array([0.1, 0, 0, 0, 0, 0])

@@ -10,7 +10,7 @@ import scipy.integrate
 import scipy.linalg
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.robustness import sample_params
+from dipcontrol.analysis.robustness import sample_params
 from dipcontrol.sim import RigEffects, simulate
 
 U_MAX, X_MAX = 20.0, 0.5
@@ -18,7 +18,7 @@ U_MAX, X_MAX = 20.0, 0.5
 
 @pytest.fixture(scope="module")
 def plan():
-    from dipcontrol.planning import plan_swingup
+    from dipcontrol.planning.plan import plan_swingup
 
     return plan_swingup(Params.preset("habib-ayankoso"), T=2.0, N=40, starts=2, u_max=U_MAX, x_max=X_MAX)
 
@@ -26,8 +26,8 @@ def plan():
 @pytest.mark.slow
 def test_batch_swingup_rows_equal_the_rk4_loop_and_the_excursion_bisection(plan):
     """Rows of the batch kernel (TVLQR as shared feedback, no fall angle) equal ``simulate(method="rk4")``."""
+    from dipcontrol.analysis.swingup_robustness import EXCURSION_TOL, monte_carlo_swingup, worst_excursion
     from dipcontrol.sim.batch import STATUS_NAMES
-    from dipcontrol.swingup import EXCURSION_TOL, monte_carlo_swingup, worst_excursion
 
     ctrl = plan.controller()
     t_final = plan.T + 1.0
@@ -89,7 +89,7 @@ def test_monte_carlo_swingup_final_states_equal_the_loop(plan):
 
 
 def test_transition_matrix_equals_expm(rng):
-    from dipcontrol.ekf import transition_matrix
+    from dipcontrol.estimation.ekf import transition_matrix
 
     A = DoublePendulumCart(Params()).linearize([0.1, 0.5, 2.0, -3.0, 2.5, 4.0], 5.0).A
     assert np.allclose(transition_matrix(A, 0.005), scipy.linalg.expm(A * 0.005), rtol=0, atol=1e-10)
@@ -97,7 +97,7 @@ def test_transition_matrix_equals_expm(rng):
 
 def test_ekf_prediction_is_the_nonlinear_flow_and_start_resets_the_covariance():
     """predict() integrates the nonlinear model (checked against SciPy's DOP853); start() copies."""
-    from dipcontrol.ekf import ExtendedKalmanFilter
+    from dipcontrol.estimation.ekf import ExtendedKalmanFilter
 
     params = Params()
     plant = DoublePendulumCart(params)
@@ -118,7 +118,8 @@ def test_ekf_prediction_is_the_nonlinear_flow_and_start_resets_the_covariance():
 @pytest.mark.slow
 def test_noise_case_with_the_ekf_swings_up_deterministically(plan):
     """Sensor noise (0.1 mm, 1 mrad) at 200 Hz with output feedback on the EKF's estimate."""
-    from dipcontrol.ekf import ExtendedKalmanFilter, OutputFeedback
+    from dipcontrol.estimation.ekf import ExtendedKalmanFilter
+    from dipcontrol.estimation.output_feedback import OutputFeedback
 
     std = np.array([1e-4, 1e-3, 1e-3])
     ofb = OutputFeedback(plan.controller(), ExtendedKalmanFilter(plan.params, std**2, 0.005))

@@ -11,18 +11,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, Params
-from dipcontrol.contract import Controller
-from dipcontrol.controllers import (
-    DLQR,
-    LQR,
-    DesignError,
-    OpenLoop,
-    PolePlacement,
-    StateFeedback,
-    TimeVaryingFeedback,
-)
-from dipcontrol.estimation import LQG, KalmanFilter
-from dipcontrol.presets import PAPER_POLES, PAPER_X0
+from dipcontrol.control.contract import Controller
+from dipcontrol.control.presets import PAPER_POLES, PAPER_X0
+from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, PolePlacement, StateFeedback
+from dipcontrol.control.time_varying import OpenLoop, TimeVaryingFeedback
+from dipcontrol.estimation.kalman import KalmanFilter
+from dipcontrol.estimation.output_feedback import LQG
 from dipcontrol.sim import RigEffects, simulate
 
 PLANT = DoublePendulumCart(Params())

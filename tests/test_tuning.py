@@ -9,10 +9,11 @@ import pytest
 import scipy.optimize
 from _helpers import settling_from_samples
 
-from dipcontrol.controllers import LQR
+from dipcontrol.control.presets import PAPER_X0
+from dipcontrol.control.state_feedback import LQR
 from dipcontrol.errors import ConfigError
-from dipcontrol.presets import PAPER_X0
-from dipcontrol.scenario import build_controller, read_toml
+from dipcontrol.io.controller_spec import build_controller
+from dipcontrol.io.scenario import read_toml
 from dipcontrol.sim import simulate
 from dipcontrol.tuning.objectives import FAILED, INFEASIBLE, Objective
 from dipcontrol.tuning.search import SearchSpace, nonlinear_check, paper_weights_status, tune

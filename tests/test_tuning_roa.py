@@ -1,7 +1,7 @@
 """Robust tuning (objective roa): the equal-tilt region of attraction under a force limit.
 
 The objective's batched recovery is checked against the lead's
-:func:`dipcontrol.robustness.region_of_attraction` (its own grid, SciPy-designed LQR, exact
+:func:`dipcontrol.analysis.robustness.region_of_attraction` (its own grid, SciPy-designed LQR, exact
 bisection on DOP853) and its settling constraint against a fixed-step :func:`simulate` run.
 """
 
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from _helpers import settling_from_samples
 
-from dipcontrol.controllers import LQR
+from dipcontrol.analysis.robustness import region_of_attraction
+from dipcontrol.control.presets import PAPER_X0
+from dipcontrol.control.state_feedback import LQR
 from dipcontrol.errors import ConfigError
-from dipcontrol.params import Params
-from dipcontrol.presets import PAPER_X0
-from dipcontrol.robustness import region_of_attraction
+from dipcontrol.model.params import Params
 from dipcontrol.sim import simulate
 from dipcontrol.tuning.objectives import INFEASIBLE, ROA_SETTLING_MARGIN, Objective
 from dipcontrol.tuning.search import roa_check, tune

@@ -1,6 +1,6 @@
-"""Tests of dipcontrol.viz: figure content (axes, units, legends, data) and the written files.
+"""Tests of dipcontrol.viz.plots: figure content (axes, units, legends, data) and the written files.
 
-Expected values come from the trajectory itself, from dipcontrol.metrics.step_info (a separate,
+Expected values come from the trajectory itself, from dipcontrol.analysis.metrics.step_info (a separate,
 independently tested module), from the definition of the settling band, from energy conservation
 of the passive frictionless plant and from the closed form of the potential energy.
 """
@@ -12,11 +12,12 @@ import pytest
 from matplotlib.figure import Figure
 from PIL import Image
 
-from dipcontrol import viz
-from dipcontrol.controllers import LQR, OpenLoop
-from dipcontrol.metrics import step_info
-from dipcontrol.performance import evaluate
+from dipcontrol.analysis.evaluation import evaluate
+from dipcontrol.analysis.metrics import step_info
+from dipcontrol.control.state_feedback import LQR
+from dipcontrol.control.time_varying import OpenLoop
 from dipcontrol.sim import simulate
+from dipcontrol.viz import plots as viz
 
 X0 = [0.0, 0.0, 0.0873, 0.0, 0.0873, 0.0]
 Q_PAPER = [10, 1, 100, 50, 1000, 1000]
@@ -93,10 +94,14 @@ def test_unsettled_run_has_no_settling_marker(passive_run):
         assert "not settled in the record" in _legend_texts(ax)
 
 
-def test_trajectory_plot_returns_the_states_figure(lqr_run):
-    fig = lqr_run.plot()
+def test_the_viz_package_plots_the_states_and_animates_on_the_recorded_plant(lqr_run):
+    import dipcontrol.viz
+
+    fig = dipcontrol.viz.plot_states(lqr_run)
     assert isinstance(fig, Figure)
     assert len(fig.axes) == 3 and fig.axes[0].get_ylabel() == "cart position x (m)"
+    anim = dipcontrol.viz.animate(lqr_run, fps=5)
+    assert anim.n_frames == 51  # 10 s at 5 frames per second, both ends
 
 
 def test_velocities(lqr_run):

@@ -6,30 +6,31 @@ on first use, so that ``import dipcontrol`` stays fast.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from dipcontrol import _deprecated
 from dipcontrol.errors import ConfigError, DipcontrolError, ParameterError
-from dipcontrol.linear import LinearModel
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.params import Params
+from dipcontrol.lazy import lazy_exports
+from dipcontrol.model import DoublePendulumCart, LinearModel, Params
 
 __version__ = "0.1.0"
 
 _LAZY = {
-    "LQR": "dipcontrol.controllers",
-    "DLQR": "dipcontrol.controllers",
-    "PolePlacement": "dipcontrol.controllers",
-    "StateFeedback": "dipcontrol.controllers",
-    "TimeVaryingFeedback": "dipcontrol.controllers",
-    "Controller": "dipcontrol.contract",
+    "LQR": "dipcontrol.control.state_feedback",
+    "DLQR": "dipcontrol.control.state_feedback",
+    "PolePlacement": "dipcontrol.control.state_feedback",
+    "StateFeedback": "dipcontrol.control.state_feedback",
+    "TimeVaryingFeedback": "dipcontrol.control.time_varying",
+    "Controller": "dipcontrol.control.contract",
     "simulate": "dipcontrol.sim",
     "Trajectory": "dipcontrol.sim",
     "RigEffects": "dipcontrol.sim",
-    "step_info": "dipcontrol.metrics",
-    "StepInfo": "dipcontrol.metrics",
-    "Scenario": "dipcontrol.scenario",
+    "step_info": "dipcontrol.analysis.metrics",
+    "StepInfo": "dipcontrol.analysis.metrics",
+    "Scenario": "dipcontrol.io.scenario",
 }
+
+__getattr__ = lazy_exports(__name__, _LAZY)
+
+_deprecated.install()
 
 __all__ = [
     "ConfigError",
@@ -41,11 +42,3 @@ __all__ = [
     "__version__",
     *_LAZY,
 ]
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'dipcontrol' has no attribute {name!r}")

@@ -20,13 +20,13 @@ from dipcontrol.cli.common import (
     dumps,
     params_from_args,
 )
+from dipcontrol.control.nmpc import NMPC
+from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_SETPOINT
 from dipcontrol.errors import ConfigError
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.nmpc import NMPC
-from dipcontrol.params import Params
-from dipcontrol.presets import CONTROLLER_PRESETS, PAPER_SETPOINT
-from dipcontrol.scenario import build_controller
-from dipcontrol.staging import check_out_dir, staged_folder
+from dipcontrol.io.controller_spec import build_controller
+from dipcontrol.io.results import check_out_dir, staged_folder
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -101,7 +101,8 @@ def _controllers(args: argparse.Namespace, lin, x_ref):
 
 
 def run(args: argparse.Namespace) -> int:
-    from dipcontrol import robustness, viz
+    from dipcontrol.analysis import robustness
+    from dipcontrol.viz import plots as viz
 
     params = params_from_args(args)
     lin = DoublePendulumCart(params).linearize()
@@ -187,7 +188,7 @@ NMPC_TILT_TOL_DEG = 0.05
 
 def _nmpc_roa(args: argparse.Namespace, params: Params, ctrl: NMPC, out: Path | None) -> int:
     """``analyze roa`` of an NMPC: exact bisection of the largest equal tilt (module docstring)."""
-    from dipcontrol.recovery import equal_tilt_by_bisection
+    from dipcontrol.analysis.equal_tilt import equal_tilt_by_bisection
 
     if args.kind != "roa":
         raise ConfigError(

@@ -13,11 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.metrics import SETTLING_DEFINITIONS
-from dipcontrol.params import Params
-from dipcontrol.presets import CONTROLLER_PRESETS
-from dipcontrol.scenario import controller_table, read_toml
-from dipcontrol.serialization import dumps
+from dipcontrol.control.presets import CONTROLLER_PRESETS
+from dipcontrol.formats import dumps
+from dipcontrol.io.controller_spec import controller_table
+from dipcontrol.io.scenario import read_toml
+from dipcontrol.model.params import Params
+from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 
 __all__ = [
     "FIGURE_FORMATS",
@@ -36,14 +37,14 @@ __all__ = [
 
 #: Image formats of ``--format``.
 FIGURE_FORMATS = ("png", "svg")
-#: ``--controller nmpc``: the nonlinear MPC with its defaults (:class:`dipcontrol.nmpc.NMPC`; its
+#: ``--controller nmpc``: the nonlinear MPC with its defaults (:class:`dipcontrol.control.nmpc.NMPC`; its
 #: options through ``--controller-file`` with a ``type = "nmpc"`` table).
 NMPC_NAME = "nmpc"
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
     """``--preset NAME | --params FILE.toml | --mjcf FILE.xml`` (a MuJoCo model, read by
-    :func:`dipcontrol.mujoco.params_from_model`)."""
+    :func:`dipcontrol.interop.mujoco.params_from_model`)."""
     group = parser.add_mutually_exclusive_group()
     group.add_argument(
         "--preset",
@@ -61,7 +62,7 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
 def params_from_args(args: argparse.Namespace) -> Params:
     """The Params that ``--preset``, ``--params`` or ``--mjcf`` select (default habib-ayankoso)."""
     if getattr(args, "mjcf", None):
-        from dipcontrol.mujoco import params_from_file
+        from dipcontrol.interop.mujoco import params_from_file
 
         return params_from_file(args.mjcf)
     if getattr(args, "params", None):

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from dipcontrol.analysis.paper import METRICS, compare_with_paper, paper_trajectories
 from dipcontrol.cli.common import add_format_argument, dumps
-from dipcontrol.comparison import METRICS, compare_with_paper, paper_trajectories
 from dipcontrol.errors import ConfigError
-from dipcontrol.metrics import SETTLING_DEFINITIONS
-from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def write_overlays(out_dir: Path, runs: dict, formats: tuple[str, ...]) -> list[str]:
     """One figure per signal with every paper controller, for each plant (file names)."""
-    from dipcontrol.viz import overlay, save_figure
+    from dipcontrol.viz.plots import overlay, save_figure
 
     written = []
     for plant, trajs in runs.items():

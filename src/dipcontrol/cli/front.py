@@ -2,7 +2,7 @@
 
 Runs :func:`dipcontrol.tuning.pareto.pareto_front`, prints the front's ends, the picked point
 and where the paper's designs stand, and writes into ``--out`` (all or nothing, through
-:func:`dipcontrol.staging.staged_folder`): ``pareto.csv`` (one row per front point),
+:func:`dipcontrol.io.results.staged_folder`): ``pareto.csv`` (one row per front point),
 ``pareto.png`` (pairwise scatter with the paper's designs), ``result.json``, ``history.csv``
 and ``tuned.toml`` (the ``--pick`` point as a ``[controller]`` table whose name says which
 point of which front it is, for ``dipcontrol run --controller-file``).
@@ -20,7 +20,7 @@ import tomli_w
 
 from dipcontrol.cli.common import command_line, dumps, params_from_args
 from dipcontrol.errors import ConfigError
-from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
 from dipcontrol.tuning.pareto import (
     FRONT_OBJECTIVES,
     FrontProgress,
@@ -80,7 +80,7 @@ def run_front(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None)
         },
         "command": command,
     }
-    from dipcontrol.viz import plot_pareto, save_figure
+    from dipcontrol.viz.plots import plot_pareto, save_figure
 
     labels = [FRONT_OBJECTIVES[n].label for n in objectives]
     designs = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dipcontrol.cli.common import add_plant_arguments, dumps, format_matrix, params_from_args
-from dipcontrol.model import EQUILIBRIA, DoublePendulumCart
+from dipcontrol.model.plant import EQUILIBRIA, DoublePendulumCart
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     if args.symbolic:
         import sympy
 
-        from dipcontrol.symbolic import derive
+        from dipcontrol.model.symbolic import derive
 
         latex = derive().latex(*(sympy.pi if th else 0 for th in EQUILIBRIA[args.at]))
     if args.json:

@@ -18,7 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dipcontrol.report import build_report
+    from dipcontrol.viz.report import build_report
 
     print(f"wrote {build_report(args.run_dir)}")
     return 0

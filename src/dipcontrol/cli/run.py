@@ -18,11 +18,11 @@ from dipcontrol.cli.common import (
     params_from_args,
     signal_table,
 )
+from dipcontrol.control.nmpc import NMPC
 from dipcontrol.errors import ConfigError
-from dipcontrol.nmpc import NMPC
-from dipcontrol.runner import RunResult, run_scenario
-from dipcontrol.scenario import ENGINES, Scenario, rig_from_dict
-from dipcontrol.staging import default_out_dir
+from dipcontrol.io.results import default_out_dir
+from dipcontrol.io.scenario import ENGINES, Scenario, rig_from_dict
+from dipcontrol.workflows.run import RunResult, run_scenario
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

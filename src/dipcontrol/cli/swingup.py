@@ -12,10 +12,10 @@ import numpy as np
 
 from dipcontrol.cli.common import add_plant_arguments, command_line, dumps, params_from_args
 from dipcontrol.errors import ConfigError
-from dipcontrol.model import EQUILIBRIA
-from dipcontrol.params import Params
-from dipcontrol.serialization import read_toml
-from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.formats import read_toml
+from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import EQUILIBRIA
 
 #: Options of a swing-up scenario (scenario.toml's [swingup] table) and their defaults.
 DEFAULTS: dict[str, Any] = {
@@ -161,9 +161,9 @@ def _scenario_toml(params: Params, opts: dict[str, Any], T: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dipcontrol.performance import evaluate
-    from dipcontrol.planning import PlanningError
-    from dipcontrol.swingup import swing_up
+    from dipcontrol.analysis.evaluation import evaluate
+    from dipcontrol.planning.plan import PlanningError
+    from dipcontrol.workflows.swingup import swing_up
 
     clock = time.perf_counter()
     params, opts = options_from_args(args)
@@ -194,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
     summary = {**result.to_dict(), "seconds": time.perf_counter() - clock, "out_dir": str(out)}
     robust = None
     if args.monte_carlo is not None:
-        from dipcontrol.swingup import swingup_robustness
+        from dipcontrol.analysis.swingup_robustness import swingup_robustness
 
         robust = swingup_robustness(
             plan,
@@ -226,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
         traj.to_csv(str(tmp / "trajectory.csv"))
         (tmp / "metrics.json").write_text(dumps(metrics), encoding="utf-8")
         (tmp / "scenario.toml").write_text(_scenario_toml(params, opts, plan.T), encoding="utf-8")
-        from dipcontrol.viz import plot_plan_tracking, save_figure
+        from dipcontrol.viz.plots import plot_plan_tracking, save_figure
 
         dense = np.linspace(0.0, plan.T, 4 * plan.N + 1)
         save_figure(
@@ -236,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
             tmp / "swingup",
         )
         if robust is not None:
-            from dipcontrol.viz import plot_swingup_robustness
+            from dipcontrol.viz.plots import plot_swingup_robustness
 
             (tmp / "robustness.json").write_text(dumps(robust[0]), encoding="utf-8")
             save_figure(
@@ -244,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
                 tmp / "robustness",
             )
         if solve is not None:
-            from dipcontrol.viz import plot_solve_times
+            from dipcontrol.viz.plots import plot_solve_times
 
             times = traj.inputs["controller"]["solve_times"]
             save_figure(
@@ -252,11 +252,11 @@ def run(args: argparse.Namespace) -> int:
                 tmp / "solve_time",
             )
         if not args.no_animation:
-            from dipcontrol.animation import Animator
-            from dipcontrol.model import DoublePendulumCart
+            from dipcontrol.model.plant import DoublePendulumCart
+            from dipcontrol.viz.animation import Animator
 
             Animator(traj, DoublePendulumCart(params)).save_gif(tmp / "animation.gif")
-        from dipcontrol.report import build_report
+        from dipcontrol.viz.report import build_report
 
         build_report(tmp)
     if args.json:

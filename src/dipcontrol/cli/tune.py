@@ -32,7 +32,7 @@ from dipcontrol.cli.common import (
     signal_table,
 )
 from dipcontrol.errors import ConfigError
-from dipcontrol.staging import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
 from dipcontrol.tuning.objectives import OBJECTIVES, PLANTS, ROA_TILTS
 from dipcontrol.tuning.pareto import FRONT_METHODS, FRONT_OBJECTIVES, FrontProgress
 from dipcontrol.tuning.search import (
@@ -269,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
     # the checks of the paper's weights are checks too: seconds stays the search alone
     document["check_seconds"] = result.check_seconds + time.perf_counter() - start
     header = f"# {command}\n" if command else ""
-    from dipcontrol.viz import plot_convergence, save_figure
+    from dipcontrol.viz.plots import plot_convergence, save_figure
 
     with staged_folder(out) as tmp:
         (tmp / "tuned.toml").write_text(

@@ -14,7 +14,7 @@ Parts, one idea each:
 """
 
 from dipcontrol.sim.core import simulate
-from dipcontrol.sim.effects import RigEffects
+from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.trajectory import STATUSES, Trajectory
 
 __all__ = ["STATUSES", "RigEffects", "Trajectory", "simulate"]

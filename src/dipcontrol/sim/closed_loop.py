@@ -18,14 +18,18 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol import _validation as check
-from dipcontrol.contract import Controller
+from dipcontrol import validation as check
+from dipcontrol.control.contract import Controller
 from dipcontrol.errors import ConfigError
-from dipcontrol.linear import LinearModel
-from dipcontrol.metrics import final_status
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.presets import PAPER_ERROR_WEIGHT
+from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.sim.outcome import final_status
 from dipcontrol.sim.trajectory import Trajectory, output_grid
+
+#: e^2 of the paper's eq. (30): cart error, theta1 and theta2 (rad) with unit weights (the
+#: diagonal of W in ``itse = int t e' W e dt``).
+PAPER_ERROR_WEIGHT = np.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+PAPER_ERROR_WEIGHT.setflags(write=False)
 
 #: Any state entry beyond this magnitude (m, m/s, rad, rad/s) ends the run as "diverged".
 DIVERGED = 1e4

@@ -15,12 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.contract import Controller
+from dipcontrol.control.contract import Controller
 from dipcontrol.errors import ConfigError
-from dipcontrol.presets import PAPER_ERROR_WEIGHT
-from dipcontrol.sim.closed_loop import ClosedLoop, Plant
+from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT, ClosedLoop, Plant
 from dipcontrol.sim.continuous import run_continuous
-from dipcontrol.sim.effects import RigEffects
+from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.sampled import METHODS, run_sampled
 from dipcontrol.sim.trajectory import Trajectory
 
@@ -49,7 +48,7 @@ def simulate(
     Parameters
     ----------
     plant : DoublePendulumCart (nonlinear) or LinearModel (same call)
-    controller : any :class:`dipcontrol.contract.Controller` (``u = controller(t, x)``)
+    controller : any :class:`dipcontrol.control.contract.Controller` (``u = controller(t, x)``)
     x0 : (6,) initial state;  x_ref : (6,) set-point (default: the controller's)
     u_max : force limit |u| <= u_max (N);  x_max : track half-length |x| <= x_max (m)
     dt_out : output sample period (s)
@@ -65,8 +64,8 @@ def simulate(
     if not isinstance(controller, Controller):
         raise ConfigError(
             f"controller {type(controller).__name__} does not follow the controller "
-            "contract (dipcontrol.contract.Controller); wrap a plain force or "
-            "schedule in dipcontrol.controllers.OpenLoop"
+            "contract (dipcontrol.control.contract.Controller); wrap a plain force or "
+            "schedule in dipcontrol.control.time_varying.OpenLoop"
         )
     if method not in ("dop853", *METHODS):
         raise ConfigError(f"unknown method {method!r}; use dop853, rk4 or euler")

@@ -34,10 +34,10 @@ from collections import deque
 
 import numpy as np
 
-from dipcontrol import _validation as check
+from dipcontrol import validation as check
 from dipcontrol.errors import ConfigError
 from dipcontrol.sim.closed_loop import ClosedLoop, WallTimeError, rk4_step
-from dipcontrol.sim.effects import RigEffects
+from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.trajectory import Trajectory
 
 METHODS = ("rk4", "euler")

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.serialization import dumps
+from dipcontrol.formats import dumps
 
-#: How a run can end: "stabilized" / "not_settled" (:func:`dipcontrol.metrics.final_status`),
+#: How a run can end: "stabilized" / "not_settled" (:func:`dipcontrol.sim.outcome.final_status`),
 #: or a failure: "fell", "left_track", "diverged" (non-finite, beyond 1e4, or out of time).
 STATUSES = ("stabilized", "not_settled", "fell", "left_track", "diverged")
 
@@ -88,23 +88,6 @@ class Trajectory:
         except ModuleNotFoundError:
             raise DipcontrolError("pandas is not installed: pip install 'dipcontrol[pandas]'") from None
         return pd.DataFrame(self.table(), columns=list(self.COLUMNS))
-
-    def plot(self, **kwargs: Any):
-        """Matplotlib figure of x, theta1, theta2 with set-point, band and settling time (viz.plot_states)."""
-        from dipcontrol.viz import plot_states
-
-        return plot_states(self, **kwargs)
-
-    def animate(self, fps: float = 20, speed: float = 1.0, dpi: float = 60, **kwargs: Any):
-        """An :class:`~dipcontrol.animation.Animator` of this run; in Jupyter it displays inline
-        as an HTML5/JavaScript player (``_repr_html_``), elsewhere ``.save_gif(path)``."""
-        from dipcontrol.animation import Animator
-        from dipcontrol.model import DoublePendulumCart
-        from dipcontrol.params import Params
-
-        params = self.inputs.get("params")
-        plant = DoublePendulumCart(Params(**params) if params else None)
-        return Animator(self, plant, fps=fps, speed=speed, dpi=dpi, **kwargs)
 
 
 def output_grid(t_final: float, dt_out: float) -> np.ndarray:

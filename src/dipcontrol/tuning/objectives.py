@@ -11,7 +11,7 @@ is scored on starts from the paper's initial state ``PAPER_X0`` with the cart se
 ``quadratic`` ``int (z'Qz + R u^2) dt``, which for the candidate's own LQR gain is
               ``z(0)' S z(0)`` (twice the paper's ``J_lqr``, eq. (28))
 ``settling``  the settling time: the last time any of cart error, theta1, theta2 is outside
-              its band (:func:`dipcontrol.metrics.settling_bands`), s
+              its band (:func:`dipcontrol.sim.outcome.settling_bands`), s
 ``roa``       robust tuning, nonlinear plant only, ``u_max`` required: minus the largest
               equal tilt ``theta1_0 = theta2_0`` (deg) recovered under the force limit, subject
               to settling (< 3 s, the ``settling`` definition) from the paper's initial state;
@@ -42,9 +42,9 @@ Each candidate's gain is run from ``theta1_0 = theta2_0 = a`` for every tilt ``a
 ``tilts`` (default ``ROA_TILTS``, 1 ... 40 deg in 1 deg steps) to balance at ``x = 0``, in ONE
 :func:`~dipcontrol.sim.batch.simulate_batch` call of ``n x len(tilts)`` rows with the force
 saturated at ``u_max`` over ``t_final``, and judged by the lead's success rule
-:func:`dipcontrol.metrics.recovered` (1 cm, 0.5 deg at ``t_final``; a row that settles to
+:func:`dipcontrol.sim.outcome.recovered` (1 cm, 0.5 deg at ``t_final``; a row that settles to
 ``SETTLE_TOL`` stops early and counts as recovered). The bracket is the one
-:func:`dipcontrol.recovery.recovery_bracket` takes on a grid: the last tilt of the run of
+:func:`dipcontrol.analysis.equal_tilt.recovery_bracket` takes on a grid: the last tilt of the run of
 recovered tilts from the first (0 if the first fails) and the next tilt. ``bisections``
 (default ``ROA_BISECTIONS``) then halve every open bracket at once, one batch call of one
 row per candidate each; 0 keeps the grid value. The result is term ``max_equal_tilt_deg``
@@ -92,15 +92,16 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import ThreadpoolController
 
-from dipcontrol import _validation as check
+from dipcontrol import validation as check
+from dipcontrol.analysis.equal_tilt import bisect_recovery, recovery_bracket
+from dipcontrol.analysis.evaluation import OVERSHOOT_LIMIT, SETTLING_LIMIT
+from dipcontrol.control.presets import PAPER_X0, paper_setpoint
 from dipcontrol.errors import ConfigError
-from dipcontrol.linear import LinearModel
-from dipcontrol.metrics import band_entry, recovered, settling_bands
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.params import Params
-from dipcontrol.performance import OVERSHOOT_LIMIT, SETTLING_LIMIT
-from dipcontrol.presets import PAPER_ERROR_WEIGHT, PAPER_X0, paper_setpoint
-from dipcontrol.recovery import bisect_recovery, recovery_bracket
+from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
+from dipcontrol.sim.outcome import band_entry, recovered, settling_bands
 from dipcontrol.tuning.linear_batch import care_batch, j_optim_terms
 
 __all__ = [
@@ -426,7 +427,7 @@ def equal_tilt_recovery(
     settle_tol : passed to :func:`~dipcontrol.sim.batch.simulate_batch` (stop settled rows early)
 
     One ``simulate_batch`` call of ``n * m`` rows from rest at ``[0, 0, a, 0, a, 0]``; success
-    by :func:`dipcontrol.metrics.recovered` at ``t_final``.
+    by :func:`dipcontrol.sim.outcome.recovered` at ``t_final``.
     """
     K = np.asarray(K, dtype=float).reshape(-1, 6)
     tilts = np.asarray(tilts, dtype=float)
@@ -449,7 +450,7 @@ def max_recovered_tilt(
     """Largest equal tilt each gain recovers, rad (n,): grid bracket, then batched bisection.
 
     The bracket is the last tilt of the run of recovered ``tilts`` from the first one (0 if
-    the first fails) and the next tilt, as :func:`dipcontrol.recovery.recovery_bracket` takes
+    the first fails) and the next tilt, as :func:`dipcontrol.analysis.equal_tilt.recovery_bracket` takes
     it; then ``bisections`` halvings of every open bracket at once, one ``simulate_batch``
     call of one row per candidate each. A row whose every tilt recovers keeps the last tilt.
     Arguments as for :func:`equal_tilt_recovery`.

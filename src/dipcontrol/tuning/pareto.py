@@ -9,14 +9,14 @@ log scaling) for the designs that no other design beats in every one of several 
 objective         column          definition
 ================  ==============  ========================================================
 ``settling``      ``settling_s``  the largest band settling time (the "band" definition of
-                                  :data:`dipcontrol.metrics.SETTLING_DEFINITIONS`: last entry
+                                  :data:`dipcontrol.sim.outcome.SETTLING_DEFINITIONS`: last entry
                                   into 2 % of the cart step / 0.5 deg) of cart, theta1 and
                                   theta2, from the paper's ``PAPER_X0`` to the set-point
                                   0.1 m; ``t_final`` if a signal is still outside at the end
 ``peak_force``    ``peak_force_N``  max ``|u|`` of that run (saturated at ``u_max``), N
 ``roa``           ``roa_deg``     the largest equal tilt ``theta1_0 = theta2_0`` from rest
                                   recovered to ``x = 0`` under ``u_max`` ("recovered",
-                                  :func:`dipcontrol.metrics.recovered`), deg, maximised
+                                  :func:`dipcontrol.sim.outcome.recovered`), deg, maximised
 ``effort``        ``effort_N2s``  ``int u^2 dt`` of that run, N^2 s (the run's J_optim
                                   effort term is ``R / 2`` times this)
 ``itse``          ``itse``        ``int t e^2 dt`` of that run, paper eq. (30)'s second term
@@ -35,7 +35,7 @@ Region of attraction: the batch score is :func:`~.objectives.max_recovered_tilt`
 grid, then batched bisections to 1/64 deg), which differs from the exact simulator by up to
 about 0.1 deg (the 1 ms hold moves the boundary). The front's ``roa_deg`` is therefore
 re-measured after the search by the routine ``dipcontrol analyze roa`` ends with
-(:func:`dipcontrol.recovery.max_equal_tilt`, DOP853, bisected to ``ROA_TOL_DEG``), the batch
+(:func:`dipcontrol.analysis.equal_tilt.max_equal_tilt`, DOP853, bisected to ``ROA_TOL_DEG``), the batch
 value kept as ``roa_search_deg``; the front is then filtered again with the exact values.
 
 Constraints: a candidate whose CARE has no stabilising solution, or whose run falls
@@ -70,22 +70,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dipcontrol import _validation as check
-from dipcontrol.controllers import StateFeedback
+from dipcontrol import validation as check
+from dipcontrol.analysis.equal_tilt import max_equal_tilt
+from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_X0, controller_preset, paper_setpoint
+from dipcontrol.control.state_feedback import StateFeedback
 from dipcontrol.errors import ConfigError
-from dipcontrol.linear import LinearModel
-from dipcontrol.metrics import SETTLING_DEFINITIONS, settling_bands
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.params import Params
-from dipcontrol.presets import (
-    CONTROLLER_PRESETS,
-    FRONT_POINT_PREFIX,
-    PAPER_ERROR_WEIGHT,
-    PAPER_X0,
-    controller_preset,
-    paper_setpoint,
-)
-from dipcontrol.recovery import max_equal_tilt
+from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
+from dipcontrol.sim.outcome import SETTLING_DEFINITIONS, settling_bands
 from dipcontrol.tuning.linear_batch import care_batch
 from dipcontrol.tuning.objectives import (
     ROA_BISECTIONS,
@@ -128,6 +122,12 @@ _NO_DESIGN, _FAILED_RUN = 3.0, 1.0  # constraint values (see the module docstrin
 #: Relative tolerance of "at least as good" between a design and a front point: a preset's
 #: gain (SciPy's CARE) and the search's (the batched CARE) differ in the last digits.
 COVER_RTOL = 1e-6
+
+
+#: Start of the name of a controller taken from a Pareto front (``dipcontrol tune --method
+#: nsga2``), e.g. "pareto point 3 of 41, pick knee, objectives settling,peak_force"; the
+#: report recognises it.
+FRONT_POINT_PREFIX = "pareto point "
 
 
 @dataclass(frozen=True)
@@ -363,7 +363,7 @@ def exact_roa(
     """Largest equal tilt (deg) the gain K (6,) recovers on the exact simulator (DOP853).
 
     The bracket comes from the batch kernel on ``0, tilts`` (rad, default ``ROA_TILTS``); then
-    :func:`dipcontrol.recovery.max_equal_tilt` moves it until its ends agree with DOP853 and
+    :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` moves it until its ends agree with DOP853 and
     bisects to ``tol_deg``, as ``dipcontrol analyze roa`` does, balancing at ``x = 0`` under
     ``u_max`` (N) for ``t_final`` s.
     """
@@ -520,7 +520,7 @@ class ParetoResult:
         return buf.getvalue()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (NaN becomes null through :func:`dipcontrol.serialization.jsonable`)."""
+        """JSON-ready dict (NaN becomes null through :func:`dipcontrol.formats.jsonable`)."""
         return {
             "method": self.method,
             "seed": self.seed,

@@ -38,7 +38,7 @@ Robust tuning (objective ``roa``)
 ---------------------------------
 Maximises the equal-tilt region of attraction under ``u_max`` subject to settling < 3 s from
 the paper's start (:mod:`.objectives`); the winner is then checked exactly by
-:func:`roa_check`: :func:`dipcontrol.recovery.max_equal_tilt` (bisection on DOP853) and a
+:func:`roa_check`: :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` (bisection on DOP853) and a
 DOP853 run from ``PAPER_X0``. Paper's plant, ``u_max = 20`` N, tilts 1 ... 40 deg, seed 0
 (search tilt / exact tilt, exact settling time):
 
@@ -77,16 +77,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dipcontrol import _validation as check
-from dipcontrol.controllers import LQR, DesignError
+from dipcontrol import validation as check
+from dipcontrol.analysis.equal_tilt import max_equal_tilt
+from dipcontrol.analysis.evaluation import SETTLING_LIMIT, evaluate
+from dipcontrol.control.presets import PAPER_X0, controller_preset, paper_setpoint
+from dipcontrol.control.state_feedback import LQR, DesignError
 from dipcontrol.errors import ConfigError
-from dipcontrol.metrics import band_settling_times, settling_bands
-from dipcontrol.model import DoublePendulumCart
-from dipcontrol.params import Params
-from dipcontrol.performance import SETTLING_LIMIT, evaluate
-from dipcontrol.presets import PAPER_X0, controller_preset, paper_setpoint
-from dipcontrol.recovery import max_equal_tilt
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim import simulate
+from dipcontrol.sim.outcome import band_settling_times, settling_bands
 from dipcontrol.tuning.objectives import (
     OBJECTIVES,
     ROA_BISECTIONS,
@@ -250,7 +250,7 @@ class TuneResult:
         }
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (see :func:`dipcontrol.serialization.jsonable` for NaN)."""
+        """JSON-ready dict (see :func:`dipcontrol.formats.jsonable` for NaN)."""
         return {
             "method": self.method,
             "seed": self.seed,
@@ -534,10 +534,10 @@ def nonlinear_check(
 ) -> tuple[str, dict[str, Any]]:
     """Simulate the LQR of weights (Q, R) on the nonlinear plant from the paper's start.
 
-    Designs :class:`~dipcontrol.controllers.LQR` on the upright linearisation, runs
+    Designs :class:`~dipcontrol.control.state_feedback.LQR` on the upright linearisation, runs
     :func:`~dipcontrol.sim.simulate` (DOP853) from ``PAPER_X0`` to the set-point
     0.1 m with the force limit ``u_max`` (N) and returns its status and
-    :func:`~dipcontrol.performance.evaluate` metrics. Q is (6,) diagonal or (6, 6).
+    :func:`~dipcontrol.analysis.evaluation.evaluate` metrics. Q is (6,) diagonal or (6, 6).
     """
     plant = DoublePendulumCart(params if params is not None else Params())
     ctrl = LQR(plant.linearize(), Q, R, x_ref=paper_setpoint(), name=name)
@@ -557,14 +557,14 @@ def roa_check(
 ) -> dict[str, Any]:
     """The exact check of an ``roa`` design: equal-tilt region of attraction and settling.
 
-    Designs :class:`~dipcontrol.controllers.LQR` (SciPy CARE) of weights (Q, R); Q is (6,)
+    Designs :class:`~dipcontrol.control.state_feedback.LQR` (SciPy CARE) of weights (Q, R); Q is (6,)
     diagonal or (6, 6). The tilt ``0, tilts`` (rad, default ``ROA_TILTS``) diagonal is run on
-    the batch simulator without early stops (as :func:`dipcontrol.robustness.region_of_attraction`
-    runs its grid) and :func:`dipcontrol.recovery.max_equal_tilt` brackets on it, then bisects
+    the batch simulator without early stops (as :func:`dipcontrol.analysis.robustness.region_of_attraction`
+    runs its grid) and :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` brackets on it, then bisects
     to ``tol_deg`` on the exact simulator (DOP853), balancing at ``x = 0`` under ``u_max`` (N)
     for ``t_final`` s. Then one DOP853 run from ``PAPER_X0`` to the set-point 0.1 m (samples
     every 1 ms) gives the settling time per signal with the bands of
-    :func:`~dipcontrol.metrics.settling_bands` (2 % of the cart step, 0.5 deg), interpolated into
+    :func:`~dipcontrol.sim.outcome.settling_bands` (2 % of the cart step, 0.5 deg), interpolated into
     the band; ``t_final`` for a run that fell.
 
     Returns a JSON-ready dict: ``max_equal_tilt_deg``, ``settling_time`` (the largest, s),

@@ -1,0 +1,357 @@
+"""Constant state-feedback controllers: LQR, discrete LQR and pole placement.
+
+Every controller here satisfies :class:`dipcontrol.control.contract.Controller`: a callable
+``u = controller(t, x)`` (N) for states (6,) or (N, 6), carrying its gain ``K``, set-point
+``x_ref`` (6,), name and, for sampled controllers, ``sample_time``.
+The Riccati equations are solved by SciPy and Ackermann's formula comes from python-control;
+what is written here is the checking that turns their failures into one clear sentence.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+import scipy.linalg
+
+from dipcontrol import validation as check
+from dipcontrol.errors import DipcontrolError
+from dipcontrol.model.linear import LinearModel
+
+
+class DesignError(DipcontrolError):
+    """A controller cannot be designed from the given model and weights or poles."""
+
+
+def square_matrix(name: str, value: Any, n: int) -> np.ndarray:
+    """A (n, n) float matrix from a matrix, a diagonal (n,) or a scalar (n == 1)."""
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0 and n == 1:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1 and arr.shape == (n,):
+        arr = np.diag(arr)
+    if arr.shape != (n, n):
+        raise DesignError(
+            f"{name} must be a {n}x{n} matrix or its {n} diagonal entries, got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise DesignError(f"{name} contains NaN or inf")
+    scale = max(1.0, np.abs(arr).max())
+    if np.abs(arr - arr.T).max() > 1e-10 * scale:
+        raise DesignError(f"{name} is not symmetric; use (M + M.T) / 2 or a diagonal")
+    return (arr + arr.T) / 2
+
+
+def check_weights(Q: Any, R: Any, n: int, m: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Validate LQR weights: Q (n, n) symmetric PSD, R (m, m) symmetric positive definite."""
+    Qm, Rm = square_matrix("Q", Q, n), square_matrix("R", R, m)
+    q_eig = np.linalg.eigvalsh(Qm)
+    if q_eig.min() < -1e-12 * max(1.0, np.abs(q_eig).max()):
+        raise DesignError(
+            f"Q is not positive semidefinite (smallest eigenvalue {q_eig.min():.3g}); "
+            "state weights must be >= 0"
+        )
+    r_eig = np.linalg.eigvalsh(Rm)
+    if r_eig.min() <= 0:
+        raise DesignError(
+            f"R is not positive definite (smallest eigenvalue {r_eig.min():.3g}); "
+            "the input weight must be > 0"
+        )
+    return Qm, Rm
+
+
+def unreached_unstable_modes(
+    A: np.ndarray, other: np.ndarray, stacked_rows: bool, continuous: bool
+) -> list[complex]:
+    """PBH test: eigenvalues of A in the closed unstable region that ``other`` does not reach."""
+    n = A.shape[0]
+    eig = np.linalg.eigvals(A)
+    unstable = eig[eig.real >= -1e-9] if continuous else eig[np.abs(eig) >= 1 - 1e-9]
+    bad = []
+    for lam in unstable:
+        pencil = A - lam * np.eye(n)
+        test = np.vstack([pencil, other]) if stacked_rows else np.hstack([pencil, other])
+        if np.linalg.matrix_rank(test, tol=1e-9 * max(1.0, np.abs(test).max())) < n:
+            bad.append(complex(lam))
+    return bad
+
+
+def psd_sqrt(M: np.ndarray) -> np.ndarray:
+    """Symmetric square root of a symmetric positive semidefinite matrix (negative noise clipped)."""
+    w, v = np.linalg.eigh(M)
+    return (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+
+
+def check_stabilizable_detectable(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, continuous: bool = True
+) -> None:
+    """Raise DesignError unless (A, B) is stabilisable and (Q^1/2, A) detectable (PBH tests)."""
+    bad = unreached_unstable_modes(A, B, stacked_rows=False, continuous=continuous)
+    if bad:
+        raise DesignError(
+            f"(A, B) is not stabilisable: unstable mode(s) {format_modes(bad)} cannot be moved by the input"
+        )
+    bad = unreached_unstable_modes(A, psd_sqrt(Q), stacked_rows=True, continuous=continuous)
+    if bad:
+        raise DesignError(
+            f"(Q^1/2, A) is not detectable: unstable mode(s) {format_modes(bad)} are not "
+            "weighted by Q; give those states a positive weight"
+        )
+
+
+def format_modes(values: list[complex]) -> str:
+    return ", ".join(f"{v.real:.4g}{v.imag:+.4g}j" if abs(v.imag) > 0 else f"{v.real:.4g}" for v in values)
+
+
+@dataclass(frozen=True, eq=False)
+class StateFeedback:
+    """``u = u_eq - K (x - x_ref)``, optionally sampled with zero-order hold.
+
+    Attributes
+    ----------
+    K : (1, 6) gain (N per state unit)
+    x_ref : (6,) set-point state (the cart set-point is x_ref[0], m)
+    name : label used in tables and reports
+    sample_time : controller period (s) for a sampled controller, None for continuous
+    u_eq : feed-forward force at the equilibrium (N), 0 upright
+    """
+
+    K: np.ndarray
+    x_ref: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    name: str = "state-feedback"
+    sample_time: float | None = None
+    u_eq: float = 0.0
+
+    #: State feedback: the loop passes the (measured) state itself.
+    estimator: ClassVar[None] = None
+
+    @property
+    def weights(self) -> tuple[np.ndarray, float] | None:
+        """(Q, R) of the design, or None for a gain without a cost (see the contract)."""
+        return None
+
+    def __post_init__(self) -> None:
+        K = np.atleast_2d(np.array(self.K, dtype=float))
+        if K.shape[0] != 1 or not np.all(np.isfinite(K)):
+            raise DesignError(f"K must be a finite (1, n) gain, got shape {K.shape}")
+        x_ref = np.array(self.x_ref, dtype=float)
+        if x_ref.shape != (K.shape[1],) or not np.all(np.isfinite(x_ref)):
+            raise DesignError(f"x_ref must be a finite state of shape ({K.shape[1]},)")
+        check.positive("sample_time", self.sample_time, allow_none=True, unit="s", error=DesignError)
+        for name, arr in (("K", K), ("x_ref", x_ref)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """Force (N) for a state (6,) -> float, or states (N, 6) -> (N,)."""
+        u = self.u_eq - (np.asarray(x, dtype=float) - self.x_ref) @ self.K[0]
+        return float(u) if np.ndim(u) == 0 else u
+
+    def with_setpoint(self, x_ref: np.ndarray | list) -> StateFeedback:
+        """The same controller (same design data) tracking another set-point state."""
+        x_ref = np.array(x_ref, dtype=float)
+        if x_ref.shape != self.x_ref.shape or not np.all(np.isfinite(x_ref)):
+            raise DesignError(f"x_ref must be a finite state of shape {self.x_ref.shape}")
+        x_ref.setflags(write=False)
+        other = copy.copy(self)
+        object.__setattr__(other, "x_ref", x_ref)
+        return other
+
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
+        """Eigenvalues of A - B K on ``model`` (continuous-time), sorted by real part."""
+        eig = np.linalg.eigvals(model.A - model.B @ self.K)
+        return eig[np.lexsort((eig.imag, eig.real))]
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description (type, name, gain, set-point and design inputs)."""
+        return {
+            "type": "gain",
+            "name": self.name,
+            "K": self.K[0].tolist(),
+            "x_ref": self.x_ref.tolist(),
+            "sample_time": self.sample_time,
+        }
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class LQR(StateFeedback):
+    """Continuous-time LQR on a linear model: minimises the integral of x'Qx + u'Ru.
+
+    ``LQR(model, Q, R)`` with Q (6, 6) or its diagonal (6,), R scalar or (1, 1).
+    Attributes: K (1, 6), S (6, 6) CARE solution, Q, R, poles (closed loop).
+    """
+
+    S: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    poles: np.ndarray
+
+    def __init__(self, model: LinearModel, Q: Any, R: Any, x_ref: Any = None, name: str = "lqr") -> None:
+        n, m = model.B.shape
+        Qm, Rm = check_weights(Q, R, n, m)
+        check_stabilizable_detectable(model.A, model.B, Qm)
+        S = scipy.linalg.solve_continuous_are(model.A, model.B, Qm, Rm)
+        K = np.linalg.solve(Rm, model.B.T @ S)
+        _check_riccati_residual(model.A.T @ S + S @ model.A - S @ model.B @ K + Qm, S)
+        _init_design(self, K, x_ref, name, model, None, S=S, Q=Qm, R=Rm)
+
+    @property
+    def weights(self) -> tuple[np.ndarray, float]:
+        return self.Q, float(self.R[0, 0])
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "type": "lqr", "Q": self.Q.tolist(), "R": self.R.tolist()}
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class DLQR(StateFeedback):
+    """Discrete LQR for the zero-order-hold discretisation of ``model`` at period ``dt`` (s).
+
+    Attributes: K (1, 6), S (6, 6) DARE solution, Q, R, Ad, Bd, poles (discrete closed loop, z-plane).
+    """
+
+    S: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    poles: np.ndarray
+
+    def __init__(
+        self, model: LinearModel, Q: Any, R: Any, dt: float, x_ref: Any = None, name: str = "dlqr"
+    ) -> None:
+        check.positive("sample time dt", dt, unit="s", error=DesignError)
+        n, m = model.B.shape
+        Qm, Rm = check_weights(Q, R, n, m)
+        Ad, Bd = zoh(model.A, model.B, dt)
+        check_stabilizable_detectable(Ad, Bd, Qm, continuous=False)
+        S = scipy.linalg.solve_discrete_are(Ad, Bd, Qm, Rm)
+        K = np.linalg.solve(Rm + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+        _check_riccati_residual(Ad.T @ S @ Ad - S - Ad.T @ S @ Bd @ K + Qm, S)
+        _init_design(self, K, x_ref, name, model, dt, S=S, Q=Qm, R=Rm, Ad=Ad, Bd=Bd)
+        eig = np.linalg.eigvals(Ad - Bd @ self.K)
+        object.__setattr__(self, "poles", eig[np.lexsort((eig.imag, eig.real))])
+
+    @property
+    def weights(self) -> tuple[np.ndarray, float]:
+        return self.Q, float(self.R[0, 0])
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "type": "dlqr", "Q": self.Q.tolist(), "R": self.R.tolist()}
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class PolePlacement(StateFeedback):
+    """State feedback placing the closed-loop poles of ``model`` (method "acker" or "place").
+
+    Ackermann's formula (python-control) handles repeated poles such as the paper's
+    ``[-4 +- 4.08j, -8, -8, -8, -8]``; "place" (SciPy's ``place_poles``) needs distinct poles for
+    a single input. The result is verified through the characteristic polynomial of A - B K:
+    its coefficients must match those of the requested poles to ``POLY_RTOL`` (relative to the
+    largest coefficient), a test that stays well-conditioned for repeated poles, whose
+    eigenvalues are only accurate to about (machine epsilon)^(1/multiplicity).
+    Attributes: K (1, 6), requested (sorted requested poles), poles (achieved eigenvalues).
+    """
+
+    requested: np.ndarray
+    poles: np.ndarray
+    method: str
+
+    POLY_RTOL = 1e-6
+
+    def __init__(
+        self,
+        model: LinearModel,
+        poles: Any,
+        method: str = "acker",
+        x_ref: Any = None,
+        name: str = "pole-placement",
+    ) -> None:
+        p = np.asarray(poles, dtype=complex).ravel()
+        n = model.n_states
+        if p.shape != (n,) or not np.all(np.isfinite(p)):
+            raise DesignError(f"give exactly {n} finite poles, got {p.size}")
+        if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj())):
+            raise DesignError("complex poles must come in conjugate pairs")
+        if not model.is_controllable():
+            raise DesignError(
+                f"the model is not controllable (rank {model.controllability_rank()} "
+                f"of {n}); poles cannot be placed"
+            )
+        if method == "acker":
+            import control  # deferred: slow to import
+
+            K = np.asarray(control.acker(model.A, model.B, p), dtype=float)
+        elif method == "place":
+            import scipy.signal
+
+            try:
+                K = scipy.signal.place_poles(model.A, model.B, p).gain_matrix
+            except ValueError as exc:
+                raise DesignError(f"place: {exc} (use method='acker' for repeated poles)") from None
+        else:
+            raise DesignError(f"unknown pole-placement method {method!r}; use 'acker' or 'place'")
+        want = np.real(np.poly(p))
+        got = np.real(np.poly(model.A - model.B @ np.atleast_2d(K)))
+        err = np.abs(got - want).max() / np.abs(want).max()
+        if err > self.POLY_RTOL:
+            raise DesignError(
+                f"pole placement missed the requested poles (characteristic "
+                f"polynomial error {err:.2g} > {self.POLY_RTOL:g})"
+            )
+        _init_design(
+            self, K, x_ref, name, model, None, requested=p[np.lexsort((p.imag, p.real))], method=method
+        )
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            **super().describe(),
+            "type": "poles",
+            "method": self.method,
+            "poles": [[float(p.real), float(p.imag)] for p in self.requested],
+        }
+
+
+def _init_design(
+    obj: StateFeedback,
+    K: np.ndarray,
+    x_ref: Any,
+    name: str,
+    model: LinearModel,
+    sample_time: float | None,
+    **extra: Any,
+) -> None:
+    """Fill a frozen design object: base fields, then its own, then the closed-loop poles."""
+    StateFeedback.__init__(
+        obj,
+        K=np.atleast_2d(K),
+        x_ref=np.zeros(model.n_states) if x_ref is None else x_ref,
+        name=name,
+        sample_time=sample_time,
+        u_eq=model.u_eq,
+    )
+    for key, value in extra.items():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+        object.__setattr__(obj, key, value)
+    if "poles" not in extra:
+        object.__setattr__(obj, "poles", obj.closed_loop_poles(model))
+
+
+def _check_riccati_residual(residual: np.ndarray, S: np.ndarray) -> None:
+    if not np.all(np.isfinite(S)) or np.abs(residual).max() > 1e-6 * max(1.0, np.abs(S).max()):
+        raise DesignError(
+            "the Riccati equation has no accurate stabilising solution for these "
+            "weights (ill-conditioned); rescale Q and R"
+        )
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation: Ad = e^(A dt), Bd = integral_0^dt e^(A s) ds B."""
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A * dt, B * dt
+    e = scipy.linalg.expm(block)
+    return e[:n, :n], e[:n, n:]

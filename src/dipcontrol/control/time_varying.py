@@ -1,0 +1,201 @@
+"""Time-varying feedback ``u = u_ff(t) - K(t) (x - x_ref(t))`` and the open-loop force.
+
+:class:`TimeVaryingFeedback` is the affine law of a tracked plan (swing-up + TVLQR); a constant
+:class:`~dipcontrol.control.state_feedback.StateFeedback` is its one-knot case. :class:`OpenLoop`
+applies a constant force or a schedule and ignores the state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from dipcontrol import validation as check
+from dipcontrol.control.state_feedback import DesignError, StateFeedback
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class TimeVaryingFeedback:
+    """``u = u_ff(t) - K(t) (x - x_ref(t))``: an affine feedback given as tables on a time grid.
+
+    The form of a tracked plan (a swing-up and its TVLQR); a constant ``StateFeedback`` is the
+    one-knot case (``from_state_feedback``). Between knots every table is interpolated
+    linearly, ``v(t) = (1 - w) v[i] + w v[i + 1]`` with ``w = (t - t[i]) / (t[i + 1] - t[i])``
+    for ``t[i] <= t < t[i + 1]``; before ``t[0]`` and from ``t[-1]`` on the end values hold,
+    so after the plan the law is the constant feedback of its last knot (the hand-off).
+    The batch kernel (:mod:`dipcontrol.sim.batch`) evaluates the same formula.
+
+    Parameters
+    ----------
+    t : (m,) strictly increasing knot times, s (m >= 1)
+    K : (m, 1, 6) or (m, 6) gains, N per state unit
+    u_ff : (m,) feed-forward forces, N
+    x_ref : (m, 6) reference states
+    sample_time : controller period, s (zero-order hold), None for continuous
+    name : label
+
+    Attributes ``t``, ``K`` (m, 1, 6), ``u_ff`` (m,), ``x_plan`` (m, 6) are read-only arrays;
+    ``x_ref`` (6,) and ``u_eq`` are the end values (the contract's set-point).
+    """
+
+    t: np.ndarray
+    K: np.ndarray
+    u_ff: np.ndarray
+    x_plan: np.ndarray
+    sample_time: float | None
+    name: str
+
+    estimator: ClassVar[None] = None
+
+    def __init__(
+        self,
+        t: Any,
+        K: Any,
+        u_ff: Any,
+        x_ref: Any,
+        sample_time: float | None = None,
+        name: str = "time-varying",
+    ) -> None:
+        tt = np.array(t, dtype=float).reshape(-1)
+        m = tt.size
+        if m < 1 or not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
+            raise DesignError("t must be finite, strictly increasing knot times (at least one)")
+        KK = np.array(K, dtype=float)
+        if KK.shape == (m, 6):
+            KK = KK[:, None, :]
+        if KK.shape != (m, 1, 6) or not np.all(np.isfinite(KK)):
+            raise DesignError(
+                f"K must be finite gains of shape ({m}, 1, 6) or ({m}, 6), one per knot, got {np.shape(K)}"
+            )
+        uu = np.array(u_ff, dtype=float).reshape(-1) if np.ndim(u_ff) else np.full(m, u_ff, float)
+        if uu.shape != (m,) or not np.all(np.isfinite(uu)):
+            raise DesignError(f"u_ff must be {m} finite forces (N), one per knot, got shape {np.shape(u_ff)}")
+        xx = np.array(x_ref, dtype=float)
+        if xx.shape == (6,):
+            xx = np.tile(xx, (m, 1))
+        if xx.shape != (m, 6) or not np.all(np.isfinite(xx)):
+            raise DesignError(
+                f"x_ref must be finite states of shape ({m}, 6), one per knot, got {np.shape(x_ref)}"
+            )
+        check.positive("sample_time", sample_time, allow_none=True, unit="s", error=DesignError)
+        for key, value in (("t", tt), ("K", KK), ("u_ff", uu), ("x_plan", xx)):
+            value.setflags(write=False)
+            object.__setattr__(self, key, value)
+        object.__setattr__(self, "sample_time", None if sample_time is None else float(sample_time))
+        object.__setattr__(self, "name", str(name))
+
+    @classmethod
+    def from_state_feedback(cls, ctrl: StateFeedback) -> TimeVaryingFeedback:
+        """The constant law of ``ctrl`` as a one-knot table (same forces everywhere)."""
+        return cls([0.0], ctrl.K[None], [ctrl.u_eq], ctrl.x_ref[None], ctrl.sample_time, ctrl.name)
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        """(6,) the reference where the table ends."""
+        return self.x_plan[-1]
+
+    @property
+    def u_eq(self) -> float:
+        return float(self.u_ff[-1])
+
+    @property
+    def weights(self) -> None:
+        return None
+
+    def knot(self, t: float) -> tuple[int, float]:
+        """Interval index i and weight w of time t (s), as the class docstring defines them."""
+        m = self.t.size
+        if m == 1 or t <= self.t[0]:
+            return 0, 0.0
+        if t >= self.t[-1]:
+            return m - 2, 1.0
+        i = int(np.searchsorted(self.t, t, side="right")) - 1
+        return i, float((t - self.t[i]) / (self.t[i + 1] - self.t[i]))
+
+    def at(self, t: float) -> tuple[np.ndarray, float, np.ndarray]:
+        """``K(t)`` (6,), ``u_ff(t)`` and ``x_ref(t)`` (6,) at time t (s)."""
+        i, w = self.knot(t)
+        if self.t.size == 1:
+            return self.K[0, 0], float(self.u_ff[0]), self.x_plan[0]
+        j = i + 1
+        return (
+            (1.0 - w) * self.K[i, 0] + w * self.K[j, 0],
+            float((1.0 - w) * self.u_ff[i] + w * self.u_ff[j]),
+            (1.0 - w) * self.x_plan[i] + w * self.x_plan[j],
+        )
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """Force (N) at time t (s) for a state (6,) -> float, or states (N, 6) -> (N,)."""
+        K, u_ff, ref = self.at(t)
+        u = u_ff - (np.asarray(x, dtype=float) - ref) @ K
+        return float(u) if np.ndim(u) == 0 else u
+
+    def with_setpoint(self, x_ref: Any) -> TimeVaryingFeedback:
+        """The same law with the whole reference shifted to end at ``x_ref`` (6,).
+
+        Only shifts the plant allows are accepted: the cart position, and whole turns of either
+        angle; any other change would ask the plan to track states it was not made for.
+        """
+        target = np.array(x_ref, dtype=float)
+        if target.shape != (6,) or not np.all(np.isfinite(target)):
+            raise DesignError("x_ref must be a finite state of shape (6,)")
+        delta = target - self.x_ref
+        turns = delta[[2, 4]] / (2 * np.pi)
+        if np.any(delta[[1, 3, 5]] != 0) or np.any(np.abs(turns - np.round(turns)) > 1e-12):
+            raise DesignError(
+                "a time-varying feedback can only be shifted in cart position or by whole turns of the angles"
+            )
+        return TimeVaryingFeedback(
+            self.t, self.K, self.u_ff, self.x_plan + delta, self.sample_time, self.name
+        )
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready summary (type, name, knots, time span, end set-point, sample time)."""
+        return {
+            "type": "time-varying",
+            "name": self.name,
+            "knots": int(self.t.size),
+            "t_span": [float(self.t[0]), float(self.t[-1])],
+            "x_ref": self.x_ref.tolist(),
+            "u_eq": self.u_eq,
+            "K_final": self.K[-1, 0].tolist(),
+            "sample_time": self.sample_time,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class OpenLoop:
+    """A force that ignores the state: ``u = force`` (N), or ``u = force(t)`` for a schedule.
+
+    The controller of passive runs (``OpenLoop()`` applies 0 N) and of replayed open-loop
+    plans; ``x_ref`` (6,) only names the set-point the run's metrics measure against.
+    """
+
+    force: float | Callable[[float], float] = 0.0
+    x_ref: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    name: str = "open-loop"
+    sample_time: float | None = None
+
+    estimator: ClassVar[None] = None
+
+    @property
+    def u_eq(self) -> float:
+        return 0.0
+
+    @property
+    def weights(self) -> None:
+        return None
+
+    def __call__(self, t: float, x: np.ndarray) -> float | np.ndarray:
+        u = float(self.force(t)) if callable(self.force) else float(self.force)
+        return u if np.ndim(x) == 1 else np.full(len(x), u)
+
+    def with_setpoint(self, x_ref: Any) -> OpenLoop:
+        return OpenLoop(self.force, np.array(x_ref, dtype=float), self.name, self.sample_time)
+
+    def describe(self) -> dict[str, Any]:
+        force = "schedule" if callable(self.force) else float(self.force)
+        return {"type": "open-loop", "name": self.name, "force": force, "sample_time": self.sample_time}

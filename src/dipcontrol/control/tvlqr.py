@@ -1,0 +1,137 @@
+"""Time-varying LQR along a planned trajectory, ending in the balancing LQR.
+
+Along a reference ``x_ref(t), u_ff(t)`` on ``[0, T]`` the error ``e = x - x_ref`` obeys, to first
+order, ``de/dt = A(t) e + B(t) (u - u_ff)`` with the exact Jacobians ``A(t), B(t)`` of the
+nonlinear model at the reference (:meth:`DoublePendulumCart.linearize`, from the generated
+derivatives of the one derivation). TVLQR minimises ``e(T)' S_T e(T) + int e'Qe + R (u - u_ff)^2``
+by the backward Riccati differential equation
+
+    -dS/dt = A'S + S A - S B R^-1 B'S + Q,      S(T) = S_T,
+
+with ``S_T`` the stabilising solution of the upright LQR's algebraic Riccati equation (weights
+``Qf``, ``R``), so that ``K(T)`` is that LQR's gain. It is integrated backwards with classical
+RK4 on the table's own grid (``A, B`` at the knots and at the midpoints, where RK4 evaluates
+them). The result is a :class:`~dipcontrol.control.time_varying.TimeVaryingFeedback`
+``u = u_ff(t) - K(t) (x - x_ref(t))``, ``K = R^-1 B'S``; from ``T`` on it holds its last knot,
+the upright LQR about the plan's end state (windings included) with ``u_ff(T) = 0``: the
+hand-off adds no jump in force.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from dipcontrol import validation as check
+from dipcontrol.control.state_feedback import LQR, DesignError, check_weights
+from dipcontrol.control.time_varying import TimeVaryingFeedback
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+
+#: Default tracking weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R,
+#: chosen by a search scored by the batch cases and Monte Carlo (benchmarks/bench_swingup.py): on
+#: the T = 2.0 s plan Q = diag(100, 1, 200, 1, 200, 1) passes 9 of 10 cases and 97 of 100 plants
+#: (+-5 %), where diag(20, 1, 50, 1, 50, 1) passed 8 of 10 and 93; R 0.05 gave 7 of 10.
+DEFAULT_Q = (100.0, 1.0, 200.0, 1.0, 200.0, 1.0)
+DEFAULT_R = 0.5
+#: Most knots a TVLQR table may have.
+MAX_KNOTS = 200_000
+
+
+def riccati_rhs(S: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R_inv: np.ndarray) -> np.ndarray:
+    """dS/dt of the Riccati differential equation, ``-(A'S + SA - S B R^-1 B'S + Q)`` (6, 6)."""
+    SB = S @ B
+    return -(A.T @ S + S @ A - SB @ R_inv @ SB.T + Q)
+
+
+def tvlqr(
+    params: Params,
+    state_at: Callable[[np.ndarray], np.ndarray],
+    force_at: Callable[[np.ndarray], np.ndarray],
+    T: float,
+    Q: Any = None,
+    R: Any = None,
+    Qf: Any = None,
+    dt: float = 0.005,
+    sample_time: float | None = None,
+    name: str = "tvlqr",
+) -> TimeVaryingFeedback:
+    """TVLQR along ``state_at(t)`` (n, 6), ``force_at(t)`` (n,) on ``[0, T]`` (see the module docstring).
+
+    Parameters
+    ----------
+    params : the plant the reference was planned for
+    state_at, force_at : the reference as functions of an array of times (s)
+    T : end of the reference, s; the reference must end at rest at an upright equilibrium
+    Q : (6, 6) or diagonal (6,) tracking weight (default :data:`DEFAULT_Q`); R : input weight
+    Qf : weight of the terminal (upright) LQR, default Q
+    dt : knot spacing of the table and the RK4 step of the Riccati integration, s
+    sample_time : controller period of the result (None: continuous)
+    """
+    T = check.positive("T", T, unit="s", error=DesignError)
+    dt = check.positive("dt", dt, unit="s", error=DesignError)
+    m = math.ceil(T / dt - 1e-9)
+    if m + 1 > MAX_KNOTS:
+        raise DesignError(
+            f"T / dt = {m} knots is more than the {MAX_KNOTS} a table may hold; choose a larger dt"
+        )
+    Qm, Rm = check_weights(DEFAULT_Q if Q is None else Q, DEFAULT_R if R is None else R, 6)
+    Qfm, _ = check_weights(Qm if Qf is None else Qf, Rm, 6)
+    plant = DoublePendulumCart(params)
+    t = np.linspace(0.0, T, m + 1)
+    h = T / m
+    tt = np.linspace(0.0, T, 2 * m + 1)  # knots and midpoints
+    xs = np.asarray(state_at(tt), dtype=float)
+    us = np.asarray(force_at(tt), dtype=float)
+    end = plant.linearize(xs[-1], float(us[-1]))
+    if np.abs(plant.dynamics(xs[-1], float(us[-1]))).max() > 1e-6:
+        raise DesignError(
+            "the reference must end at an equilibrium (at rest, zero force) for the "
+            "hand-off to the balancing LQR"
+        )
+    S_T = LQR(end, Qfm, Rm).S
+    lins = [plant.linearize(x, float(u)) for x, u in zip(xs, us, strict=True)]
+    A = np.array([lin.A for lin in lins])
+    B = np.array([lin.B for lin in lins])
+    R_inv = np.linalg.inv(Rm)
+    S = np.empty((m + 1, 6, 6))
+    S[-1] = S_T
+    # Backwards in time: s = T - t, dS/ds = -dS/dt; RK4 stages at knot j, midpoint, knot j - 1.
+    for j in range(m, 0, -1):
+        i1, im, i0 = 2 * j, 2 * j - 1, 2 * j - 2
+        S1 = S[j]
+        k1 = -riccati_rhs(S1, A[i1], B[i1], Qm, R_inv)
+        k2 = -riccati_rhs(S1 + h / 2 * k1, A[im], B[im], Qm, R_inv)
+        k3 = -riccati_rhs(S1 + h / 2 * k2, A[im], B[im], Qm, R_inv)
+        k4 = -riccati_rhs(S1 + h * k3, A[i0], B[i0], Qm, R_inv)
+        Sj = S1 + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        S[j - 1] = (Sj + Sj.T) / 2
+    if not np.all(np.isfinite(S)):
+        raise DesignError("the Riccati integration along the plan diverged; use a smaller dt")
+    K = np.einsum("ij,njk->nik", R_inv, np.transpose(B[::2], (0, 2, 1)) @ S)
+    return TVLQR(t, K, us[::2], xs[::2], S, sample_time, name)
+
+
+class TVLQR(TimeVaryingFeedback):
+    """A :class:`TimeVaryingFeedback` that also keeps the Riccati solution ``S`` (m, 6, 6)."""
+
+    def __init__(
+        self,
+        t: np.ndarray,
+        K: np.ndarray,
+        u_ff: np.ndarray,
+        x_ref: np.ndarray,
+        S: np.ndarray,
+        sample_time: float | None,
+        name: str,
+    ) -> None:
+        super().__init__(t, K, u_ff, x_ref, sample_time=sample_time, name=name)
+        S = np.array(S, dtype=float)
+        S.setflags(write=False)
+        object.__setattr__(self, "S", S)
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "type": "tvlqr"}

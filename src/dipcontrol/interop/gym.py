@@ -1,0 +1,356 @@
+"""Gymnasium: dipcontrol's plant as an environment, and dipcontrol controllers on Gymnasium's envs.
+
+``import dipcontrol.interop.gym`` registers ``dipcontrol/DoublePendulumCart-v0``
+(:class:`DoublePendulumCartEnv`, 1000 steps per episode); without the import,
+``gymnasium.make("dipcontrol.interop.gym:dipcontrol/DoublePendulumCart-v0")`` imports it for you.
+
+The environment is dipcontrol's nonlinear plant for any :class:`~dipcontrol.model.params.Params` or
+preset:
+
+- **observation**: the state ``[x, xdot, theta1, theta1dot, theta2, theta2dot]`` (m, m/s, rad,
+  rad/s; angles absolute from upright), or with ``observation="output"`` the measurement
+  ``y = [x, theta1, theta2]`` through :meth:`RigEffects.measure <dipcontrol.sim.RigEffects.measure>`
+  (noise and encoder quantisation, drawn from the env's seeded ``np_random``);
+- **action**: the force on the cart in N, a ``Box(-u_max, u_max, (1,))``;
+- **step**: the force is held for ``dt`` (the control period, s) while the plant is integrated by
+  :func:`~dipcontrol.sim.closed_loop.rk4_step` in steps of at most ``integration_step``;
+- **termination**: a link beyond ``fall_angle`` from upright, the cart beyond ``|x| > x_max``, or a
+  non-finite state (the statuses "fell", "left_track", "diverged" of :func:`dipcontrol.simulate`);
+- **reward** (as Gymnasium's MuJoCo envs: an alive bonus minus a quadratic cost)
+  ``r = healthy_reward * (not terminated) - dt * ((s - s_ref)' Q (s - s_ref) + R u^2)``, with the
+  terms in ``info`` (``reward_survive``, ``state_cost``, ``control_cost``);
+- **reset**: upright plus uniform noise of ``+-reset_noise_scale`` on the positions and Gaussian
+  noise of that standard deviation on the velocities, or ``options={"x0": [...]}``;
+- ``render_mode="rgb_array"``: the frame dipcontrol's :class:`~dipcontrol.viz.animation.Animator`
+  draws (cart, links, tip trail, force arrow) on a fixed view of the track.
+
+:class:`ControllerPolicy` lets a dipcontrol controller drive a Gymnasium env through an adapter
+(observation -> state, force -> action): :class:`StateObservation` for this env and
+:class:`InvertedDoublePendulumAdapter` for Gymnasium's MuJoCo ``InvertedDoublePendulum`` (whose
+hinge 2 is relative, whose observation holds sines and cosines of MuJoCo's angles and whose
+action is the motor's ``ctrl`` = force / gear).
+
+``gymnasium`` is an optional dependency (``pip install 'dipcontrol[gym]'``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from dipcontrol.errors import ConfigError
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError:  # pragma: no cover - the gym extra is absent
+    raise ImportError("dipcontrol.interop.gym needs gymnasium: pip install 'dipcontrol[gym]'") from None
+
+from dipcontrol.control.contract import Controller
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.sim.closed_loop import DIVERGED, rk4_step
+from dipcontrol.sim.rig import RigEffects
+from dipcontrol.sim.trajectory import Trajectory
+from dipcontrol.viz.animation import Animator
+
+__all__ = [
+    "ENV_ID",
+    "ControllerPolicy",
+    "DoublePendulumCartEnv",
+    "EnvAdapter",
+    "InvertedDoublePendulumAdapter",
+    "StateObservation",
+]
+
+#: The id under which ``import dipcontrol.interop.gym`` registers :class:`DoublePendulumCartEnv`.
+ENV_ID = "dipcontrol/DoublePendulumCart-v0"
+#: Default weights of the quadratic cost in the reward (state order of the package; R in 1/N^2).
+DEFAULT_Q = (1.0, 0.1, 10.0, 0.1, 10.0, 0.1)
+DEFAULT_R = 1e-3
+
+
+class DoublePendulumCartEnv(gymnasium.Env):
+    """dipcontrol's cart-double-pendulum as a Gymnasium environment (see the module docstring).
+
+    Parameters
+    ----------
+    params : the plant (default the ``habib-ayankoso`` preset);  preset : or a preset's name
+    dt : control period, s (default 0.02);  integration_step : largest RK4 step, s
+    u_max : force limit, N (the action space);  x_max : track half-length, m
+    fall_angle : |theta_i| beyond which a link has fallen, rad (default pi/2, as ``simulate``)
+    setpoint : cart set-point, m
+    Q : (6,) diagonal or (6, 6) state weight;  R : force weight (1/N^2);  healthy_reward : per step
+    reset_noise_scale : spread of the initial state about upright (rad, m; rad/s, m/s)
+    observation : "state" (6,) or "output" (3,) ``y`` through ``rig``'s sensor effects
+    rig : RigEffects with sensor effects only (noise, quantisation); its seed is not used, the
+        env's ``np_random`` draws the noise
+    render_mode : None or "rgb_array";  render_dpi : resolution of the frames (dpi 80: 512 x 288)
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        params: Params | None = None,
+        preset: str | None = None,
+        dt: float = 0.02,
+        u_max: float = 20.0,
+        x_max: float = 1.0,
+        fall_angle: float = math.pi / 2,
+        setpoint: float = 0.0,
+        Q: Any = DEFAULT_Q,
+        R: float = DEFAULT_R,
+        healthy_reward: float = 1.0,
+        reset_noise_scale: float = 0.05,
+        observation: str = "state",
+        rig: RigEffects | None = None,
+        render_mode: str | None = None,
+        render_dpi: float = 80,
+        integration_step: float = 1e-3,
+    ) -> None:
+        if params is not None and preset is not None:
+            raise ConfigError("give params or preset, not both")
+        self.params = Params.preset(preset) if preset is not None else (params or Params())
+        self.plant = DoublePendulumCart(self.params)
+        for name, value in (
+            ("dt", dt),
+            ("u_max", u_max),
+            ("x_max", x_max),
+            ("fall_angle", fall_angle),
+            ("integration_step", integration_step),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+        self.dt, self.u_max, self.x_max, self.fall_angle = (
+            float(dt),
+            float(u_max),
+            float(x_max),
+            float(fall_angle),
+        )
+        self.n_sub = max(1, math.ceil(self.dt / integration_step - 1e-9))
+        Qm = np.array(Q, dtype=float)
+        self.Q = np.diag(Qm) if Qm.shape == (6,) else Qm
+        if self.Q.shape != (6, 6) or not np.all(np.isfinite(self.Q)):
+            raise ConfigError(f"Q must be 6 diagonal entries or a 6x6 matrix, got shape {Qm.shape}")
+        self.R, self.healthy_reward = float(R), float(healthy_reward)
+        self.reset_noise_scale = float(reset_noise_scale)
+        self.x_ref = np.array([float(setpoint), 0, 0, 0, 0, 0])
+        if observation not in ("state", "output"):
+            raise ConfigError(f"observation must be 'state' or 'output', got {observation!r}")
+        if rig is not None and (rig.delay or rig.actuator_tau):
+            raise ConfigError(
+                "the environment applies a rig's sensor effects only (noise, "
+                "quantisation); delay and actuator lag need dipcontrol.simulate"
+            )
+        self.observation, self.rig = observation, rig or RigEffects()
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode, self.render_dpi = render_mode, render_dpi
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
+        self.action_space = spaces.Box(-self.u_max, self.u_max, shape=(1,), dtype=np.float32)
+        n_obs = 6 if observation == "state" else 3
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
+        self.state = np.zeros(6)
+        self.t = 0.0
+        self._history: list[tuple[float, np.ndarray, float]] = []
+        self._status = ""
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        if "x0" in options:
+            x0 = np.array(options["x0"], dtype=float)
+            if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+                raise ConfigError(f"options['x0'] must be 6 finite numbers, got {options['x0']!r}")
+        else:
+            s = self.reset_noise_scale
+            x0 = np.zeros(6)
+            x0[[0, 2, 4]] = self.np_random.uniform(-s, s, 3)
+            x0[[1, 3, 5]] = s * self.np_random.standard_normal(3)
+        self.state, self.t, self._status = x0, 0.0, ""
+        self._history = [(0.0, x0.copy(), 0.0)]
+        return self._observe(), {"state": x0.copy(), "t": 0.0}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        u = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], -self.u_max, self.u_max))
+        h = self.dt / self.n_sub
+        x = self.state
+        with np.errstate(all="ignore"):
+            for _ in range(self.n_sub):
+                x = rk4_step(lambda t, z: self.plant.dynamics(z, u), self.t, x, h)
+        self.t += self.dt
+        self.state = x
+        fell = not (abs(x[2]) <= self.fall_angle and abs(x[4]) <= self.fall_angle)
+        left = not abs(x[0]) <= self.x_max
+        diverged = not (np.all(np.isfinite(x)) and np.abs(x).max() < DIVERGED)
+        terminated = bool(fell or left or diverged)
+        if terminated:
+            self._status = "diverged" if diverged else "fell" if fell else "left_track"
+        e = x - self.x_ref
+        state_cost = self.dt * float(e @ self.Q @ e) if not diverged else math.inf
+        control_cost = self.dt * self.R * u * u
+        survive = 0.0 if terminated else self.healthy_reward
+        reward = survive - state_cost - control_cost
+        self._history.append((self.t, x.copy(), u))
+        info = {
+            "state": x.copy(),
+            "t": self.t,
+            "force": u,
+            "reward_survive": survive,
+            "state_cost": state_cost,
+            "control_cost": control_cost,
+        }
+        if terminated:
+            info["status"] = self._status
+        obs = self._observe() if not diverged else np.nan_to_num(self._observe())
+        return obs, float(reward) if math.isfinite(reward) else -1e9, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        """The current frame as a (height, width, 3) uint8 array (``render_mode="rgb_array"``)."""
+        if self.render_mode != "rgb_array":
+            return None
+        keep = [h for h in self._history if h[0] >= self.t - 1.0 - 1e-9]  # the last second
+        t = np.array([h[0] for h in keep])
+        traj = Trajectory(
+            t=t,
+            x=np.array([h[1] for h in keep]),
+            u=np.array([h[2] for h in keep]),
+            status=self._status,
+            message="",
+            t_event=self.t if self._status else math.nan,
+            integrals={},
+            inputs={"x_ref": self.x_ref, "u_max": self.u_max},
+        )
+        fps = 1.0 / self.dt if len(t) > 1 else 1.0
+        animator = Animator(
+            traj, self.plant, fps=fps, dpi=self.render_dpi, trail=min(1.0, float(t[-1] - t[0]))
+        )
+        size = self.params.L1 + self.params.L2
+        animator.ax.set_xlim(-self.x_max - 0.5 * size, self.x_max + 0.5 * size)
+        animator.ax.set_ylim(-1.1 * size, 1.3 * size)
+        frame = next(animator.frames([animator.n_frames - 1]))
+        out = np.array(frame[..., :3])
+        animator.figure.clear()
+        return out
+
+    def _observe(self) -> np.ndarray:
+        if self.observation == "state":
+            return self.state.copy()
+        return self.rig.measure(self.state, self.np_random)
+
+
+class EnvAdapter(Protocol):
+    """How a controller talks to an env: its observation -> dipcontrol state, a force -> action."""
+
+    def state(self, observation: np.ndarray) -> np.ndarray: ...
+
+    def action(self, force: float) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class StateObservation:
+    """The adapter of :class:`DoublePendulumCartEnv` with ``observation="state"``."""
+
+    u_max: float | None = None
+
+    def state(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(observation, dtype=float)
+
+    def action(self, force: float) -> np.ndarray:
+        u = force if self.u_max is None else min(max(force, -self.u_max), self.u_max)
+        return np.array([u], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class InvertedDoublePendulumAdapter:
+    """Gymnasium's ``InvertedDoublePendulum`` (v4, v5) seen in dipcontrol's terms.
+
+    Its observation is ``[x, sin q1, sin q2, cos q1, cos q2, xdot, q1dot, q2dot, constraint]``
+    with MuJoCo's joint angles ``q`` (hinge 2 relative to link 1; signs from the model's axes) and
+    velocities clipped to +-10; its action is the motor's ``ctrl`` in [-1, 1] (force / gear).
+
+    Attributes: ``params`` (from :func:`dipcontrol.interop.mujoco.params_from_model`), ``layout``
+    (:class:`dipcontrol.interop.mujoco.ModelLayout`), ``dt`` (s, the env's step: timestep x frame_skip).
+    """
+
+    params: Params
+    layout: Any
+    dt: float
+
+    @classmethod
+    def from_env(cls, env: gymnasium.Env) -> InvertedDoublePendulumAdapter:
+        """Read the parameters, layout and period of an ``InvertedDoublePendulum`` env (wrapped or not)."""
+        from dipcontrol.interop.mujoco import model_layout, params_from_model
+
+        base = env.unwrapped
+        model = getattr(base, "model", None)
+        if model is None:
+            raise ConfigError(f"{type(base).__name__} is not a MuJoCo env (it has no model)")
+        layout = model_layout(model)
+        if layout.force_per_ctrl is None:
+            raise ConfigError("assumption failed: a motor actuator on the cart's slide joint")
+        return cls(params_from_model(model), layout, float(base.dt))
+
+    def state(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observation, dtype=float)
+        s0, s1, s2 = self.layout.signs
+        th1 = s1 * math.atan2(obs[1], obs[3])
+        rel = s2 * math.atan2(obs[2], obs[4])
+        w1 = s1 * obs[6]
+        return np.array([s0 * obs[0], s0 * obs[5], th1, w1, th1 + rel, w1 + s2 * obs[7]])
+
+    def action(self, force: float) -> np.ndarray:
+        ctrl = self.layout.signs[0] * force / self.layout.force_per_ctrl
+        if self.layout.ctrl_range is not None:
+            ctrl = min(max(ctrl, self.layout.ctrl_range[0]), self.layout.ctrl_range[1])
+        return np.array([ctrl], dtype=np.float32)
+
+
+class ControllerPolicy:
+    """A dipcontrol state-feedback controller acting on a Gymnasium env through an adapter.
+
+    ``policy(observation)`` -> action. Time advances by ``dt`` (s) per call from the last
+    :meth:`reset` (a time-varying law needs it); the controller's ``sample_time`` should be ``dt``.
+    """
+
+    def __init__(self, controller: Controller, adapter: EnvAdapter, dt: float) -> None:
+        if not isinstance(controller, Controller):
+            raise ConfigError(
+                f"controller {type(controller).__name__} does not follow the "
+                "controller contract (dipcontrol.control.contract.Controller)"
+            )
+        if controller.estimator is not None:
+            raise ConfigError("ControllerPolicy runs state feedback (not an LQG)")
+        st = controller.sample_time
+        if st is not None and abs(st - dt) > 1e-9 * dt:
+            raise ConfigError(
+                f"the controller was designed for a {st} s period but the env "
+                f"steps {dt} s; design it at the env's period"
+            )
+        self.controller, self.adapter, self.dt = controller, adapter, float(dt)
+        self.t = 0.0
+
+    def reset(self) -> None:
+        self.t = 0.0
+
+    def force(self, observation: np.ndarray) -> float:
+        """The controller's force (N) for an observation (no time step)."""
+        return float(np.asarray(self.controller(self.t, self.adapter.state(observation))).reshape(-1)[0])
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        action = self.adapter.action(self.force(observation))
+        self.t += self.dt
+        return action
+
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(
+        id=ENV_ID, entry_point="dipcontrol.interop.gym:DoublePendulumCartEnv", max_episode_steps=1000
+    )

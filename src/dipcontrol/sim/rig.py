@@ -1,0 +1,89 @@
+"""Non-ideal effects of a real rig: sampling, noisy quantised sensors, delay, actuator lag.
+
+A leaf module: :class:`RigEffects` only describes the effects and draws measurements; the
+sampled loop (:mod:`dipcontrol.sim.sampled`) and the batch kernel apply them, so that
+controllers stay pure (as in dfki's double_pendulum).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dipcontrol.errors import ConfigError
+from dipcontrol.validation import count, positive
+
+
+@dataclass(frozen=True)
+class RigEffects:
+    """Non-ideal effects of a rig (SI units); ``None`` / 0 means off.
+
+    Attributes
+    ----------
+    sample_time : controller period Ts (s); default the controller's own, else 1 ms
+    noise_std : standard deviations of the noise on [x, theta1, theta2] (m, rad, rad)
+    counts_per_rev : angle encoder counts per revolution (quantisation of theta1, theta2)
+    cart_resolution : cart encoder resolution (m per count)
+    delay : computation delay between sampling and applying the force (s), >= 0
+    actuator_tau : time constant of a first-order actuator lag (s), >= 0
+    seed : seed of the noise generator
+    """
+
+    sample_time: float | None = None
+    noise_std: tuple[float, float, float] | None = None
+    counts_per_rev: int | None = None
+    cart_resolution: float | None = None
+    delay: float = 0.0
+    actuator_tau: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        positive("sample_time", self.sample_time, allow_none=True, unit="s")
+        count("seed", self.seed)
+        if self.noise_std is not None:
+            try:
+                std = tuple(float(v) for v in np.broadcast_to(np.asarray(self.noise_std, float), (3,)))
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"noise_std must be 3 numbers >= 0 (m, rad, rad), got {self.noise_std!r}"
+                ) from None
+            if not all(math.isfinite(v) and v >= 0 for v in std):
+                raise ConfigError(f"noise_std must be 3 numbers >= 0 (m, rad, rad), got {self.noise_std!r}")
+            object.__setattr__(self, "noise_std", std)
+        if self.counts_per_rev is not None and not (
+            isinstance(self.counts_per_rev, int) and self.counts_per_rev > 0
+        ):
+            raise ConfigError(f"counts_per_rev must be a whole number > 0, got {self.counts_per_rev!r}")
+        positive("cart_resolution", self.cart_resolution, allow_none=True, unit="m")
+        positive("delay", self.delay, allow_zero=True, unit="s")
+        positive("actuator_tau", self.actuator_tau, allow_zero=True, unit="s")
+
+    @property
+    def sensor_effects(self) -> bool:
+        return (
+            bool(self.noise_std and any(self.noise_std))
+            or self.counts_per_rev is not None
+            or self.cart_resolution is not None
+        )
+
+    @property
+    def active(self) -> bool:
+        return self.sensor_effects or self.delay > 0 or self.actuator_tau > 0 or self.sample_time is not None
+
+    def measure(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """y = [x, theta1, theta2] with noise and quantisation."""
+        y = x[[0, 2, 4]].copy()
+        if self.noise_std is not None:
+            y += rng.normal(0.0, 1.0, 3) * np.asarray(self.noise_std)
+        if self.cart_resolution is not None:
+            y[0] = np.round(y[0] / self.cart_resolution) * self.cart_resolution
+        if self.counts_per_rev is not None:
+            q = 2 * np.pi / self.counts_per_rev
+            y[1:] = np.round(y[1:] / q) * q
+        return y
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if v is not None}

@@ -1,0 +1,565 @@
+"""Matplotlib figures of simulated runs: states, velocities, force, energy, overlays, convergence.
+
+Figures are built as ``matplotlib.figure.Figure`` with an Agg canvas attached, never through
+``pyplot``: no display is needed, no global figure registry fills up, and the backend chosen by
+the user's own scripts is left alone. Angles are drawn in degrees, everything else in SI units.
+
+The settling marks of :func:`plot_states` are the run's metrics themselves
+(:func:`dipcontrol.analysis.evaluation.signal_metrics`, the "stepinfo" definition of
+:data:`dipcontrol.sim.outcome.SETTLING_DEFINITIONS`): the band ``y(end) +- 2 % of max|y - y(end)|``
+and the time the signal enters it for good, the same numbers as the metrics table and
+``metrics.json``, named in the legend.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from dipcontrol.analysis.evaluation import signal_metrics
+from dipcontrol.errors import DipcontrolError
+from dipcontrol.model.params import Params
+from dipcontrol.model.plant import DoublePendulumCart
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from dipcontrol.sim.trajectory import Trajectory
+
+FORMATS = ("png", "svg")
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One plottable signal: column of ``Trajectory.table()``, label, unit and display scale."""
+
+    column: int
+    label: str
+    unit: str
+    scale: float = 1.0
+
+
+_DEG = 180.0 / np.pi
+SIGNALS: dict[str, Signal] = {
+    "cart": Signal(1, "cart position x", "m"),
+    "xdot": Signal(2, "cart velocity dx/dt", "m/s"),
+    "theta1": Signal(3, "link 1 angle θ1", "deg", _DEG),
+    "theta1dot": Signal(4, "link 1 rate dθ1/dt", "deg/s", _DEG),
+    "theta2": Signal(5, "link 2 angle θ2", "deg", _DEG),
+    "theta2dot": Signal(6, "link 2 rate dθ2/dt", "deg/s", _DEG),
+    "u": Signal(7, "force u", "N"),
+}
+#: Signal name -> index of its set-point in the state vector.
+SETPOINT_INDEX = {"cart": 0, "theta1": 2, "theta2": 4}
+
+
+def new_figure(width: float, height: float, dpi: float = 100) -> Figure:
+    """A Figure of ``width x height`` inches at ``dpi`` on an Agg canvas (no display, no pyplot)."""
+    fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def finite_table(traj: Trajectory) -> np.ndarray:
+    """(n, 8) rows ``[t, x..., u]`` of ``traj`` up to its first non-finite sample."""
+    table = traj.table()
+    bad = ~np.all(np.isfinite(table), axis=1)
+    return table[: int(np.argmax(bad))] if bad.any() else table
+
+
+def _axes_column(fig: Figure, n: int) -> list[Axes]:
+    axes = list(np.atleast_1d(fig.subplots(n, 1, sharex=True)))
+    axes[-1].set_xlabel("time t (s)")
+    return axes
+
+
+def _plot_signal(ax: Axes, table: np.ndarray, name: str, **line: Any) -> None:
+    sig = SIGNALS[name]
+    ax.plot(table[:, 0], table[:, sig.column] * sig.scale, **line)
+    ax.set_ylabel(f"{sig.label} ({sig.unit})")
+    ax.grid(True, alpha=0.3)
+
+
+def _mark_settling(ax: Axes, name: str, target: float, row: dict[str, Any]) -> None:
+    """Set-point line, the stepinfo settling band and settling time of one signal (``row``)."""
+    sig = SIGNALS[name]
+    ax.axhline(target * sig.scale, color="k", ls="--", lw=1, label="set-point", gid="setpoint")
+    if not np.isfinite(row["yfinal"]):  # a failed run has no step response
+        ax.plot([], [], " ", label="not settled in the record")
+        return
+    centre, half = row["yfinal"] * sig.scale, row["settling_band"] * sig.scale
+    ax.axhspan(
+        centre - half,
+        centre + half,
+        color="tab:green",
+        alpha=0.2,
+        label="stepinfo band: y(end) ± 2 % of the peak error",
+        gid="settling-band",
+    )
+    ts = row["settling_time"]
+    if np.isfinite(ts):
+        ax.axvline(
+            ts,
+            color="tab:red",
+            ls=":",
+            lw=1.5,
+            gid="settling-time",
+            label=f"settling time {ts:.3f} s (stepinfo)",
+        )
+    else:
+        ax.plot([], [], " ", label="not settled in the record")
+
+
+def plot_states(traj: Trajectory) -> Figure:
+    """Cart position (m) and both angles (deg) against time, with set-points and settling marks.
+
+    Parameters
+    ----------
+    traj : the run (samples after a first non-finite state are dropped)
+
+    Returns
+    -------
+    Figure with three axes (cart, theta1, theta2); the settling time is the vertical line with
+    gid ``"settling-time"`` (at ``signal_metrics(traj)[name]["settling_time"]``), its band the
+    span with gid ``"settling-band"``.
+    """
+    table = finite_table(traj)
+    fig = new_figure(7.0, 7.0)
+    ref = traj.x_ref
+    rows = signal_metrics(traj)
+    for ax, name in zip(_axes_column(fig, 3), ("cart", "theta1", "theta2"), strict=True):
+        _plot_signal(ax, table, name, color="tab:blue", label=SIGNALS[name].label)
+        _mark_settling(ax, name, float(ref[SETPOINT_INDEX[name]]), rows[name])
+        ax.legend(loc="best", fontsize="small")
+    fig.suptitle(f"States ({traj.status})")
+    return fig
+
+
+def plot_velocities(traj: Trajectory) -> Figure:
+    """Cart velocity (m/s) and both angular rates (deg/s) against time."""
+    table = finite_table(traj)
+    fig = new_figure(7.0, 7.0)
+    for ax, name in zip(_axes_column(fig, 3), ("xdot", "theta1dot", "theta2dot"), strict=True):
+        _plot_signal(ax, table, name, color="tab:purple", label=SIGNALS[name].label)
+        ax.legend(loc="best", fontsize="small")
+    fig.suptitle("Velocities")
+    return fig
+
+
+def plot_control(traj: Trajectory) -> Figure:
+    """Applied force u (N) against time, with the limits +-u_max when the run had them."""
+    table = finite_table(traj)
+    fig = new_figure(7.0, 3.2)
+    (ax,) = _axes_column(fig, 1)
+    _plot_signal(ax, table, "u", color="tab:orange", label="force u")
+    u_max = traj.inputs.get("u_max")
+    if u_max is not None:
+        for sign in (1, -1):
+            ax.axhline(
+                sign * u_max,
+                color="tab:red",
+                ls="--",
+                lw=1,
+                gid="force-limit",
+                label=f"limit ±{u_max:g} N" if sign > 0 else None,
+            )
+    ax.legend(loc="best", fontsize="small")
+    fig.suptitle("Control force")
+    return fig
+
+
+def plot_solve_times(t: Sequence[float], seconds: Sequence[float], sample_time: float) -> Figure:
+    """Wall time (ms) of each controller call against time (s), beside the sample period.
+
+    An optimising controller (:class:`dipcontrol.control.nmpc.NMPC`) must answer within its period on a
+    rig; the dashed line is that period, the dotted ones the run's median and 95th percentile.
+    """
+    ms = np.asarray(seconds, dtype=float) * 1e3
+    fig = new_figure(7.0, 3.2)
+    (ax,) = _axes_column(fig, 1)
+    ax.plot(np.asarray(t, dtype=float), ms, ".", ms=3, color="tab:blue", label="solve time per step")
+    ax.axhline(
+        sample_time * 1e3,
+        color="tab:red",
+        ls="--",
+        lw=1,
+        gid="sample-period",
+        label=f"sample period {sample_time * 1e3:g} ms",
+    )
+    if ms.size:
+        for q, style in ((50, ":"), (95, "-.")):
+            ax.axhline(
+                np.percentile(ms, q),
+                color="0.3",
+                ls=style,
+                lw=1,
+                label=f"{'median' if q == 50 else 'p95'} {np.percentile(ms, q):.2f} ms",
+            )
+    ax.set_yscale("log")
+    ax.set_ylabel("solve time (ms)")
+    ax.set_xlabel("t (s)")
+    ax.grid(True, alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize="small")
+    fig.suptitle("Controller solve time per step")
+    return fig
+
+
+def plot_energy(traj: Trajectory, plant: DoublePendulumCart) -> Figure:
+    """Kinetic, potential (zero at hinge height) and total energy (J) against time."""
+    table = finite_table(traj)
+    energy = plant.energy(table[:, 1:7])
+    fig = new_figure(7.0, 3.6)
+    (ax,) = _axes_column(fig, 1)
+    for values, label, style in (
+        (energy.kinetic, "kinetic", "-"),
+        (energy.potential, "potential", "-"),
+        (energy.total, "total", "--"),
+    ):
+        ax.plot(table[:, 0], values, style, label=label)
+    ax.set_ylabel("energy (J)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.suptitle("Energy")
+    return fig
+
+
+def overlay(trajs: Mapping[str, Trajectory], signal: str = "cart") -> Figure:
+    """One signal of several runs (e.g. controllers) on one axis, one line per name.
+
+    Parameters
+    ----------
+    trajs : label -> Trajectory, at least one
+    signal : "cart" (m), "theta1", "theta2" (deg) or "u" (N)
+    """
+    allowed = ("cart", "theta1", "theta2", "u")
+    if signal not in allowed:
+        raise DipcontrolError(f"unknown signal {signal!r}; use one of {', '.join(allowed)}")
+    if not trajs:
+        raise DipcontrolError("overlay needs at least one trajectory (got an empty mapping)")
+    fig = new_figure(7.0, 3.6)
+    (ax,) = _axes_column(fig, 1)
+    for label, traj in trajs.items():
+        _plot_signal(ax, finite_table(traj), signal, label=str(label))
+    ax.legend(loc="best", fontsize="small")
+    fig.suptitle(f"{SIGNALS[signal].label}: comparison")
+    return fig
+
+
+def _curves(history: Mapping[str, Any] | Any) -> dict[str, np.ndarray]:
+    if isinstance(history, Mapping):
+        items = {str(k): np.asarray(v, dtype=float) for k, v in history.items()}
+    else:
+        arr = np.asarray(history, dtype=float)
+        items = {"best": arr} if arr.ndim == 1 else {f"run {i + 1}": row for i, row in enumerate(arr)}
+    if not items:
+        raise DipcontrolError("convergence history is empty; give at least one curve")
+    for name, arr in items.items():
+        if arr.ndim != 1 or arr.size == 0:
+            raise DipcontrolError(
+                f"convergence curve {name!r} must be a non-empty 1-D array of "
+                f"best objective per generation, got shape {arr.shape}"
+            )
+    return items
+
+
+def plot_convergence(history: Mapping[str, Any] | Any) -> Figure:
+    """Best objective per generation (generation 1 first) of one or several optimisers.
+
+    Parameters
+    ----------
+    history : name -> (n_gen,) array, a (n_gen,) array, or a (n_runs, n_gen) array
+
+    The objective axis is logarithmic when every value is positive and they span more than two
+    decades.
+    """
+    curves = _curves(history)
+    fig = new_figure(7.0, 3.6)
+    ax = fig.subplots()
+    for name, values in curves.items():
+        ax.plot(np.arange(1, values.size + 1), values, marker=".", label=name)
+    finite = np.concatenate([v[np.isfinite(v)] for v in curves.values()])
+    if finite.size and finite.min() > 0 and finite.max() > 100 * finite.min():
+        ax.set_yscale("log")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("generation")
+    ax.set_ylabel("best objective")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.suptitle("Convergence")
+    return fig
+
+
+def save_figure(
+    fig: Figure, path_without_suffix: str | Path, formats: Sequence[str] = ("png",), dpi: int = 100
+) -> list[Path]:
+    """Write ``fig`` as ``<path>.png`` and/or ``<path>.svg`` (parent folders created).
+
+    ``formats`` is "png", "svg" or a sequence of them. SVG text is drawn as paths and the file
+    carries no date, so it needs no font and is reproducible. Returns the written paths in the
+    order of ``formats``.
+    """
+    formats = (formats,) if isinstance(formats, str) else tuple(formats)
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise DipcontrolError(f"unknown figure format(s) {bad or list(formats)}; use png and/or svg")
+    if not (isinstance(dpi, (int, float)) and dpi > 0):
+        raise DipcontrolError(f"dpi must be a positive number, got {dpi!r}")
+    base = Path(path_without_suffix)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    with matplotlib.rc_context({"svg.hashsalt": "dipcontrol", "svg.fonttype": "path"}):
+        for fmt in formats:
+            path = base.with_name(f"{base.name}.{fmt}")
+            fig.savefig(path, format=fmt, dpi=dpi, metadata={"Date": None} if fmt == "svg" else None)
+            paths.append(path)
+    return paths
+
+
+def is_passive(traj: Trajectory) -> bool:
+    """True when the applied force is exactly zero over the whole (finite part of the) run.
+
+    That covers no controller, a zero gain and a controller that never pushed; only then is
+    the mechanical energy conserved (no friction) or non-increasing (friction), which is what
+    the energy plot is for.
+    """
+    return bool(np.all(finite_table(traj)[:, 7] == 0.0))
+
+
+def write_plots(
+    traj: Trajectory,
+    out_dir: str | Path,
+    formats: Sequence[str] = ("png",),
+    dpi: int = 100,
+    plant: DoublePendulumCart | None = None,
+) -> list[Path]:
+    """Write ``states``, ``velocities``, ``control`` and, for a passive run, ``energy`` plots
+    (and ``solve_time`` for a controller that records its solve times, the NMPC).
+
+    Parameters
+    ----------
+    traj : the run
+    out_dir : folder for the files (created)
+    formats : "png" and/or "svg";  dpi : raster resolution (dots per inch)
+    plant : geometry and masses for the energy plot; default rebuilt from ``traj.inputs["params"]``
+
+    The energy plot is written when :func:`is_passive` holds and a plant is known.
+    """
+    out = Path(out_dir)
+    figures = {
+        "states": plot_states(traj),
+        "velocities": plot_velocities(traj),
+        "control": plot_control(traj),
+    }
+    if plant is None and traj.inputs.get("params") is not None:
+        plant = DoublePendulumCart(Params.from_dict(traj.inputs["params"]))
+    if plant is not None and is_passive(traj):
+        figures["energy"] = plot_energy(traj, plant)
+    times = traj.inputs.get("controller", {}).get("solve_times")
+    if times:  # an optimising controller recorded its per-step solve times
+        figures["solve_time"] = plot_solve_times(
+            times["t"], times["seconds"], traj.inputs["controller"]["sample_time"]
+        )
+    return [path for name, fig in figures.items() for path in save_figure(fig, out / name, formats, dpi)]
+
+
+def plot_roa(result: Any) -> Figure:
+    """Heat map of a region of attraction (:class:`dipcontrol.analysis.robustness.RoaResult`).
+
+    Recovered initial tilts are light, the others coloured by how they failed; the equal-tilt
+    diagonal and the bisected largest equal tilt are marked.
+    """
+    from matplotlib.colors import ListedColormap
+
+    fig = new_figure(5.6, 4.8)
+    ax = fig.subplots()
+    t1, t2 = np.rad2deg(result.theta1), np.rad2deg(result.theta2)
+    # 0 recovered, 1 ran to the end but not back, 2 fell, 3 left the track, 4 diverged
+    code = np.where(result.success, 0, np.where(result.status == 0, 1, result.status + 1))
+    cmap = ListedColormap(["#d9f2d9", "#f5d67a", "#e07b6a", "#8a6fd1", "#444444"])
+    ax.pcolormesh(t2, t1, code, cmap=cmap, vmin=-0.5, vmax=4.5, shading="nearest")
+    tilt = result.max_equal_tilt_deg
+    ax.plot(
+        [t1[0], t1[-1]], [t1[0], t1[-1]], color="black", lw=0.8, ls="--", label="equal tilt theta1 = theta2"
+    )
+    ax.plot([tilt, -tilt], [tilt, -tilt], "o", color="black", label=f"largest equal tilt {tilt:.2f} deg")
+    for idx, name in enumerate(("recovered", "not back in time", "fell", "left track", "diverged")):
+        ax.plot([], [], "s", color=cmap(idx), label=name)
+    ax.set_xlabel("initial theta2 (deg)")
+    ax.set_ylabel("initial theta1 (deg)")
+    limit = "" if result.u_max is None else f", |u| <= {result.u_max:g} N"
+    ax.set_title(f"Region of attraction: {result.controller}{limit}", fontsize="medium")
+    ax.legend(loc="upper left", fontsize="x-small", framealpha=0.9)
+    return fig
+
+
+def plot_monte_carlo(result: Any) -> Figure:
+    """Histograms of settling time and peak force of a Monte Carlo run (recovered samples)."""
+    fig = new_figure(8.0, 3.4)
+    ax1, ax2 = fig.subplots(1, 2)
+    ts = result.settling_time[np.isfinite(result.settling_time)]
+    ax1.hist(ts, bins=30, color="#4c72b0")
+    ax1.set_xlabel("settling time (s)")
+    ax1.set_ylabel("samples")
+    ax2.hist(result.peak_force[result.success], bins=30, color="#dd8452")
+    ax2.set_xlabel("peak |u| (N)")
+    ax2.set_ylabel("samples")
+    fig.suptitle(
+        f"{result.controller}: {result.success_rate:.1%} of {result.samples} plants "
+        f"(+-{result.spread:.0%} parameters) recovered"
+    )
+    return fig
+
+
+def plot_plan_tracking(
+    t_plan: np.ndarray,
+    x_plan: np.ndarray,
+    u_plan: np.ndarray,
+    traj: Trajectory,
+    u_max: float | None = None,
+    x_max: float | None = None,
+) -> Figure:
+    """A planned trajectory against the closed loop that tracked it, and the force with its limit.
+
+    ``t_plan`` (n,) s, ``x_plan`` (n, 6) planned states, ``u_plan`` (n,) planned forces (N);
+    ``u_max`` (N) and ``x_max`` (m) are drawn as dashed limits when given.
+    """
+    fig = new_figure(8, 8.5)
+    axes = _axes_column(fig, 4)
+    rows = ((0, "cart x (m)", x_max), (2, "theta1 (rad)", None), (4, "theta2 (rad)", None))
+    for ax, (i, label, limit) in zip(axes[:3], rows, strict=True):
+        ax.plot(t_plan, x_plan[:, i], "--", color="0.3", lw=1.5, label="plan")
+        ax.plot(traj.t, traj.x[:, i], color="tab:blue", lw=1.2, label="closed loop")
+        if limit is not None:
+            for sign in (-1, 1):
+                ax.axhline(sign * limit, color="tab:red", ls=":", lw=1)
+        ax.set_ylabel(label)
+    axes[0].legend(loc="best", fontsize="small")
+    ax = axes[3]
+    ax.plot(t_plan, u_plan, "--", color="0.3", lw=1.5, label="plan (feed-forward)")
+    ax.plot(traj.t, traj.u, color="tab:blue", lw=1.0, label="applied")
+    if u_max is not None:
+        for sign in (-1, 1):
+            ax.axhline(sign * u_max, color="tab:red", ls=":", lw=1, label="limit" if sign > 0 else None)
+    ax.set_ylabel("force u (N)")
+    ax.set_xlabel("time (s)")
+    ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def plot_pareto(
+    front: Any,
+    labels: Sequence[str],
+    designs: Mapping[str, Any] | None = None,
+    picked: int | None = None,
+    title: str = "Pareto front",
+) -> Figure:
+    """Pairwise scatter of a Pareto front, with named designs placed on the same axes.
+
+    Parameters
+    ----------
+    front : (m, k) objective values of the front points, k >= 2, in the units of ``labels``
+    labels : (k,) axis labels with units
+    designs : name -> (k,) values of other designs (e.g. the paper's), drawn as labelled
+        crosses; a design with a non-finite value (it fell) is listed in the title instead
+    picked : row of ``front`` to mark (the point written to tuned.toml), or None
+
+    One panel per pair of objectives (k (k - 1) / 2 panels).
+    """
+    F = np.asarray(front, dtype=float)
+    if F.ndim != 2 or F.shape[1] < 2 or F.shape[1] != len(labels) or len(F) == 0:
+        raise DipcontrolError(
+            f"front must be (m, k) with k = len(labels) >= 2 and m >= 1, "
+            f"got shape {F.shape} for {len(labels)} labels"
+        )
+    k = F.shape[1]
+    pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+    cols = min(3, len(pairs))
+    rows = -(-len(pairs) // cols)
+    fig = new_figure(max(6.0, 4.6 * cols), 4.2 * rows)
+    axes = np.atleast_1d(fig.subplots(rows, cols)).ravel()
+    placed = {name: np.asarray(v, dtype=float) for name, v in (designs or {}).items()}
+    failed = [name for name, v in placed.items() if not np.isfinite(v).all()]
+    for ax, (i, j) in zip(axes, pairs, strict=False):
+        order = np.argsort(F[:, i])
+        ax.plot(F[order, i], F[order, j], ".", color="tab:blue", ms=4, label="front")
+        if picked is not None:
+            ax.plot(
+                F[picked, i],
+                F[picked, j],
+                "o",
+                mfc="none",
+                mec="tab:red",
+                ms=10,
+                mew=2,
+                label=f"picked point {picked + 1}",
+            )
+        for name, v in placed.items():
+            if name in failed:
+                continue
+            ax.plot(v[i], v[j], "x", color="black", ms=7)
+            ax.annotate(name, (v[i], v[j]), textcoords="offset points", xytext=(4, 4), fontsize="x-small")
+        ax.set_xlabel(labels[i])
+        ax.set_ylabel(labels[j])
+        for c, set_scale in ((i, ax.set_xscale), (j, ax.set_yscale)):
+            shown = np.r_[F[:, c], [v[c] for n, v in placed.items() if n not in failed]]
+            if shown.min() > 0 and shown.max() > 100 * shown.min():
+                set_scale("log")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="x-small")
+    for ax in axes[len(pairs) :]:
+        ax.set_visible(False)
+    note = f"\nfell from the paper's x0, not shown: {', '.join(failed)}" if failed else ""
+    fig.suptitle(f"{title}: {len(F)} points{note}", fontsize="small")
+    return fig
+
+
+def plot_swingup_robustness(
+    summary: Mapping[str, Any], peak_force: np.ndarray, success: np.ndarray
+) -> Figure:
+    """The ten swing-up cases (peak |x| in m, peak |u| in N, against the limits) and the Monte Carlo.
+
+    ``summary`` is the dict of :func:`dipcontrol.analysis.swingup_robustness.swingup_robustness`;
+    ``peak_force`` (n,) N and ``success`` (n,) bool are its Monte Carlo rows.
+    """
+    fig = new_figure(10.0, 4.2)
+    ax1, ax2, ax3 = fig.subplots(1, 3)
+    cases = summary["cases"]
+    y = np.arange(len(cases))
+    colors = ["tab:green" if c["success"] else "tab:red" for c in cases]
+    for ax, key, limit, label in (
+        (ax1, "max_abs_x", summary["x_max"], "peak |x| (m)"),
+        (ax2, "max_abs_u", summary["u_max"], "peak |u| (N)"),
+    ):
+        ax.barh(y, [c[key] for c in cases], color=colors)
+        if limit is not None:
+            ax.axvline(limit, color="tab:red", ls=":", lw=1)
+        ax.set_xlabel(label)
+        ax.set_yticks(y)
+        ax.invert_yaxis()
+    ax1.set_yticklabels([c["case"] for c in cases], fontsize="small")
+    ax2.set_yticklabels([])
+    ax3.hist(
+        [peak_force[success], peak_force[~success]],
+        bins=20,
+        stacked=True,
+        color=["tab:green", "tab:red"],
+        label=["recovered", "failed"],
+    )
+    ax3.set_xlabel("peak |u| (N), Monte Carlo")
+    ax3.set_ylabel("plants")
+    ax3.legend(loc="best", fontsize="small")
+    mc = summary["monte_carlo"]
+    fig.suptitle(
+        f"swing-up robustness: {summary['cases_passed']} of {len(cases)} cases; "
+        f"{mc['success_rate']:.0%} of {mc['samples']} plants (+-{100 * mc['spread']:g} %)"
+    )
+    return fig

@@ -1,0 +1,171 @@
+"""Run a scenario end to end and write its results folder.
+
+``run_scenario`` designs the controller on the upright linearisation, simulates, evaluates and
+writes into ``out_dir``: the resolved ``scenario.toml`` (running it again reproduces the run),
+``metrics.json`` (with the solve-time statistics of an NMPC), ``trajectory.csv`` and, unless
+switched off, the plots, ``animation.gif`` and ``report.html``. Everything is written into a
+temporary folder first and moved into place at the end, so a failure leaves no half-written
+results; a non-empty ``out_dir`` is refused unless ``force`` is set.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from dipcontrol.analysis.evaluation import evaluate
+from dipcontrol.analysis.paper import PAPER_RESULTS
+from dipcontrol.control.contract import Controller
+from dipcontrol.control.nmpc import NMPC
+from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement
+from dipcontrol.estimation.output_feedback import LQG
+from dipcontrol.formats import dumps
+from dipcontrol.io.controller_spec import build_controller
+from dipcontrol.io.results import check_out_dir, staged_folder
+from dipcontrol.io.scenario import Scenario
+from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.sim import Trajectory, simulate
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """What a run produced: the design, the trajectory, the metrics and the files written."""
+
+    scenario: Scenario
+    linear: LinearModel
+    controller: Controller
+    trajectory: Trajectory
+    metrics: dict[str, Any]
+    out_dir: Path | None = None
+    files: list[str] = field(default_factory=list)
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, dipcontrol and its main dependencies."""
+    out = {"python": sys.version.split()[0]}
+    for dist in ("dipcontrol", "numpy", "scipy", "sympy", "control", "matplotlib", "numba"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def execute(scenario: Scenario) -> RunResult:
+    """Design, simulate and evaluate ``scenario`` (no files)."""
+    plant = DoublePendulumCart(scenario.params)
+    # the controller is designed on design_params when given (parameter mismatch)
+    lin = DoublePendulumCart(scenario.design_params or scenario.params).linearize()
+    ctrl = build_controller(
+        scenario.controller, lin, x_ref=scenario.x_ref, limits=(scenario.u_max, scenario.x_max)
+    )
+    target = plant.linearize() if scenario.plant == "linear" else plant
+    if scenario.engine == "mujoco":
+        from dipcontrol.interop import mujoco
+
+        traj = mujoco.simulate(
+            scenario.params,
+            ctrl,
+            scenario.x0,
+            scenario.t_final,
+            u_max=scenario.u_max,
+            x_max=scenario.x_max,
+            dt_out=scenario.dt_out,
+        )
+    else:
+        traj = simulate(
+            target,
+            ctrl,
+            scenario.x0,
+            scenario.t_final,
+            u_max=scenario.u_max,
+            x_max=scenario.x_max,
+            dt_out=scenario.dt_out,
+            method=scenario.method,
+            effects=scenario.rig,
+        )
+    metrics = evaluate(traj)
+    paper = PAPER_RESULTS.get(ctrl.name)
+    for name, row in metrics["signals"].items():
+        row["paper"] = paper[name] if paper else None
+    # the design's own poles (continuous or z-plane), else those of A - B K on the model; an
+    # NMPC's are those of the DLQR it equals without active constraints near upright (z-plane)
+    if isinstance(ctrl, NMPC):
+        poles = ctrl.lqr.poles
+    else:
+        poles = (
+            ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) else ctrl.closed_loop_poles(lin)
+        )
+    metrics.update(
+        {
+            "scenario": scenario.name,
+            "plant": scenario.plant,
+            "engine": scenario.engine,
+            "controller": ctrl.describe(),
+            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in poles],
+            "linear_model": lin.to_dict(),
+            "versions": versions(),
+        }
+    )
+    recorded = traj.inputs["controller"]
+    if "solve_stats" in recorded:  # per-step solve times of an optimising controller (ms)
+        metrics["solve_time"] = recorded["solve_stats"]
+    return RunResult(scenario, lin, ctrl, traj, metrics)
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    plots: bool = True,
+    animation: bool = True,
+    report: bool = True,
+    formats: tuple[str, ...] = ("png",),
+    fps: int = 30,
+    speed: float = 1.0,
+    dpi: int = 100,
+    command: str | None = None,
+    mp4: bool = False,
+) -> RunResult:
+    """Execute ``scenario`` and write its results into ``out_dir`` (see module docstring).
+
+    ``command`` is the command line recorded in metrics.json (the CLI passes the one it was
+    given); None records ``dipcontrol run --config OUT_DIR/scenario.toml``, which reproduces
+    the run. Nothing here reads ``sys.argv``.
+    """
+    out_dir = check_out_dir(out_dir, force)
+    result = execute(scenario)
+    # without the caller's command line, the command that reproduces the run from its files
+    result.metrics["command"] = command or "dipcontrol run --config " + shlex.quote(
+        str(out_dir / "scenario.toml")
+    )
+    with staged_folder(out_dir) as tmp:
+        (tmp / "scenario.toml").write_text(scenario.to_toml(result.controller), encoding="utf-8")
+        (tmp / "metrics.json").write_text(dumps(result.metrics), encoding="utf-8")
+        result.trajectory.to_csv(str(tmp / "trajectory.csv"))
+        plant = DoublePendulumCart(scenario.params)
+        if plots:
+            from dipcontrol.viz.plots import write_plots
+
+            write_plots(result.trajectory, tmp, formats=formats, dpi=dpi, plant=plant)
+        if animation:
+            from dipcontrol.viz.animation import Animator
+
+            animator = Animator(result.trajectory, plant, fps=fps, speed=speed, dpi=dpi)
+            animator.save_gif(tmp / "animation.gif")
+            if mp4:
+                animator.save_mp4(tmp / "animation.mp4")
+        if report:
+            from dipcontrol.viz.report import build_report
+
+            build_report(tmp)
+        files = sorted(p.name for p in tmp.iterdir())
+    return RunResult(
+        result.scenario, result.linear, result.controller, result.trajectory, result.metrics, out_dir, files
+    )
