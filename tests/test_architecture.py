@@ -109,7 +109,13 @@ def _cycles() -> list[list[str]]:
 #: a layer the graph must have no cycle (test_no_import_cycle). The package ``dipcontrol`` itself
 #: (the short public surface, and the aliases of the old paths) sits on top.
 LAYERS: list[tuple[str, ...]] = [
-    ("dipcontrol.errors", "dipcontrol.validation", "dipcontrol.formats", "dipcontrol.lazy"),
+    (
+        "dipcontrol.errors",
+        "dipcontrol.validation",
+        "dipcontrol.formats",
+        "dipcontrol.lazy",
+        "dipcontrol.blas",
+    ),
     ("dipcontrol.model",),
     ("dipcontrol.control", "dipcontrol.estimation"),
     ("dipcontrol.sim",),

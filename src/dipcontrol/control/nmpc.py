@@ -64,9 +64,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
 from dipcontrol import validation as check
+from dipcontrol.blas import one_blas_thread
 from dipcontrol.control.state_feedback import DLQR, DesignError, check_weights
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.params import Params
@@ -399,7 +399,7 @@ class NMPC:
         sqp_it = qp_it = 0
         try:
             # one BLAS thread: on a busy machine a threaded GEMM of the condensing stalls (10x)
-            with _blas_threads().limit(limits=1, user_api="blas"), np.errstate(all="ignore"):
+            with one_blas_thread(), np.errstate(all="ignore"):
                 if self.solver in QP_SOLVERS:
                     ok, status, sqp_it, qp_it = self._sqp(x, Xr, Ur, iters)
                 else:
@@ -552,12 +552,6 @@ class NMPC:
 
 
 # ---------------------------------------------------------------------- CasADi builders
-
-
-@functools.cache
-def _blas_threads() -> ThreadpoolController:
-    """The process's BLAS pools, inspected once (threadpool_limits would inspect every call)."""
-    return ThreadpoolController()
 
 
 def _rk4(f: Any, x: Any, u: Any, p: Any, h: Any, substeps: int) -> Any:

@@ -45,8 +45,8 @@ from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import ThreadpoolController
 
+from dipcontrol.blas import one_blas_thread
 from dipcontrol.errors import DipcontrolError
 
 _EPS = np.finfo(float).eps
@@ -117,7 +117,7 @@ def _batch_kernel(func: Callable[..., _Result]) -> Callable[..., _Result]:
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> _Result:
-        with _blas_threads().limit(limits=1, user_api="blas"), np.errstate(all="ignore"):
+        with one_blas_thread(), np.errstate(all="ignore"):
             return func(*args, **kwargs)
 
     return wrapper
@@ -149,12 +149,6 @@ def _eig_rows(H: NDArray) -> tuple[NDArray, NDArray]:
     w1, V1 = np.linalg.eig(H[:half])
     w2, V2 = future.result()
     return np.concatenate((w1, w2)), np.concatenate((V1, V2))
-
-
-@functools.cache
-def _blas_threads() -> ThreadpoolController:
-    """The process's BLAS thread pools, inspected once (a fresh inspection costs ~0.2 ms)."""
-    return ThreadpoolController()
 
 
 @_batch_kernel

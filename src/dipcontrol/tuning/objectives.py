@@ -83,18 +83,17 @@ Requirements and failures, as one number any optimiser can rank (``Scores.value`
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import ThreadpoolController
 
 from dipcontrol import validation as check
 from dipcontrol.analysis.equal_tilt import bisect_recovery, recovery_bracket
 from dipcontrol.analysis.evaluation import OVERSHOOT_LIMIT, SETTLING_LIMIT
+from dipcontrol.blas import one_blas_thread
 from dipcontrol.control.presets import PAPER_X0, paper_setpoint
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.linear import LinearModel
@@ -287,7 +286,7 @@ class Objective:
         sampled response are tiny, and on OpenBLAS's threads they stalled many times over
         while another job held the other core; ``benchmarks/bench_tuning.py`` prints both.
         """
-        with _blas().limit(limits=1, user_api="blas"):
+        with one_blas_thread():
             return self._score(Q, R)
 
     def _score(self, Q: ArrayLike, R: ArrayLike) -> Scores:
@@ -401,12 +400,6 @@ class Objective:
                 )
             terms.update(max_equal_tilt_deg=tilt, neg_max_equal_tilt_deg=-tilt)
         return terms, ~(completed | missed_angle), violation
-
-
-@functools.cache
-def _blas() -> ThreadpoolController:
-    """The process's BLAS pools, inspected once (threadpool_limits would inspect every call)."""
-    return ThreadpoolController()
 
 
 def equal_tilt_recovery(
