@@ -15,7 +15,10 @@ from dipcontrol.control.state_feedback import DLQR
 from dipcontrol.errors import ConfigError
 
 gym = pytest.importorskip("gymnasium", reason="the gym extra is not installed")
-pytest.importorskip("mujoco", reason="the mujoco extra is not installed")
+#: The tests of the MuJoCo adapter; the rest run with Gymnasium alone.
+needs_mujoco = pytest.mark.skipif(
+    importlib.util.find_spec("mujoco") is None, reason="the mujoco extra is not installed"
+)
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
@@ -102,6 +105,22 @@ def test_termination_and_reward_terms():
         ControllerPolicy(DLQR(DoublePendulumCart().linearize(), [1] * 6, 1, 0.01), StateObservation(), 0.02)
 
 
+def test_a_link_exactly_at_the_fall_angle_has_fallen_as_in_simulate():
+    """The env's verdict is sim.outcome.classify's: ``|theta| >= fall_angle (1 - 1e-9)`` has
+    fallen (until 0.1 the env needed ``> fall_angle``, so a link exactly at it went on)."""
+    x0 = {"x0": [0, 0, 0.3, 0, 0.3, 0]}
+    probe = DoublePendulumCartEnv(dt=0.05)
+    probe.reset(options=x0)
+    obs, *_ = probe.step(np.array([0.0], np.float32))
+    edge = max(abs(obs[2]), abs(obs[4]))  # where the links are after one step
+    for fall_angle, fallen in ((edge, True), (edge * (1 + 2e-9), False)):
+        env = DoublePendulumCartEnv(dt=0.05, fall_angle=fall_angle)
+        env.reset(options=x0)
+        again, _, terminated, _, info = env.step(np.array([0.0], np.float32))
+        assert np.array_equal(again, obs)
+        assert terminated is fallen and (info.get("status") == "fell") is fallen
+
+
 def test_render_draws_the_plant():
     env = gym.make(ENV_ID, render_mode="rgb_array")
     env.reset(seed=0)
@@ -128,6 +147,7 @@ def test_a_dipcontrol_dlqr_balances_its_own_env():
     assert np.abs(obs).max() < 1e-3
 
 
+@needs_mujoco
 def test_adapter_reads_the_state_mujoco_holds():
     env = gym.make("InvertedDoublePendulum-v5")
     adapter = InvertedDoublePendulumAdapter.from_env(env)
@@ -143,6 +163,7 @@ def test_adapter_reads_the_state_mujoco_holds():
 
 
 @pytest.mark.slow
+@needs_mujoco
 def test_dlqr_from_params_from_model_balances_gymnasium_inverted_double_pendulum():
     spec = importlib.util.spec_from_file_location("gym_example", EXAMPLE)
     example = importlib.util.module_from_spec(spec)

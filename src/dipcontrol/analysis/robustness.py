@@ -22,9 +22,9 @@ import numpy as np
 
 from dipcontrol import validation as check
 from dipcontrol.analysis.equal_tilt import max_equal_tilt
+from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.control.presets import PAPER_X0
 from dipcontrol.control.state_feedback import StateFeedback
-from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.params import Params
 from dipcontrol.sim.outcome import recovered, settling_bands
@@ -33,11 +33,18 @@ from dipcontrol.sim.outcome import recovered, settling_bands
 PERTURBED = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "b0", "b1", "b2")
 
 
-def batch_law(controller: StateFeedback | TimeVaryingFeedback) -> dict[str, Any]:
-    """The keyword arguments of ``simulate_batch`` that give it ``controller``'s law."""
-    if isinstance(controller, TimeVaryingFeedback):
-        return {"K": None, "feedback": controller}
-    return {"K": controller.K[0], "x_ref": controller.x_ref, "u_eq": controller.u_eq}
+def batch_law(controller: Controller) -> dict[str, Any]:
+    """The keyword arguments of ``simulate_batch`` that give it ``controller``'s law.
+
+    ConfigError for a controller that is no affine state-feedback law (LQG, NMPC, a schedule).
+    """
+    law = require_controller(controller).linear_law()
+    if law is None:
+        raise ConfigError(
+            f"the batch analyses run a state-feedback law (a gain or a time-varying feedback); "
+            f"{controller.name} ({type(controller).__name__}) is none: use dipcontrol.simulate run by run"
+        )
+    return law
 
 
 def _check_rows(rows: int, t_final: float, dt: float, what: str, fix: str) -> None:

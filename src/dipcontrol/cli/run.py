@@ -18,7 +18,6 @@ from dipcontrol.cli.common import (
     params_from_args,
     signal_table,
 )
-from dipcontrol.control.nmpc import NMPC
 from dipcontrol.errors import ConfigError
 from dipcontrol.io.results import default_out_dir
 from dipcontrol.io.scenario import ENGINES, Scenario, rig_from_dict
@@ -168,11 +167,11 @@ def run(args: argparse.Namespace) -> int:
 def summary(result: RunResult) -> str:
     """The human-readable table ``dipcontrol run`` prints."""
     m, s, ctrl = result.metrics, result.scenario, result.controller
-    if isinstance(ctrl, NMPC):
-        st = m["solve_time"]
+    if "solve_time" in m:  # an optimising controller: its design and solve times, no gain
+        st, d = m["solve_time"], m["controller"]
         design = (
-            f"NMPC: horizon {ctrl.horizon} x {ctrl.sample_time * 1e3:g} ms, solver {ctrl.solver}, "
-            f"{ctrl.max_iter} SQP iteration(s) per step; solve time median {st['median_ms']:.2f} ms, "
+            f"NMPC: horizon {d['horizon']} x {d['sample_time'] * 1e3:g} ms, solver {d['solver']}, "
+            f"{d['max_iter']} SQP iteration(s) per step; solve time median {st['median_ms']:.2f} ms, "
             f"p95 {st['p95_ms']:.2f} ms, max {st['max_ms']:.2f} ms ({st['over_period']} of "
             f"{st['steps']} steps over the period, {st['fallbacks']} fallbacks)"
         )

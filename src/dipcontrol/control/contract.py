@@ -32,6 +32,17 @@ State order and units everywhere: ``x = [x, xdot, theta1, theta1dot, theta2, the
 ``weights``
     ``(Q (6, 6), R)`` the controller was designed with, the default weights of the run's
     quadratic cost; None when it has none.
+``closed_loop_poles(model)``
+    The closed-loop poles: the design's own where it has them (LQR and pole placement:
+    continuous time; DLQR, LQG of a sampled design and NMPC: the z-plane poles of the design,
+    an NMPC's being those of the DLQR it equals near upright with no constraint active), else
+    the eigenvalues of ``A - B K`` on the linear ``model`` (a plain gain, the end gain of a
+    time-varying law, 0 for an open loop: the poles of A).
+``linear_law()``
+    The affine law ``u = u_ff(t) - K(t) (x - x_ref(t))`` the controller is, as the keyword
+    arguments of :func:`dipcontrol.sim.batch.simulate_batch` (``K``, ``x_ref``, ``u_eq`` for a
+    constant gain, ``feedback`` for a time-varying one), or None when it is no such law (an
+    estimator in the loop, an optimisation per step, a schedule).
 ``with_setpoint(x_ref)``
     The same design tracking another set-point (6,).
 ``describe()``
@@ -44,8 +55,11 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from dipcontrol.errors import ConfigError
+
 if TYPE_CHECKING:
     from dipcontrol.estimation.kalman import Estimator
+    from dipcontrol.model.linear import LinearModel
 
 
 @runtime_checkable
@@ -71,6 +85,23 @@ class Controller(Protocol):
 
     def __call__(self, t: float, x: np.ndarray) -> float | np.ndarray: ...
 
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray: ...
+
+    def linear_law(self) -> dict[str, Any] | None: ...
+
     def with_setpoint(self, x_ref: Any) -> Controller: ...
 
     def describe(self) -> dict[str, Any]: ...
+
+
+def require_controller(controller: Any, hint: str = "") -> Controller:
+    """``controller`` itself if it follows :class:`Controller`, else one ConfigError line.
+
+    ``hint`` (optional) ends the message with what to do instead.
+    """
+    if not isinstance(controller, Controller):
+        raise ConfigError(
+            f"controller {type(controller).__name__} does not follow the controller contract "
+            f"(dipcontrol.control.contract.Controller){'; ' + hint if hint else ''}"
+        )
+    return controller

@@ -69,6 +69,7 @@ from dipcontrol import validation as check
 from dipcontrol.blas import one_blas_thread
 from dipcontrol.control.state_feedback import DLQR, DesignError, check_weights
 from dipcontrol.errors import ConfigError
+from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 
@@ -285,6 +286,14 @@ class NMPC:
             self.jit,
             self.name,
         )
+
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
+        """The z-plane poles of the DLQR it equals near upright with no constraint active."""
+        return self.lqr.poles
+
+    def linear_law(self) -> None:
+        """None: the force comes from an optimisation at every sample."""
+        return None
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: design, solver and the statistics of the last run."""

@@ -18,7 +18,7 @@ import scipy.linalg
 
 from dipcontrol import validation as check
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 
 class DesignError(DipcontrolError):
@@ -126,6 +126,8 @@ class StateFeedback:
 
     #: State feedback: the loop passes the (measured) state itself.
     estimator: ClassVar[None] = None
+    #: The design's own closed-loop poles (set by LQR, DLQR and PolePlacement); None for a gain.
+    poles: ClassVar[np.ndarray | None] = None
 
     @property
     def weights(self) -> tuple[np.ndarray, float] | None:
@@ -160,9 +162,13 @@ class StateFeedback:
         return other
 
     def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
-        """Eigenvalues of A - B K on ``model`` (continuous-time), sorted by real part."""
-        eig = np.linalg.eigvals(model.A - model.B @ self.K)
-        return eig[np.lexsort((eig.imag, eig.real))]
+        """The design's poles (``poles``), else the eigenvalues of A - B K on ``model``
+        (continuous time), sorted by real part."""
+        return self.poles if self.poles is not None else sorted_eigenvalues(model.A - model.B @ self.K)
+
+    def linear_law(self) -> dict[str, Any]:
+        """``simulate_batch``'s keywords for this law: ``K`` (6,), ``x_ref`` (6,), ``u_eq`` (N)."""
+        return {"K": self.K[0], "x_ref": self.x_ref, "u_eq": self.u_eq}
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (type, name, gain, set-point and design inputs)."""
@@ -231,8 +237,7 @@ class DLQR(StateFeedback):
         K = np.linalg.solve(Rm + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
         _check_riccati_residual(Ad.T @ S @ Ad - S - Ad.T @ S @ Bd @ K + Qm, S)
         _init_design(self, K, x_ref, name, model, dt, S=S, Q=Qm, R=Rm, Ad=Ad, Bd=Bd)
-        eig = np.linalg.eigvals(Ad - Bd @ self.K)
-        object.__setattr__(self, "poles", eig[np.lexsort((eig.imag, eig.real))])
+        object.__setattr__(self, "poles", sorted_eigenvalues(Ad - Bd @ self.K))
 
     @property
     def weights(self) -> tuple[np.ndarray, float]:

@@ -15,6 +15,7 @@ import numpy as np
 
 from dipcontrol import validation as check
 from dipcontrol.control.state_feedback import DesignError, StateFeedback
+from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -152,6 +153,14 @@ class TimeVaryingFeedback:
             self.t, self.K, self.u_ff, self.x_plan + delta, self.sample_time, self.name
         )
 
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
+        """Eigenvalues of A - B K of the end gain on ``model`` (the catch), sorted by real part."""
+        return sorted_eigenvalues(model.A - model.B @ self.K[-1])
+
+    def linear_law(self) -> dict[str, Any]:
+        """``simulate_batch``'s keywords for this law: the shared ``feedback`` (itself)."""
+        return {"K": None, "feedback": self}
+
     def describe(self) -> dict[str, Any]:
         """JSON-ready summary (type, name, knots, time span, end set-point, sample time)."""
         return {
@@ -195,6 +204,14 @@ class OpenLoop:
 
     def with_setpoint(self, x_ref: Any) -> OpenLoop:
         return OpenLoop(self.force, np.array(x_ref, dtype=float), self.name, self.sample_time)
+
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
+        """The open loop's poles: the eigenvalues of A on ``model``, sorted by real part."""
+        return sorted_eigenvalues(model.A)
+
+    def linear_law(self) -> None:
+        """None: a force schedule is no state-feedback law."""
+        return None
 
     def describe(self) -> dict[str, Any]:
         force = "schedule" if callable(self.force) else float(self.force)

@@ -33,6 +33,7 @@ import numpy as np
 from dipcontrol import validation as check
 from dipcontrol.control.state_feedback import DesignError
 from dipcontrol.estimation.kalman import check_noise
+from dipcontrol.model.integration import rk4_step
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 
@@ -111,13 +112,12 @@ class ExtendedKalmanFilter:
         u = float(u)
         Ad = transition_matrix(self._plant.linearize(x, u).A, self.sample_time)
         h = self.sample_time / self._n_sub
-        f = self._plant.dynamics
+
+        def f(t: float, z: np.ndarray) -> np.ndarray:  # the force held over the sample
+            return self._plant.dynamics(z, u)
+
         for _ in range(self._n_sub):
-            k1 = f(x, u)
-            k2 = f(x + h / 2 * k1, u)
-            k3 = f(x + h / 2 * k2, u)
-            k4 = f(x + h * k3, u)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x = rk4_step(f, 0.0, x, h)
         P = Ad @ self.P @ Ad.T + self.W * self.sample_time
         self.P = (P + P.T) / 2
         return x

@@ -32,7 +32,7 @@ from dipcontrol.control.state_feedback import (
     unreached_unstable_modes,
     zoh,
 )
-from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 #: Largest Riccati residual accepted, relative to the largest term of the equation.
 RICCATI_RTOL = 1e-6
@@ -315,11 +315,6 @@ def _stable_poles(matrix: np.ndarray, continuous: bool) -> np.ndarray:
             f"{worst:.3g}); W is too small against V for an unstable mode"
         )
     return poles
-
-
-def sorted_eigenvalues(matrix: np.ndarray) -> np.ndarray:
-    eig = np.linalg.eigvals(matrix)
-    return eig[np.lexsort((eig.imag, eig.real))]
 
 
 def freeze_fields(obj: Any, **fields: Any) -> None:

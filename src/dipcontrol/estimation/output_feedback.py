@@ -24,8 +24,8 @@ from dipcontrol.estimation.kalman import (
     Estimator,
     KalmanFilter,
     freeze_fields,
-    sorted_eigenvalues,
 )
+from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -139,6 +139,14 @@ class LQG:
         A, B, LC = est.model.A, est.model.B, est.L @ C
         return np.block([[A, -B @ K], [LC, A - B @ K - LC]])
 
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
+        """The design's poles (``poles``: regulator and estimator together)."""
+        return self.poles
+
+    def linear_law(self) -> None:
+        """None: the law acts on an estimate, which the batch kernel does not run."""
+        return None
+
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: type "lqg", gains K and L, noise W and V, the parts' types."""
         ctrl, est = self.controller.describe(), self.estimator.describe()
@@ -199,6 +207,14 @@ class OutputFeedback:
 
     def with_setpoint(self, x_ref: Any) -> OutputFeedback:
         return OutputFeedback(self.law.with_setpoint(x_ref), self.estimator, self.name)
+
+    def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
+        """The poles of the state law on ``model`` (the estimator's are not included)."""
+        return self.law.closed_loop_poles(model)
+
+    def linear_law(self) -> None:
+        """None: the law acts on an estimate, which the batch kernel does not run."""
+        return None
 
     def describe(self) -> dict[str, Any]:
         law, est = self.law.describe(), self.estimator.describe()

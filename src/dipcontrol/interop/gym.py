@@ -49,10 +49,11 @@ try:
 except ImportError:  # pragma: no cover - the gym extra is absent
     raise ImportError("dipcontrol.interop.gym needs gymnasium: pip install 'dipcontrol[gym]'") from None
 
-from dipcontrol.control.contract import Controller
+from dipcontrol.control.contract import Controller, require_controller
+from dipcontrol.model.integration import rk4_step
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
-from dipcontrol.sim.closed_loop import DIVERGED, rk4_step
+from dipcontrol.sim.outcome import classify
 from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.trajectory import Trajectory
 from dipcontrol.viz.animation import Animator
@@ -187,12 +188,11 @@ class DoublePendulumCartEnv(gymnasium.Env):
                 x = rk4_step(lambda t, z: self.plant.dynamics(z, u), self.t, x, h)
         self.t += self.dt
         self.state = x
-        fell = not (abs(x[2]) <= self.fall_angle and abs(x[4]) <= self.fall_angle)
-        left = not abs(x[0]) <= self.x_max
-        diverged = not (np.all(np.isfinite(x)) and np.abs(x).max() < DIVERGED)
-        terminated = bool(fell or left or diverged)
+        failure = classify(x, self.fall_angle, self.x_max)
+        terminated = failure is not None
+        diverged = terminated and failure[0] == "diverged"
         if terminated:
-            self._status = "diverged" if diverged else "fell" if fell else "left_track"
+            self._status = failure[0]
         e = x - self.x_ref
         state_cost = self.dt * float(e @ self.Q @ e) if not diverged else math.inf
         control_cost = self.dt * self.R * u * u
@@ -321,11 +321,7 @@ class ControllerPolicy:
     """
 
     def __init__(self, controller: Controller, adapter: EnvAdapter, dt: float) -> None:
-        if not isinstance(controller, Controller):
-            raise ConfigError(
-                f"controller {type(controller).__name__} does not follow the "
-                "controller contract (dipcontrol.control.contract.Controller)"
-            )
+        require_controller(controller)
         if controller.estimator is not None:
             raise ConfigError("ControllerPolicy runs state feedback (not an LQG)")
         st = controller.sample_time

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dipcontrol.control.contract import Controller
+from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
@@ -502,11 +502,7 @@ def simulate(
     needs the fixed-step loop of :func:`dipcontrol.simulate`.
     """
     mujoco = _mujoco()
-    if not isinstance(controller, Controller):
-        raise ConfigError(
-            f"controller {type(controller).__name__} does not follow the controller "
-            "contract (dipcontrol.control.contract.Controller)"
-        )
+    require_controller(controller)
     if controller.estimator is not None:
         raise ConfigError("the MuJoCo engine runs state feedback; simulate an LQG with dipcontrol.simulate")
     if isinstance(plant, Params):

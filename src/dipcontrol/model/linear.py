@@ -63,8 +63,7 @@ class LinearModel:
 
     def poles(self) -> np.ndarray:
         """Open-loop poles (eigenvalues of A), sorted by real part."""
-        eig = np.linalg.eigvals(self.A)
-        return eig[np.lexsort((eig.imag, eig.real))]
+        return sorted_eigenvalues(self.A)
 
     def controllability_matrix(self) -> np.ndarray:
         """[B, AB, ..., A^(n-1) B], shape (n, n m)."""
@@ -118,3 +117,9 @@ class LinearModel:
             "controllability_condition": self.controllability_condition(),
             "observable": self.is_observable(),
         }
+
+
+def sorted_eigenvalues(matrix: np.ndarray) -> np.ndarray:
+    """Eigenvalues of a square matrix, sorted by real part, then by imaginary part."""
+    eig = np.linalg.eigvals(matrix)
+    return eig[np.lexsort((eig.imag, eig.real))]

@@ -1,12 +1,11 @@
-"""One closed loop: validated inputs, right-hand side, terminal events, the record, one RK4 step.
+"""One closed loop: validated inputs, right-hand side, terminal events and the record.
 
 :class:`ClosedLoop` is what both paths of :func:`dipcontrol.simulate` share: the continuous
 reference path (:mod:`.continuous`, DOP853) and the fixed-step loop (:mod:`.sampled`). It holds
 the validated inputs of a run, integrates ``dx/dt = f(x, u)`` together with the cost integrals
 (``effort = int u^2 dt``, ``itse = int t e'We dt``, ``quadratic = int e'Qe + R u^2 dt``,
 ``e = x - x_ref``) as extra states, stops on a fall, a track exit, divergence or the wall-time
-budget, and assembles the :class:`~.trajectory.Trajectory`. :func:`rk4_step` is the one
-fixed step of every Python loop (the compiled batch kernel has its own, cross-checked against it).
+budget, and assembles the :class:`~.trajectory.Trajectory`.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from dipcontrol.control.contract import Controller
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.plant import DoublePendulumCart
-from dipcontrol.sim.outcome import final_status
+from dipcontrol.sim.outcome import DIVERGENCE_LIMIT, classify, final_status
 from dipcontrol.sim.trajectory import Trajectory, output_grid
 
 #: e^2 of the paper's eq. (30): cart error, theta1 and theta2 (rad) with unit weights (the
@@ -31,8 +30,6 @@ from dipcontrol.sim.trajectory import Trajectory, output_grid
 PAPER_ERROR_WEIGHT = np.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
 PAPER_ERROR_WEIGHT.setflags(write=False)
 
-#: Any state entry beyond this magnitude (m, m/s, rad, rad/s) ends the run as "diverged".
-DIVERGED = 1e4
 #: Output samples one run may record (a (n, 6) float array each, plus the force).
 MAX_OUTPUT_SAMPLES = 50_000_000
 
@@ -43,15 +40,6 @@ class WallTimeError(Exception):
     """Raised from the right-hand side when the run's wall-time budget is spent."""
 
     message = "the wall-time budget ran out (stiff or diverging run)"
-
-
-def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray, h: float) -> np.ndarray:
-    """One classical Runge-Kutta step of ``dz/dt = f(t, z)`` from ``(t, z)`` over ``h`` (s)."""
-    k1 = f(t, z)
-    k2 = f(t + h / 2, z + h / 2 * k1)
-    k3 = f(t + h / 2, z + h / 2 * k2)
-    k4 = f(t + h, z + h * k3)
-    return z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _cost_weights(Q: Any, R: Any, W: Any) -> tuple[np.ndarray, float, np.ndarray]:
@@ -190,19 +178,18 @@ class ClosedLoop:
         if self.x_max is not None:
             x_max = self.x_max
             fns.append(lambda t, z: x_max - abs(z[0]))
-        fns.append(lambda t, z: 1.0 if np.all(np.isfinite(z)) and np.abs(z[:6]).max() < DIVERGED else -1.0)
+        fns.append(
+            lambda t, z: 1.0 if np.all(np.isfinite(z)) and np.abs(z[:6]).max() < DIVERGENCE_LIMIT else -1.0
+        )
         for f in fns:
             f.terminal, f.direction = True, -1
         return fns
 
     def classify(self, z: np.ndarray) -> tuple[str, str]:
-        """Status and message of a run stopped by an event at state z."""
-        if not np.all(np.isfinite(z)) or np.abs(z[:6]).max() >= DIVERGED * (1 - 1e-9):
-            return "diverged", f"the state became non-finite or passed {DIVERGED:g} (SI units)"
-        if self.fall_angle is not None and max(abs(z[2]), abs(z[4])) >= self.fall_angle * (1 - 1e-9):
-            which = 1 if abs(z[2]) >= abs(z[4]) else 2
-            return "fell", f"link {which} passed {np.rad2deg(self.fall_angle):.0f} deg from upright"
-        return "left_track", f"the cart left the track |x| <= {self.x_max} m"
+        """Status and message of a run stopped by an event at state z (:func:`~.outcome.classify`)."""
+        failure = classify(z, self.fall_angle, self.x_max)
+        # an event fires only past an edge, so classify finds it; the track is the one left
+        return failure or ("left_track", f"the cart left the track |x| <= {self.x_max} m")
 
     def finish(
         self,

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.control.contract import Controller
+from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError
 from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT, ClosedLoop, Plant
 from dipcontrol.sim.continuous import run_continuous
@@ -61,12 +61,9 @@ def simulate(
     error_weight : (6,) diagonal of W in the ITSE term (default the paper's e^2)
     effects : non-ideal effects of a real rig (sampling, noise, quantisation, delay, actuator lag)
     """
-    if not isinstance(controller, Controller):
-        raise ConfigError(
-            f"controller {type(controller).__name__} does not follow the controller "
-            "contract (dipcontrol.control.contract.Controller); wrap a plain force or "
-            "schedule in dipcontrol.control.time_varying.OpenLoop"
-        )
+    require_controller(
+        controller, "wrap a plain force or schedule in dipcontrol.control.time_varying.OpenLoop"
+    )
     if method not in ("dop853", *METHODS):
         raise ConfigError(f"unknown method {method!r}; use dop853, rk4 or euler")
     loop = ClosedLoop.build(

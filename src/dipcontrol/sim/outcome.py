@@ -9,6 +9,10 @@ plots, reports):
 - **settling time, band** (``SETTLING_DEFINITIONS["band"]``): the last entry into a fixed band
   about the set-point, :func:`settling_bands` (2 % of the cart step, 0.5 deg for the angles),
   :func:`band_settling_times`. Tuning, Monte Carlo and the batch kernel use it.
+- **fell**, **left_track**, **diverged** (a run's failures, :func:`classify`): a link at or past
+  ``fall_angle`` from upright, the cart at or past ``|x| = x_max``, or a state that is not finite
+  or reaches ``DIVERGENCE_LIMIT`` in any entry; each edge within a relative ``EDGE_TOL`` counts
+  as reached (an event located by root finding lands on it to rounding).
 - **stabilized** (a run's final status, :func:`final_status`): over the last ``SETTLE_WINDOW``
   s the cart is within ``CART_TOL`` of its set-point and both angles within ``ANGLE_TOL``.
 - **recovered** (region of attraction, Monte Carlo, :func:`recovered`): the run did not fail
@@ -39,6 +43,31 @@ SETTLING_DEFINITIONS = {
 }
 
 _SIGNALS = (0, 2, 4)  # cart, theta1, theta2 in the state
+
+#: The failures, in the order a state is checked for them (the batch kernel's codes 1, 2, 3
+#: name them in the order FELL, LEFT_TRACK, DIVERGED; see ``dipcontrol.sim.batch``).
+FAILURES = ("fell", "left_track", "diverged")
+#: Any state entry beyond this magnitude (m, m/s, rad, rad/s) ends the run as "diverged".
+DIVERGENCE_LIMIT = 1e4
+#: Relative tolerance of the edges: ``|theta| >= fall_angle (1 - EDGE_TOL)`` has fallen.
+EDGE_TOL = 1e-9
+
+
+def classify(x: NDArray, fall_angle: float | None, x_max: float | None) -> tuple[str, str] | None:
+    """The failure of state ``x`` (6,) as ``(status, why)``, or None if it has not failed.
+
+    Divergence is checked first, then a fall (link 1 or 2 at or past ``fall_angle`` rad from
+    upright; None: never), then the track (``|x| >= x_max`` m; None: no track limit).
+    """
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x[:6])) or np.abs(x[:6]).max() >= DIVERGENCE_LIMIT * (1 - EDGE_TOL):
+        return "diverged", f"the state became non-finite or passed {DIVERGENCE_LIMIT:g} (SI units)"
+    if fall_angle is not None and max(abs(x[2]), abs(x[4])) >= fall_angle * (1 - EDGE_TOL):
+        which = 1 if abs(x[2]) >= abs(x[4]) else 2
+        return "fell", f"link {which} passed {np.rad2deg(fall_angle):.0f} deg from upright"
+    if x_max is not None and abs(x[0]) >= x_max * (1 - EDGE_TOL):
+        return "left_track", f"the cart left the track |x| <= {x_max} m"
+    return None
 
 
 def final_status(t: NDArray, x: NDArray, x_ref: NDArray, t_final: float) -> tuple[str, str]:

@@ -4,7 +4,7 @@ One loop serves every fixed-step run: plain RK4 or Euler with the controller upd
 step, a sampled controller, the rig effects of :class:`~.effects.RigEffects` and LQG. It runs
 at the controller period ``Ts`` (the rig's ``sample_time``, else the controller's, else the
 step ``dt``); between samples the plant is integrated with ``n_sub = ceil(Ts / dt)`` steps of
-``h = Ts / n_sub`` by :func:`~.closed_loop.rk4_step` (or Euler), the force held or, with an
+``h = Ts / n_sub`` by :func:`~dipcontrol.model.integration.rk4_step` (or Euler), the force held or, with an
 actuator lag, the applied force ``f`` following ``tau df/dt = u_cmd - f`` as an extra state.
 The last step is shortened to end at ``t_final`` exactly.
 
@@ -36,7 +36,8 @@ import numpy as np
 
 from dipcontrol import validation as check
 from dipcontrol.errors import ConfigError
-from dipcontrol.sim.closed_loop import ClosedLoop, WallTimeError, rk4_step
+from dipcontrol.model.integration import rk4_step
+from dipcontrol.sim.closed_loop import ClosedLoop, WallTimeError
 from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.trajectory import Trajectory
 

@@ -20,9 +20,6 @@ from typing import Any
 from dipcontrol.analysis.evaluation import evaluate
 from dipcontrol.analysis.paper import PAPER_RESULTS
 from dipcontrol.control.contract import Controller
-from dipcontrol.control.nmpc import NMPC
-from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement
-from dipcontrol.estimation.output_feedback import LQG
 from dipcontrol.formats import dumps
 from dipcontrol.io.controller_spec import build_controller
 from dipcontrol.io.results import check_out_dir, staged_folder
@@ -93,14 +90,7 @@ def execute(scenario: Scenario) -> RunResult:
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
         row["paper"] = paper[name] if paper else None
-    # the design's own poles (continuous or z-plane), else those of A - B K on the model; an
-    # NMPC's are those of the DLQR it equals without active constraints near upright (z-plane)
-    if isinstance(ctrl, NMPC):
-        poles = ctrl.lqr.poles
-    else:
-        poles = (
-            ctrl.poles if isinstance(ctrl, (LQR, DLQR, PolePlacement, LQG)) else ctrl.closed_loop_poles(lin)
-        )
+    poles = ctrl.closed_loop_poles(lin)  # the design's own, else those of A - B K (the contract)
     metrics.update(
         {
             "scenario": scenario.name,
