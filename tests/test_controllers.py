@@ -9,7 +9,8 @@ import scipy.linalg
 
 from dipcontrol import LinearModel
 from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_POLES, controller_preset
-from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, PolePlacement, StateFeedback, zoh
+from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement, StateFeedback, zoh
+from dipcontrol.errors import DesignError
 
 
 def _lin(A, B) -> LinearModel:

@@ -14,7 +14,8 @@ from scipy.optimize import linear_sum_assignment
 
 from dipcontrol import LinearModel
 from dipcontrol.control.contract import Controller
-from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, StateFeedback, zoh
+from dipcontrol.control.state_feedback import DLQR, LQR, StateFeedback, zoh
+from dipcontrol.errors import DesignError
 from dipcontrol.estimation.kalman import (
     DiscreteKalmanFilter,
     KalmanFilter,

@@ -13,8 +13,9 @@ from scipy.integrate import solve_ivp
 from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.control.contract import Controller
 from dipcontrol.control.presets import PAPER_POLES, PAPER_X0
-from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, PolePlacement, StateFeedback
+from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.control.time_varying import OpenLoop, TimeVaryingFeedback
+from dipcontrol.errors import DesignError
 from dipcontrol.estimation.kalman import KalmanFilter
 from dipcontrol.estimation.output_feedback import LQG
 from dipcontrol.sim import RigEffects, simulate

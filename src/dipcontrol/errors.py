@@ -13,3 +13,7 @@ class ParameterError(DipcontrolError):
 
 class ConfigError(DipcontrolError):
     """A malformed or inconsistent configuration (file, dictionary or command-line flag)."""
+
+
+class DesignError(DipcontrolError):
+    """A controller or estimator cannot be designed from the given model and weights or poles."""

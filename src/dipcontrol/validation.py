@@ -1,7 +1,8 @@
-"""Shared argument checks (private, in the style of SciPy's ``_lib``): one place for the rules.
+"""Shared argument checks: one place for the rules.
 
-Every check raises :class:`~dipcontrol.errors.ConfigError` with one line that names the field,
-the value received and the rule, so that the CLI can print it as ``error: ...``. The work
+Every check raises one line that names the field, the value received and the rule
+(:class:`~dipcontrol.errors.ConfigError` by default, :class:`~dipcontrol.errors.DesignError` for
+weights and noise covariances), so that the CLI can print it as ``error: ...``. The work
 bounds (:func:`check_memory`, :func:`check_steps`) estimate what an input asks of the machine
 before anything is allocated and say how to get past the limit.
 """
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.errors import ConfigError, DipcontrolError
+from dipcontrol.errors import ConfigError, DesignError, DipcontrolError
 
 STATE_NAMES = "[x, xdot, theta1, theta1dot, theta2, theta2dot]"
 
@@ -126,3 +127,66 @@ def _size(nbytes: float) -> str:
         if nbytes >= scale:
             return f"{nbytes / scale:.3g} {unit}"
     return f"{nbytes:.0f} bytes"
+
+
+def symmetric_matrix(name: str, value: Any, n: int, error: type[DipcontrolError] = DesignError) -> np.ndarray:
+    """A symmetric (n, n) float matrix from a matrix, its diagonal (n,) or a scalar (n == 1)."""
+    arr = np.array(value, dtype=float)
+    if arr.ndim == 0 and n == 1:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1 and arr.shape == (n,):
+        arr = np.diag(arr)
+    if arr.shape != (n, n):
+        raise error(f"{name} must be a {n}x{n} matrix or its {n} diagonal entries, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise error(f"{name} contains NaN or inf")
+    scale = max(1.0, np.abs(arr).max())
+    if np.abs(arr - arr.T).max() > 1e-10 * scale:
+        raise error(f"{name} is not symmetric; use (M + M.T) / 2 or a diagonal")
+    return (arr + arr.T) / 2
+
+
+def semidefinite(name: str, M: np.ndarray, rule: str, unit_floor: bool = True) -> np.ndarray:
+    """``M`` (symmetric) if positive semidefinite to rounding, else DesignError ending in ``rule``.
+
+    Rounding: eigenvalues down to ``-1e-12`` of the largest magnitude (of at least 1 with
+    ``unit_floor``) pass.
+    """
+    eig = np.linalg.eigvalsh(M)
+    scale = np.abs(eig).max()
+    if eig.min() < -1e-12 * (max(1.0, scale) if unit_floor else scale):
+        raise DesignError(
+            f"{name} is not positive semidefinite (smallest eigenvalue {eig.min():.3g}); {rule}"
+        )
+    return M
+
+
+def definite(name: str, M: np.ndarray, rule: str) -> np.ndarray:
+    """``M`` (symmetric) if positive definite, else DesignError ending in ``rule``."""
+    eig = np.linalg.eigvalsh(M)
+    if eig.min() <= 0:
+        raise DesignError(f"{name} is not positive definite (smallest eigenvalue {eig.min():.3g}); {rule}")
+    return M
+
+
+def check_weights(Q: Any, R: Any, n: int, m: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """LQR weights as matrices: Q (n, n) symmetric PSD, R (m, m) symmetric positive definite."""
+    Qm = semidefinite("Q", symmetric_matrix("Q", Q, n), "state weights must be >= 0")
+    Rm = definite("R", symmetric_matrix("R", R, m), "the input weight must be > 0")
+    return Qm, Rm
+
+
+def process_noise(W: Any, n: int) -> np.ndarray:
+    """A process-noise covariance or intensity W (n, n), symmetric PSD (or its diagonal (n,))."""
+    return semidefinite("W", symmetric_matrix("W", W, n), "process-noise variances must be >= 0", False)
+
+
+def check_noise(W: Any, V: Any, n: int, p: int) -> tuple[np.ndarray, np.ndarray]:
+    """Noise covariances as matrices: W (n, n) symmetric PSD, V (p, p) symmetric positive definite.
+
+    Either may be given as its diagonal, (n,) or (p,).
+    """
+    Wm = process_noise(W, n)
+    V_rule = "every measured output needs a noise variance > 0 (a quantiser of step q has q^2/12)"
+    Vm = definite("V", symmetric_matrix("V", V, p), V_rule)
+    return Wm, Vm

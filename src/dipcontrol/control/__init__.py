@@ -9,8 +9,9 @@
 """
 
 from dipcontrol.control.contract import Controller
-from dipcontrol.control.state_feedback import DLQR, LQR, DesignError, PolePlacement, StateFeedback
+from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.control.time_varying import OpenLoop, TimeVaryingFeedback
+from dipcontrol.errors import DesignError
 from dipcontrol.lazy import lazy_exports
 
 __getattr__ = lazy_exports(

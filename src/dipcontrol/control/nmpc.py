@@ -67,11 +67,12 @@ import numpy as np
 
 from dipcontrol import validation as check
 from dipcontrol.blas import one_blas_thread
-from dipcontrol.control.state_feedback import DLQR, DesignError, check_weights
-from dipcontrol.errors import ConfigError
+from dipcontrol.control.state_feedback import DLQR
+from dipcontrol.errors import ConfigError, DesignError
 from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.validation import check_weights
 
 if TYPE_CHECKING:  # a plan is read through params, T, x_goal, state_at and force_at only
     from dipcontrol.planning.plan import Plan

@@ -17,49 +17,9 @@ import numpy as np
 import scipy.linalg
 
 from dipcontrol import validation as check
-from dipcontrol.errors import DipcontrolError
+from dipcontrol.errors import DesignError
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
-
-
-class DesignError(DipcontrolError):
-    """A controller cannot be designed from the given model and weights or poles."""
-
-
-def square_matrix(name: str, value: Any, n: int) -> np.ndarray:
-    """A (n, n) float matrix from a matrix, a diagonal (n,) or a scalar (n == 1)."""
-    arr = np.array(value, dtype=float)
-    if arr.ndim == 0 and n == 1:
-        arr = arr.reshape(1, 1)
-    elif arr.ndim == 1 and arr.shape == (n,):
-        arr = np.diag(arr)
-    if arr.shape != (n, n):
-        raise DesignError(
-            f"{name} must be a {n}x{n} matrix or its {n} diagonal entries, got shape {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise DesignError(f"{name} contains NaN or inf")
-    scale = max(1.0, np.abs(arr).max())
-    if np.abs(arr - arr.T).max() > 1e-10 * scale:
-        raise DesignError(f"{name} is not symmetric; use (M + M.T) / 2 or a diagonal")
-    return (arr + arr.T) / 2
-
-
-def check_weights(Q: Any, R: Any, n: int, m: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Validate LQR weights: Q (n, n) symmetric PSD, R (m, m) symmetric positive definite."""
-    Qm, Rm = square_matrix("Q", Q, n), square_matrix("R", R, m)
-    q_eig = np.linalg.eigvalsh(Qm)
-    if q_eig.min() < -1e-12 * max(1.0, np.abs(q_eig).max()):
-        raise DesignError(
-            f"Q is not positive semidefinite (smallest eigenvalue {q_eig.min():.3g}); "
-            "state weights must be >= 0"
-        )
-    r_eig = np.linalg.eigvalsh(Rm)
-    if r_eig.min() <= 0:
-        raise DesignError(
-            f"R is not positive definite (smallest eigenvalue {r_eig.min():.3g}); "
-            "the input weight must be > 0"
-        )
-    return Qm, Rm
+from dipcontrol.validation import check_weights
 
 
 def unreached_unstable_modes(

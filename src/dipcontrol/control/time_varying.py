@@ -14,7 +14,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dipcontrol import validation as check
-from dipcontrol.control.state_feedback import DesignError, StateFeedback
+from dipcontrol.control.state_feedback import StateFeedback
+from dipcontrol.errors import DesignError
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 

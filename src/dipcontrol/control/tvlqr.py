@@ -26,10 +26,12 @@ from typing import Any
 import numpy as np
 
 from dipcontrol import validation as check
-from dipcontrol.control.state_feedback import LQR, DesignError, check_weights
+from dipcontrol.control.state_feedback import LQR
 from dipcontrol.control.time_varying import TimeVaryingFeedback
+from dipcontrol.errors import DesignError
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.validation import check_weights
 
 #: Default tracking weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R,
 #: chosen by a search scored by the batch cases and Monte Carlo (benchmarks/bench_swingup.py): on

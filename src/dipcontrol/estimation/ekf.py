@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 
 from dipcontrol import validation as check
-from dipcontrol.control.state_feedback import DesignError
-from dipcontrol.estimation.kalman import check_noise
+from dipcontrol.errors import DesignError
 from dipcontrol.model.integration import rk4_step
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
+from dipcontrol.validation import check_noise
 
 #: Largest RK4 step of the filter's prediction, s (the sample period is split into equal steps).
 PREDICTION_STEP = 1e-3

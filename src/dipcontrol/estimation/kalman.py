@@ -25,44 +25,16 @@ import scipy.linalg
 
 from dipcontrol import validation as check
 from dipcontrol.control.state_feedback import (
-    DesignError,
     format_modes,
     psd_sqrt,
-    square_matrix,
     unreached_unstable_modes,
     zoh,
 )
+from dipcontrol.errors import DesignError
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 #: Largest Riccati residual accepted, relative to the largest term of the equation.
 RICCATI_RTOL = 1e-6
-
-
-def check_noise(W: Any, V: Any, n: int, p: int) -> tuple[np.ndarray, np.ndarray]:
-    """Validate noise covariances: W (n, n) symmetric PSD, V (p, p) symmetric positive definite.
-
-    Either may be given as its diagonal, (n,) or (p,). Returns both as matrices.
-    """
-    Wm, Vm = _process_noise(W, n), square_matrix("V", V, p)
-    v_eig = np.linalg.eigvalsh(Vm)
-    if v_eig.min() <= 0:
-        raise DesignError(
-            f"V is not positive definite (smallest eigenvalue {v_eig.min():.3g}); "
-            "every measured output needs a noise variance > 0 (a quantiser of step "
-            "q has q^2/12)"
-        )
-    return Wm, Vm
-
-
-def _process_noise(W: Any, n: int) -> np.ndarray:
-    Wm = square_matrix("W", W, n)
-    w_eig = np.linalg.eigvalsh(Wm)
-    if w_eig.min() < -1e-12 * np.abs(w_eig).max():
-        raise DesignError(
-            f"W is not positive semidefinite (smallest eigenvalue "
-            f"{w_eig.min():.3g}); process-noise variances must be >= 0"
-        )
-    return Wm
 
 
 def check_detectable_stabilizable(
@@ -103,7 +75,7 @@ def process_noise_covariance(A: np.ndarray, W: Any, dt: float) -> np.ndarray:
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     check.positive("sample time dt", dt, unit="s", error=DesignError)
-    Wm = _process_noise(W, n)
+    Wm = check.process_noise(W, n)
     block = np.zeros((2 * n, 2 * n))
     block[:n, :n], block[:n, n:], block[n:, n:] = -A * dt, Wm * dt, A.T * dt
     F = scipy.linalg.expm(block)
@@ -161,7 +133,7 @@ class KalmanFilter(_SteadyStateFilter):
 
     def __init__(self, model: LinearModel, W: Any, V: Any) -> None:
         A, C = model.A, _output_matrix(model)
-        Wm, Vm = check_noise(W, V, *C.shape[::-1])
+        Wm, Vm = check.check_noise(W, V, *C.shape[::-1])
         check_detectable_stabilizable(A, C, Wm)
         P = _solve_riccati(scipy.linalg.solve_continuous_are, A, C, Wm, Vm)
         L = np.linalg.solve(Vm, C @ P).T
@@ -214,7 +186,7 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
     def __init__(self, model: LinearModel, W: Any, V: Any, dt: float) -> None:
         check.positive("sample time dt", dt, unit="s", error=DesignError)
         C = _output_matrix(model)
-        Wm, Vm = check_noise(W, V, *C.shape[::-1])
+        Wm, Vm = check.check_noise(W, V, *C.shape[::-1])
         Ad, Bd = zoh(model.A, model.B, dt)
         check_detectable_stabilizable(Ad, C, Wm, continuous=False)
         P = _solve_riccati(scipy.linalg.solve_discrete_are, Ad, C, Wm, Vm)

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.control.state_feedback import DesignError, StateFeedback
+from dipcontrol.control.state_feedback import StateFeedback
+from dipcontrol.errors import DesignError
 from dipcontrol.estimation.ekf import ExtendedKalmanFilter
 from dipcontrol.estimation.kalman import (
     DiscreteKalmanFilter,

@@ -81,8 +81,8 @@ from dipcontrol import validation as check
 from dipcontrol.analysis.equal_tilt import max_equal_tilt
 from dipcontrol.analysis.evaluation import SETTLING_LIMIT, evaluate
 from dipcontrol.control.presets import PAPER_X0, controller_preset, paper_setpoint
-from dipcontrol.control.state_feedback import LQR, DesignError
-from dipcontrol.errors import ConfigError
+from dipcontrol.control.state_feedback import LQR
+from dipcontrol.errors import ConfigError, DesignError
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim import simulate
