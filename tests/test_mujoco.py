@@ -291,6 +291,13 @@ def test_mujoco_engine_sees_a_fall_like_dop853():
     assert mj.status == ref.status == "fell"
     assert mj.t_event == pytest.approx(ref.t_event, abs=2e-3)
     assert np.abs(mj.u).max() <= 5.0
+    from dipcontrol.sim import RigEffects
+    from dipcontrol.sim.options import SimOptions
+
+    same = simulate_mujoco(Params(), weak, x0, 2.0, SimOptions(u_max=5.0))  # the runner's call
+    np.testing.assert_array_equal(same.x, mj.x)
+    with pytest.raises(ConfigError, match="no rig effects"):
+        simulate_mujoco(Params(), weak, x0, 2.0, SimOptions(effects=RigEffects(delay=0.01)))
 
 
 def test_cli_reads_an_mjcf_file(tmp_path, capsys):

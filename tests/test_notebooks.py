@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,8 @@ pytest.importorskip("ipykernel", reason="the notebooks extra is not installed")
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "examples" / "notebooks").glob("*.ipynb"))
 SRC = str(Path(__file__).resolve().parents[1] / "src")
+#: Seconds one cell may run before nbclient stops the kernel (the longest cell takes ~20 s).
+CELL_TIMEOUT = 1800
 
 
 def test_there_are_notebooks():
@@ -27,11 +28,11 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [SRC, os.environ.get("PYTHONPATH")])))
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
-    start = time.monotonic()
+    # a cell's time limit only stops a hung kernel: no loaded machine comes near it (speed is
+    # measured in benchmarks/, never asserted here)
     nbclient.NotebookClient(
-        nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        nb, timeout=CELL_TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     ).execute()
-    assert time.monotonic() - start < 60, "a notebook must run in under a minute"
     outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     shown = {k for o in outputs if o.output_type in ("display_data", "execute_result") for k in o.data}

@@ -238,3 +238,19 @@ def test_sampled_period_not_a_multiple_of_dt_takes_equal_sub_steps(paper_plant, 
     assert traj.inputs["dt"] == pytest.approx(0.0025) and traj.inputs["sample_time"] == 0.01
     held = traj.u[:-1].reshape(-1, 4)
     assert np.all(held == held[:, :1]) and len(np.unique(held[:, 0])) == held.shape[0]
+
+
+def test_one_options_object_gives_the_same_run_as_the_keywords(paper_plant, paper_linear):
+    from dipcontrol.sim.options import SimOptions
+
+    ctrl = controller_preset("report", paper_linear)
+    opts = SimOptions(u_max=20.0, dt_out=0.05, method="rk4", dt=2e-3)
+    a = simulate(paper_plant, ctrl, PAPER_X0, 2.0, opts)
+    b = simulate(paper_plant, ctrl, PAPER_X0, 2.0, u_max=20.0, dt_out=0.05, method="rk4", dt=2e-3)
+    np.testing.assert_array_equal(a.x, b.x)
+    c = simulate(paper_plant, ctrl, PAPER_X0, 2.0, opts, u_max=5.0)  # a keyword replaces a field
+    assert np.abs(c.u).max() <= 5.0 < np.abs(a.u).max()
+    with pytest.raises(DipcontrolError, match=r"unknown simulation option.*u_maxx"):
+        simulate(paper_plant, ctrl, PAPER_X0, 2.0, u_maxx=1.0)
+    with pytest.raises(DipcontrolError, match="options must be a SimOptions"):
+        simulate(paper_plant, ctrl, PAPER_X0, 2.0, [0.1, 0, 0, 0, 0, 0])

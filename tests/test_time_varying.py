@@ -6,6 +6,8 @@ Expected values come from NumPy's ``np.interp`` (an independent interpolation), 
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -83,25 +85,41 @@ def test_constant_tables_reproduce_the_lqr_run_exactly():
 
 
 def test_dop853_follows_the_law_written_out_with_np_interp():
+    """The law written out with np.interp, integrated knot by knot (the reference).
+
+    The law is piecewise linear in t, so the right-hand side has a kink at every knot, where an
+    integrator's error estimate (which assumes smoothness) fails. The reference is therefore
+    integrated from knot to knot at rtol 1e-12 (its own error: 6e-11 against rtol 1e-10), and
+    ``simulate`` must break its DOP853 steps at the knots too. On smooth pieces its error at
+    rtol 1e-9 on states of order 0.1 over this stable loop is a few 1e-9 (1.9e-9 measured): the
+    test allows 2e-8. Stepping across the knots instead errs by 8e-8 to 3e-7, machine-dependent.
+    """
     tvf = swing_schedule()
     x0 = PAPER_X0 * 0.5
+    grid = np.linspace(0, 3, 31)
 
     def law(t, x):
         K = np.array([np.interp(t, tvf.t, tvf.K[:, 0, j]) for j in range(6)])
         ref = np.array([np.interp(t, tvf.t, tvf.x_plan[:, j]) for j in range(6)])
         return np.interp(t, tvf.t, tvf.u_ff) - K @ (x - ref)
 
-    ref = solve_ivp(
-        lambda t, x: PLANT.dynamics(x, law(t, x)),
-        (0, 3.0),
-        x0,
-        method="DOP853",
-        rtol=1e-11,
-        atol=1e-12,
-        t_eval=np.linspace(0, 3, 31),
-    )
+    bounds = np.union1d(tvf.t[tvf.t < 3.0], [3.0])
+    ref, x = [x0], x0
+    for a, b in itertools.pairwise(bounds):
+        inside = grid[(grid > a) & (grid <= b)]
+        piece = solve_ivp(
+            lambda t, x: PLANT.dynamics(x, law(t, x)),
+            (a, b),
+            x,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-14,
+            t_eval=np.union1d(inside, [b]),
+        )
+        x = piece.y[:, -1]
+        ref += [piece.y[:, list(piece.t).index(t)] for t in inside]
     traj = simulate(PLANT, tvf, x0, 3.0, dt_out=0.1)
-    np.testing.assert_allclose(traj.x, ref.y.T, atol=1e-7)
+    np.testing.assert_allclose(traj.x, np.array(ref), atol=2e-8, rtol=0)
     assert traj.status in ("stabilized", "not_settled")
 
 

@@ -34,7 +34,8 @@ from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
-from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT, ClosedLoop
+from dipcontrol.sim.closed_loop import ClosedLoop
+from dipcontrol.sim.options import SimOptions
 from dipcontrol.sim.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -474,15 +475,9 @@ def simulate(
     controller: Controller,
     x0: Any,
     t_final: float,
-    x_ref: Any = None,
-    u_max: float | None = None,
-    x_max: float | None = None,
-    dt_out: float = 0.01,
+    options: SimOptions | None = None,
     timestep: float = DEFAULT_TIMESTEP,
-    fall_angle: float | None = np.pi / 2,
-    cost_weights: tuple[Any, Any] | None = None,
-    max_wall_time: float = 20.0,
-    error_weight: Any = PAPER_ERROR_WEIGHT,
+    **keywords: Any,
 ) -> Trajectory:
     """The closed loop simulated by MuJoCo (``mj_step``, RK4) instead of dipcontrol's integrators.
 
@@ -490,8 +485,9 @@ def simulate(
     ----------
     plant : Params (simulated as :func:`to_mjcf` of them) or a compiled MjModel that passes
         :func:`params_from_model` (its own options and limits kept, its integrator set to RK4)
-    controller, x0, t_final, x_ref, u_max, x_max, dt_out, fall_angle, cost_weights,
-    max_wall_time, error_weight : as :func:`dipcontrol.simulate`
+    controller, x0, t_final, options, keywords : as :func:`dipcontrol.simulate`; of the
+        :class:`~dipcontrol.sim.options.SimOptions`, the integrator's (``method``, ``dt``,
+        ``rtol``, ``atol``) do not apply, and ``effects`` must be inactive
     timestep : MuJoCo's step (s); a sampled controller's period is split into whole steps
 
     The force, saturated, is applied to the slide joint as ``qfrc_applied``: a sampled law's is
@@ -503,6 +499,11 @@ def simulate(
     """
     mujoco = _mujoco()
     require_controller(controller)
+    opts = SimOptions.resolve(options, keywords)
+    if opts.effects is not None and opts.effects.active:
+        raise ConfigError(
+            "the MuJoCo engine simulates no rig effects; simulate them with dipcontrol.simulate"
+        )
     if controller.estimator is not None:
         raise ConfigError("the MuJoCo engine runs state feedback; simulate an LQG with dipcontrol.simulate")
     if isinstance(plant, Params):
@@ -512,20 +513,7 @@ def simulate(
         params = params_from_model(plant)
         model = plant.__copy__()
     layout = model_layout(model)
-    loop = ClosedLoop.build(
-        DoublePendulumCart(params),
-        controller,
-        x0,
-        t_final,
-        x_ref=x_ref,
-        u_max=u_max,
-        x_max=x_max,
-        dt_out=dt_out,
-        fall_angle=fall_angle,
-        cost_weights=cost_weights,
-        max_wall_time=max_wall_time,
-        error_weight=error_weight,
-    )
+    loop = ClosedLoop.build(DoublePendulumCart(params), controller, x0, t_final, **opts.loop_keywords())
     Ts = loop.controller.sample_time
     n_sub = 1 if Ts is None else max(1, math.ceil(Ts / timestep - 1e-9))
     h = timestep if Ts is None else Ts / n_sub

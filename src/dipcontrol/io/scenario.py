@@ -55,6 +55,7 @@ from dipcontrol.errors import ConfigError
 from dipcontrol.formats import compact_toml_arrays, read_toml
 from dipcontrol.io.controller_spec import controller_spec
 from dipcontrol.model.params import Params
+from dipcontrol.sim.options import SimOptions
 from dipcontrol.sim.rig import RigEffects
 
 #: Simulators of a run: dipcontrol's own (:func:`dipcontrol.simulate`) or MuJoCo's
@@ -134,6 +135,12 @@ class Scenario:
     @property
     def x_ref(self) -> np.ndarray:
         return np.array([self.setpoint, 0, 0, 0, 0, 0], dtype=float)
+
+    def sim_options(self) -> SimOptions:
+        """The run's :class:`~dipcontrol.sim.options.SimOptions` (limits, output grid, method, rig)."""
+        return SimOptions(
+            u_max=self.u_max, x_max=self.x_max, dt_out=self.dt_out, method=self.method, effects=self.rig
+        )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:

@@ -10,6 +10,7 @@ the wall-time budget runs out mid-run.
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -25,6 +26,8 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
     grid = loop.output_grid()
     chunk = sample_time if sample_time is not None else max(loop.dt_out, min(1.0, t_final / 10))
     bounds = np.append(np.arange(0.0, t_final - 1e-12 * t_final, chunk), t_final)
+    if sample_time is None:  # a continuous law's knots are kinks of the right-hand side
+        bounds = _with_knots(bounds, loop.controller.linear_law(), 1e-12 * t_final)
     fns = loop.event_functions()
     holds: list[tuple[float, float]] = []  # (time, force) of every zero-order-hold update
     z = np.concatenate([loop.x0, np.zeros(3)])
@@ -87,3 +90,15 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
     return loop.finish(
         t_all, z_all, us, status, message, t_event, method="dop853", dt=None, rtol=rtol, atol=atol
     )
+
+
+def _with_knots(bounds: np.ndarray, law: dict[str, Any] | None, tol: float) -> np.ndarray:
+    """``bounds`` (sorted, s) with the knots of a time-varying ``law`` inside them added, so that
+    no DOP853 step crosses a kink of the piecewise-linear law (its error estimate assumes a
+    smooth right-hand side); knots within ``tol`` of a bound are merged into it."""
+    feedback = law.get("feedback") if law else None
+    if feedback is None:
+        return bounds
+    knots = feedback.t[(feedback.t > bounds[0] + tol) & (feedback.t < bounds[-1] - tol)]
+    merged = np.sort(np.concatenate([bounds, knots]))
+    return merged[np.append(True, np.diff(merged) > tol)]

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError
-from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT, ClosedLoop, Plant
+from dipcontrol.sim.closed_loop import ClosedLoop, Plant
 from dipcontrol.sim.continuous import run_continuous
+from dipcontrol.sim.options import SimOptions
 from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.sampled import METHODS, run_sampled
 from dipcontrol.sim.trajectory import Trajectory
@@ -29,19 +28,8 @@ def simulate(
     controller: Controller,
     x0: Any,
     t_final: float,
-    x_ref: Any = None,
-    u_max: float | None = None,
-    x_max: float | None = None,
-    dt_out: float = 0.01,
-    method: str = "dop853",
-    dt: float = 1e-3,
-    rtol: float = 1e-9,
-    atol: float = 1e-11,
-    fall_angle: float | None = np.pi / 2,
-    cost_weights: tuple[Any, Any] | None = None,
-    max_wall_time: float = 20.0,
-    error_weight: Any = PAPER_ERROR_WEIGHT,
-    effects: RigEffects | None = None,
+    options: SimOptions | None = None,
+    **keywords: Any,
 ) -> Trajectory:
     """Simulate the closed loop from ``x0`` for ``t_final`` seconds.
 
@@ -49,38 +37,22 @@ def simulate(
     ----------
     plant : DoublePendulumCart (nonlinear) or LinearModel (same call)
     controller : any :class:`dipcontrol.control.contract.Controller` (``u = controller(t, x)``)
-    x0 : (6,) initial state;  x_ref : (6,) set-point (default: the controller's)
-    u_max : force limit |u| <= u_max (N);  x_max : track half-length |x| <= x_max (m)
-    dt_out : output sample period (s)
-    method : "dop853" (default; the fixed-step loop's RK4 when rig effects or an estimator are
-        present) | "rk4" | "euler" (fixed steps of at most ``dt``)
-    dt : step of the fixed-step loop (s);  rtol, atol : tolerances of DOP853
-    fall_angle : |theta_i| beyond which the run "fell" (rad); None disables
-    cost_weights : (Q, R) of the quadratic cost (default the controller's ``weights``, else I, 1)
-    max_wall_time : wall-clock budget (s); a run that exceeds it ends as "diverged"
-    error_weight : (6,) diagonal of W in the ITSE term (default the paper's e^2)
-    effects : non-ideal effects of a real rig (sampling, noise, quantisation, delay, actuator lag)
+    x0 : (6,) initial state;  t_final : horizon (s)
+    options : a :class:`~dipcontrol.sim.options.SimOptions` (default: all its defaults)
+    **keywords : fields of :class:`~dipcontrol.sim.options.SimOptions` replacing those of
+        ``options``: ``x_ref``, ``u_max`` (N), ``x_max`` (m), ``dt_out`` (s), ``method``
+        ("dop853", "rk4", "euler"), ``dt`` (s), ``rtol``, ``atol``, ``fall_angle`` (rad),
+        ``cost_weights``, ``max_wall_time`` (s), ``error_weight``, ``effects``
     """
     require_controller(
         controller, "wrap a plain force or schedule in dipcontrol.control.time_varying.OpenLoop"
     )
+    opts = SimOptions.resolve(options, keywords)
+    method = opts.method
     if method not in ("dop853", *METHODS):
         raise ConfigError(f"unknown method {method!r}; use dop853, rk4 or euler")
-    loop = ClosedLoop.build(
-        plant,
-        controller,
-        x0,
-        t_final,
-        x_ref=x_ref,
-        u_max=u_max,
-        x_max=x_max,
-        dt_out=dt_out,
-        fall_angle=fall_angle,
-        cost_weights=cost_weights,
-        max_wall_time=max_wall_time,
-        error_weight=error_weight,
-    )
-    effects = effects if effects is not None else RigEffects()
+    loop = ClosedLoop.build(plant, controller, x0, t_final, **opts.loop_keywords())
+    effects = opts.effects if opts.effects is not None else RigEffects()
     if method == "dop853" and not effects.active and loop.controller.estimator is None:
-        return run_continuous(loop, rtol=rtol, atol=atol)
-    return run_sampled(loop, effects, dt=dt, method="rk4" if method == "dop853" else method)
+        return run_continuous(loop, rtol=opts.rtol, atol=opts.atol)
+    return run_sampled(loop, effects, dt=opts.dt, method="rk4" if method == "dop853" else method)

@@ -62,30 +62,13 @@ def execute(scenario: Scenario) -> RunResult:
         scenario.controller, lin, x_ref=scenario.x_ref, limits=(scenario.u_max, scenario.x_max)
     )
     target = plant.linearize() if scenario.plant == "linear" else plant
+    options = scenario.sim_options()
     if scenario.engine == "mujoco":
         from dipcontrol.interop import mujoco
 
-        traj = mujoco.simulate(
-            scenario.params,
-            ctrl,
-            scenario.x0,
-            scenario.t_final,
-            u_max=scenario.u_max,
-            x_max=scenario.x_max,
-            dt_out=scenario.dt_out,
-        )
+        traj = mujoco.simulate(scenario.params, ctrl, scenario.x0, scenario.t_final, options)
     else:
-        traj = simulate(
-            target,
-            ctrl,
-            scenario.x0,
-            scenario.t_final,
-            u_max=scenario.u_max,
-            x_max=scenario.x_max,
-            dt_out=scenario.dt_out,
-            method=scenario.method,
-            effects=scenario.rig,
-        )
+        traj = simulate(target, ctrl, scenario.x0, scenario.t_final, options)
     metrics = evaluate(traj)
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
