@@ -50,16 +50,6 @@ MOVED: dict[str, tuple[str, ...]] = {
 }
 
 
-def _caller_stacklevel() -> int:
-    """The stack level of the first frame outside the import machinery and this module."""
-    level, frame = 1, sys._getframe(1)
-    while frame is not None and (
-        frame.f_code.co_filename.startswith("<frozen importlib") or frame.f_code.co_filename == __file__
-    ):
-        level, frame = level + 1, frame.f_back
-    return level
-
-
 class _AliasLoader(importlib.abc.Loader):
     """Makes the old module: the new modules' public names, with a DeprecationWarning."""
 
@@ -79,7 +69,7 @@ class _AliasLoader(importlib.abc.Loader):
             f"{self.old} is deprecated and will be removed in the next release; "
             f"import from {' or '.join(self.targets)}",
             DeprecationWarning,
-            stacklevel=_caller_stacklevel(),
+            stacklevel=2,  # the importing line (warnings skips the import machinery's frames)
         )
 
     def get_code(self, fullname: str) -> Any:
