@@ -11,6 +11,8 @@ submodules runs, so those edges cannot close a cycle at import time).
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -191,3 +193,25 @@ def test_no_private_name_is_imported_across_modules(name):
                 and a.name != "__version__"
             ]
             assert not private, f"{name} imports {private} from {node.module}"
+
+
+@pytest.mark.slow
+def test_no_near_copy_of_six_lines_across_modules():
+    """pylint's duplicate-code check over the package (generated modules and tests exempt)."""
+    pytest.importorskip("pylint", reason="the dev extra is not installed")
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pylint",
+            "--disable=all",
+            "--enable=duplicate-code",
+            "--min-similarity-lines=6",
+            "--ignore-patterns=_generated.*",
+            "--score=n",
+            str(SRC),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stdout

@@ -575,15 +575,5 @@ def simulate(
     ts.append(t)
     zs.append(z.copy())
     us.append(u)
-    return loop.finish(
-        np.array(ts),
-        np.array(zs),
-        np.array(us),
-        status,
-        message,
-        t_event,
-        engine="mujoco",
-        method="mujoco-rk4",
-        dt=h,
-        mujoco_version=mujoco.__version__,
-    )
+    inputs = {"engine": "mujoco", "method": "mujoco-rk4", "dt": h, "mujoco_version": mujoco.__version__}
+    return loop.finish(ts, zs, us, status, message, t_event, **inputs)

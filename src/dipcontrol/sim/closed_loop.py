@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dipcontrol import validation as check
 from dipcontrol.control.contract import Controller
@@ -193,16 +194,20 @@ class ClosedLoop:
 
     def finish(
         self,
-        ts: np.ndarray,
-        zs: np.ndarray,
-        us: np.ndarray,
+        ts: ArrayLike,
+        zs: ArrayLike,
+        us: ArrayLike,
         status: str | None,
         message: str | None,
         t_event: float,
         x_est: np.ndarray | None = None,
         **inputs: Any,
     ) -> Trajectory:
-        """Assemble the Trajectory: final status (when no event ended it), integrals, inputs."""
+        """Assemble the Trajectory: final status (when no event ended it), integrals, inputs.
+
+        ``ts`` (n,) s, ``zs`` (n, 9) states and integrals, ``us`` (n,) N: arrays or lists of rows.
+        """
+        ts, zs, us = np.asarray(ts, dtype=float), np.asarray(zs, dtype=float), np.asarray(us, dtype=float)
         xs = zs[:, :6]
         if status is None:
             status, message = final_status(ts, xs, self.ref, self.t_final)

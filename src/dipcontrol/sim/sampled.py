@@ -146,16 +146,8 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method:
     inputs = {"method": method, "dt": h, "sample_time": Ts}
     if effects.active:
         inputs["rig"] = effects.to_dict()
-    return loop.finish(
-        np.array(ts),
-        np.array(zs),
-        np.array(us),
-        status,
-        message,
-        t_event,
-        x_est=np.array(xe) if keep_estimate else None,
-        **inputs,
-    )
+    x_est = np.array(xe) if keep_estimate else None
+    return loop.finish(ts, zs, us, status, message, t_event, x_est=x_est, **inputs)
 
 
 def _measured_state(y: np.ndarray, y_prev: np.ndarray | None, Ts: float) -> np.ndarray:
