@@ -44,7 +44,7 @@ from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
 from dipcontrol.sim.outcome import settling_bands
 from dipcontrol.tuning.linear_batch import care_batch, j_optim_terms
 from dipcontrol.tuning.objectives import Objective, linear_response
-from dipcontrol.tuning.search import SearchSpace, _batch_problem, _ParticleSwarm, tune
+from dipcontrol.tuning.search import SearchSpace, _ParticleSwarm, population_problem, tune
 
 POP, GENS, SEED = 100, 50, 0
 X_REF = paper_setpoint()
@@ -133,7 +133,7 @@ def bookkeeping() -> dict[str, float]:
         return ((Y - lo) ** 2).sum(axis=1)
 
     def pymoo_run(algorithm):
-        problem = _batch_problem()(lo, hi, cheap)
+        problem = population_problem(lo, hi, 1, cheap)
         algorithm.setup(problem, seed=SEED)
         for _ in range(GENS):
             pop = algorithm.ask()
@@ -163,7 +163,7 @@ def pymoo_pso_end_to_end() -> tuple[float, float, float]:
 
     t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
-        problem = _batch_problem()(*space.bounds(), score)
+        problem = population_problem(*space.bounds(), 1, score)
         algorithm = PSO(pop_size=POP)
         algorithm.setup(problem, seed=SEED)
         for _ in range(GENS):

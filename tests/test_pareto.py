@@ -17,9 +17,21 @@ import pytest
 
 from dipcontrol.cli import main
 from dipcontrol.errors import ConfigError
-from dipcontrol.tuning.pareto import check_pick, non_dominated, parse_objectives
+from dipcontrol.tuning.objectives import Objective
+from dipcontrol.tuning.pareto import (
+    FRONT_OBJECTIVES,
+    FrontObjectives,
+    check_pick,
+    pareto_front,
+    parse_objectives,
+)
 
 SMALL = ["--population", "16", "--generations", "4", "--seed", "3"]
+#: The course report's weights, Q = I (both settle slowly under 20 N) and two that settle in 3 s.
+Q_CANDIDATES = np.array(
+    [[10, 1, 100, 50, 1000, 1000], [1] * 6, [100, 1, 100, 1, 100, 1], [10, 1, 1, 1, 1, 1]]
+)
+R_CANDIDATES = np.array([0.01, 1.0, 0.1, 0.1])
 
 
 def _read_csv(path):
@@ -41,11 +53,41 @@ def front(tmp_path_factory):
     return out
 
 
-def test_non_dominated_on_a_hand_example():
-    F = [[1, 5], [2, 2], [3, 3], [5, 1], [2, 2], [1, 6]]
-    # [3, 3] is dominated by [2, 2]; [1, 6] by [1, 5]; the equal [2, 2] rows both stay
-    assert non_dominated(F).tolist() == [True, True, False, True, True, False]
-    assert non_dominated([[2, 2]], against=[[1, 1]]).tolist() == [False]
+def test_front_scores_are_the_objective_terms_exactly():
+    """The same candidates through the front and through the single-objective layer."""
+    single = Objective("settling", "nonlinear", u_max=20.0)(Q_CANDIDATES, R_CANDIDATES)
+    names = ("settling", "peak_force", "effort", "itse")
+    front = FrontObjectives(names, Objective("settling", "nonlinear", u_max=20.0))(Q_CANDIDATES, R_CANDIDATES)
+    assert front.feasible.all() and not single.failed.any()
+    np.testing.assert_array_equal(front.K, single.K)
+    for j, name in enumerate(names):
+        term = single.terms[FRONT_OBJECTIVES[name].term]
+        np.testing.assert_array_equal(front.values[:, j], term, err_msg=name)
+    # the front's effort is int u^2 dt, the J_optim effort term R / 2 times it
+    np.testing.assert_allclose(single.terms["effort"], 0.5 * R_CANDIDATES * front.values[:, 2], rtol=1e-15)
+    np.testing.assert_array_equal(front.values[:, 0], single.value)  # the settling objective itself
+
+
+@pytest.mark.slow
+def test_front_roa_is_the_objective_roa_exactly():
+    """Where the roa objective runs the tilts (settled in 2.99 s), the front scores the same."""
+    tilts = np.deg2rad(np.arange(4.0, 40.1, 4.0))
+    kw = {"u_max": 20.0, "tilts": tilts, "bisections": 2}
+    single = Objective("roa", **kw)(Q_CANDIDATES, R_CANDIDATES)
+    front = FrontObjectives(("settling", "roa"), Objective("settling", "nonlinear", **kw))(
+        Q_CANDIDATES, R_CANDIDATES
+    )
+    ran = np.isfinite(single.terms["max_equal_tilt_deg"])
+    assert ran.tolist() == [False, False, True, True]  # the slow ones miss the roa objective's 2.99 s
+    np.testing.assert_array_equal(front.values[ran, 1], single.terms["max_equal_tilt_deg"][ran])
+    assert np.isfinite(front.values[:, 1]).all()  # the front measures every run that completed
+
+
+def test_front_stops_on_its_time_limit():
+    """A tiny limit stops the front after its first generation; said by the reason, not a clock."""
+    res = pareto_front(population=4, generations=50, time_limit=1e-9, seed_designs=False)
+    assert res.stop_reason == "time_limit" and res.generations == 1 and res.evaluations == 4
+    assert res.to_dict()["stop_reason"] == "time_limit"
 
 
 def test_objectives_and_pick_are_checked():

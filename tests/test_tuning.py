@@ -191,22 +191,37 @@ def test_nonlinear_tuning_stabilises_the_nonlinear_plant():
     assert res.metrics["signals"]["theta1"]["requirements"]["|angle| <= 20 deg"]
 
 
-def test_seconds_is_the_search_and_check_seconds_the_checks(monkeypatch):
-    import time
+class _FakeClock:
+    """A ``time`` stand-in whose ``perf_counter`` moves 1 ms per reading, plus what ``advance`` adds."""
 
+    def __init__(self):
+        self.now = 0.0
+
+    def perf_counter(self):
+        self.now += 1e-3
+        return self.now
+
+    def advance(self, seconds):
+        self.now += seconds
+
+
+def test_seconds_is_the_search_and_check_seconds_the_checks(monkeypatch):
+    """Which clock readings each duration spans, on a fake clock: no wall time is asserted."""
     import dipcontrol.tuning.search as search
 
+    clock = _FakeClock()
     real_check = search.nonlinear_check
 
     def slow_check(*args, **kwargs):
-        time.sleep(0.5)
+        clock.advance(100.0)  # a check that "takes" 100 s
         return real_check(*args, **kwargs)
 
+    monkeypatch.setattr(search, "time", clock)
     monkeypatch.setattr(search, "nonlinear_check", slow_check)
-    t0 = time.perf_counter()
+    t0 = clock.perf_counter()
     res = tune("pso", population=4, generations=2, seed=0)
-    total = time.perf_counter() - t0
-    assert res.check_seconds >= 0.5 > res.seconds > 0
+    total = clock.perf_counter() - t0
+    assert res.check_seconds >= 100.0 > res.seconds > 0
     assert res.seconds + res.check_seconds <= total
     d = res.to_dict()
     assert (d["seconds"], d["check_seconds"]) == (res.seconds, res.check_seconds)
@@ -220,8 +235,10 @@ def test_stopping_rules_and_progress():
     assert best[-11] - best[-1] <= 1e-9 * best[-1]
     assert [p.generation for p in seen] == list(range(1, res.generations + 1))
     assert seen[-1].evaluations == res.evaluations == 30 * res.generations
-    timed = tune("pso", population=30, generations=100_000, time_limit=0.2)
+    # a limit below any generation's duration stops after the first one
+    timed = tune("pso", population=30, generations=100_000, time_limit=1e-9)
     assert timed.stop_reason == "time_limit" and timed.generations < 100_000
+    assert timed.generations == 1 and timed.evaluations == 30
 
 
 def test_spaces_and_scaling():

@@ -1,8 +1,12 @@
 """Objectives of the LQR weight search, each scoring a whole population of (Q, R) at once.
 
+The one objective layer of :mod:`dipcontrol.tuning`: the single-objective search
+(:mod:`.search`) minimises one :class:`Objective`, and the Pareto front (:mod:`.pareto`)
+picks several named terms of the same evaluation (:meth:`Objective.run_gains`).
+
 A candidate is a diagonal ``Q`` (6 entries) and a scalar ``R``; its gain ``K`` comes from
 :func:`~dipcontrol.tuning.linear_batch.care_batch` on the upright linearisation. The run it
-is scored on starts from the paper's initial state ``PAPER_X0`` with the cart set-point
+is scored on starts from the paper's ``PAPER_X0`` with the cart set-point
 ``x_ref = [0.1, 0, 0, 0, 0, 0]``, error ``z = x - x_ref``. Objectives (``OBJECTIVES``):
 
 ``j_optim``   paper eq. (30): ``1/2 int R u^2 dt + int t e^2 dt``,
@@ -12,72 +16,21 @@ is scored on starts from the paper's initial state ``PAPER_X0`` with the cart se
               ``z(0)' S z(0)`` (twice the paper's ``J_lqr``, eq. (28))
 ``settling``  the settling time: the last time any of cart error, theta1, theta2 is outside
               its band (:func:`dipcontrol.sim.outcome.settling_bands`), s
-``roa``       robust tuning, nonlinear plant only, ``u_max`` required: minus the largest
-              equal tilt ``theta1_0 = theta2_0`` (deg) recovered under the force limit, subject
-              to settling (< 3 s, the ``settling`` definition) from the paper's initial state;
-              see "Region of attraction" below
+``roa``       nonlinear plant, ``u_max`` required: minus the largest equal tilt
+              ``theta1_0 = theta2_0`` (deg) recovered under the force limit
+              (:func:`max_recovered_tilt`), subject to settling within
+              ``3 s - ROA_SETTLING_MARGIN`` from the paper's initial state
 
-The paper prints ``J_optim = 0.0017`` for its PSO weights (Table V); on the linear plant the
-ITSE term alone is 0.00174 for them, the whole of eq. (30) 0.886: the effort term, with
-about 700 N at t = 0, dominates. Its GA weights: printed 0.0047, ITSE 0.0032, eq. (30) 2.72.
+Plants (``PLANTS``): ``linear``, exact and infinite-horizon (closed forms; the settling time
+and peaks from the exact sampled response, :func:`linear_response`); ``nonlinear``,
+:func:`dipcontrol.sim.batch.simulate_batch` (RK4, ``dt`` = 1 ms, force saturated at ``u_max``).
 
-Plants (``PLANTS``):
-
-``linear``    exact, infinite horizon. ``j_optim``, ``itse`` and ``quadratic`` are closed forms
-              (Lyapunov solutions, no time stepping). The settling time, the peak angle and
-              the peak force need the response itself: it is the exact sampled solution
-              ``z_(k+1) = exp(Acl h) z_k`` on a grid of step ``h ~ dt`` over ``t_final``
-              (batched ``scipy.linalg.expm``, powers ``exp(Acl i h)`` within blocks of about
-              ``sqrt(steps)`` samples, so the Python loop runs over time blocks, never over
-              candidates); a band entry is interpolated linearly between samples, the
-              convention of ``last_outside`` in :func:`dipcontrol.sim.batch.simulate_batch`.
-``nonlinear`` :func:`dipcontrol.sim.batch.simulate_batch` (fixed-step RK4, ``dt`` = 1 ms, force
-              saturated at ``u_max``) over ``t_final``. Rows that fall stop early; rows whose
-              errors and velocities all drop below ``SETTLE_TOL`` stop as settled (the ITSE
-              tail they skip is below ``3 SETTLE_TOL^2 t_final^2 / 2`` ~ 2e-10).
-
-Region of attraction (``roa``)
-------------------------------
-Each candidate's gain is run from ``theta1_0 = theta2_0 = a`` for every tilt ``a`` of
-``tilts`` (default ``ROA_TILTS``, 1 ... 40 deg in 1 deg steps) to balance at ``x = 0``, in ONE
-:func:`~dipcontrol.sim.batch.simulate_batch` call of ``n x len(tilts)`` rows with the force
-saturated at ``u_max`` over ``t_final``, and judged by the lead's success rule
-:func:`dipcontrol.sim.outcome.recovered` (1 cm, 0.5 deg at ``t_final``; a row that settles to
-``SETTLE_TOL`` stops early and counts as recovered). The bracket is the one
-:func:`dipcontrol.analysis.equal_tilt.recovery_bracket` takes on a grid: the last tilt of the run of
-recovered tilts from the first (0 if the first fails) and the next tilt. ``bisections``
-(default ``ROA_BISECTIONS``) then halve every open bracket at once, one batch call of one
-row per candidate each; 0 keeps the grid value. The result is term ``max_equal_tilt_deg``
-and the objective is its negative. (A grid-only score is flat between grid tilts: PSO 40 x 30
-stalled on those plateaus at 18-19 deg; bisected, the score resolves 1/64 deg.) If every
-tilt recovers, the score is the last one: the tilt set is too small.
-
-The constraint is the nonlinear settling run from ``x0`` to ``x_ref`` (the paper's start)
-under the same ``u_max``: settling time (the ``settling`` definition: cart 2 % of the step,
-angles 0.5 deg) below ``3 s - ROA_SETTLING_MARGIN``, and with ``requirements`` the 20 deg
-peak angle too. Only candidates that meet it run the tilts (the tilts are 97 % of the work);
-the others score ``INFEASIBLE + violation`` anyway and get NaN for ``max_equal_tilt_deg``.
-
-Measured on the paper's plant (no friction), ``u_max = 20`` N, default tilts and bisections,
-10 s: the course report's weights ``Q = diag(10, 1, 100, 50, 1000, 1000), R = 0.01`` score
-17.27 deg (the lead's DOP853 bisection: 17.4) but settle in 9.8 s; ``Q = I, R = 1`` scores
-19.1 deg and has not settled by 10 s. Searches: see :mod:`.search` (best 20.05 deg, exact
-20.10 deg, settling 2.99 s). The batched score was within 0.11 deg (either side) of the
-exact bisection on every design compared: the 1 ms zero-order hold moves the boundary.
-
-Requirements and failures, as one number any optimiser can rank (``Scores.value``):
-
-- ``requirements=True`` adds the paper's Table II as constraints: settling time < 3 s and
-  ``|theta_i| <= 20 deg`` (linear: the sampled peak; nonlinear: the batch run stops a row at
-  20 deg, which counts as a miss). Zero steady-state error follows from settling inside the
-  band before 3 s and staying there to ``t_final`` (the linear loop has none anyway).
-- ``u_max`` on the linear plant (which has no saturation) is the constraint
-  ``max |u(t)| <= u_max``; on the nonlinear plant it saturates the force instead.
-- A candidate that meets every constraint scores its objective; one that misses scores
-  ``INFEASIBLE + violation`` (the sum of relative excesses), so every feasible candidate
-  beats every infeasible one and less violation beats more; a failed candidate (CARE
-  ill-posed, ``ok=False``; fell or diverged without the angle requirement; NaN) scores
-  ``FAILED``. All three are finite, so no optimiser sees inf or NaN.
+Constraints and failures become one finite number any optimiser can rank
+(``Scores.value``): the objective if feasible, ``INFEASIBLE + violation`` (the sum of
+relative excesses over Table II's settling < 3 s and ``|theta_i| <= 20 deg`` with
+``requirements``, and over ``u_max`` on the linear plant) if not, ``FAILED`` for a candidate
+without a design or whose run fell or diverged. Measurements and the reasons behind these
+choices: ``docs/design/tuning.md``.
 """
 
 from __future__ import annotations
@@ -85,23 +38,28 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from dipcontrol import validation as check
-from dipcontrol.analysis.equal_tilt import bisect_recovery, recovery_bracket
+from dipcontrol.analysis.equal_tilt import bisect_recovery, max_equal_tilt, recovery_bracket
 from dipcontrol.analysis.evaluation import OVERSHOOT_LIMIT, SETTLING_LIMIT
 from dipcontrol.blas import one_blas_thread
 from dipcontrol.control.presets import PAPER_X0, paper_setpoint
+from dipcontrol.control.state_feedback import StateFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
 from dipcontrol.sim.outcome import band_entry, recovered, settling_bands
-from dipcontrol.tuning.linear_batch import care_batch, j_optim_terms
+from dipcontrol.tuning.linear_batch import CareBatch, care_batch, j_optim_terms
+
+if TYPE_CHECKING:
+    from dipcontrol.sim.batch import BatchResult
 
 __all__ = [
     "FAILED",
@@ -111,6 +69,7 @@ __all__ = [
     "ROA_BISECTIONS",
     "ROA_SETTLING_MARGIN",
     "ROA_TILTS",
+    "ROA_TOL_DEG",
     "SETTLE_TOL",
     "Objective",
     "Scores",
@@ -147,6 +106,9 @@ ROA_TILTS = np.deg2rad(np.arange(1.0, 41.0))
 ROA_SETTLING_MARGIN = 0.01
 #: Batched bisections of the bracket by default: 1 deg / 2^6, a 0.016 deg resolution.
 ROA_BISECTIONS = 6
+#: Tolerance of the exact (DOP853) bisection of the equal-tilt ROA, deg (as ``dipcontrol
+#: analyze roa``).
+ROA_TOL_DEG = 0.01
 
 
 def roa_tilts(tilts: ArrayLike | None) -> NDArray[np.float64]:
@@ -174,9 +136,11 @@ class Scores:
         ``FAILED`` (always finite)
     objective : (n,) the objective itself (NaN where it could not be computed, and for
         ``roa`` where the constraints are missed: the tilts are not run then)
-    terms : name -> (n,) everything computed: ``effort``, ``itse``, ``j_optim``,
-        ``quadratic``, ``settling_time`` (s), ``max_angle`` (rad), ``max_abs_u`` (N), as the
-        objective and constraints needed them (NaN on failed rows)
+    terms : name -> (n,) everything computed: ``effort`` (``R/2 int u^2 dt``), ``itse``,
+        ``j_optim``, ``quadratic``, ``settling_time`` (s), ``max_angle`` (rad), ``max_abs_u``
+        (N), on the nonlinear plant ``u_squared_integral`` (N^2 s) and for ``roa``
+        ``max_equal_tilt_deg``, as the objective and constraints needed them (NaN on failed
+        rows)
     K : (n, 1, 6) gains (NaN rows where the CARE failed)
     failed : (n,) bool;  violation : (n,) relative excess over the constraints (0 = feasible)
     """
@@ -289,13 +253,20 @@ class Objective:
         with one_blas_thread():
             return self._score(Q, R)
 
-    def _score(self, Q: ArrayLike, R: ArrayLike) -> Scores:
+    def design(self, Q: ArrayLike, R: ArrayLike) -> CareBatch:
+        """LQR designs of candidates Q (n, 6) diagonals, R (n,) on :attr:`linear` (batched CARE;
+        a row without a stabilising solution has ``ok`` False, never an exception)."""
         Q = np.asarray(Q, dtype=float)
         R = np.asarray(R, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != 6 or R.shape != (Q.shape[0],):
             raise ConfigError(f"Q must be (n, 6) diagonals and R (n,), got {Q.shape}, {R.shape}")
+        return care_batch(self.linear.A, self.linear.B, Q, R)
+
+    def _score(self, Q: ArrayLike, R: ArrayLike) -> Scores:
+        Q = np.asarray(Q, dtype=float)
+        R = np.asarray(R, dtype=float)
+        care = self.design(Q, R)
         n = Q.shape[0]
-        care = care_batch(self.linear.A, self.linear.B, Q, R)
         good = np.flatnonzero(care.ok)
         args = (Q[good], R[good], care.K[good], care.S[good])
         part, part_failed, part_violation = {}, np.zeros(0, dtype=bool), np.zeros(0)
@@ -349,13 +320,47 @@ class Objective:
     def _nonlinear(
         self, Q: NDArray, R: NDArray, K: NDArray, S: NDArray
     ) -> tuple[dict[str, NDArray], NDArray, NDArray]:
-        from dipcontrol.sim.batch import COMPLETED, FELL, simulate_batch  # Numba: load on first use
+        from dipcontrol.sim.batch import COMPLETED, FELL  # Numba: load on first use
+
+        run, res = self.run_gains(K, Q, R)
+        effort = 0.5 * R * run["u_squared_integral"]
+        terms = {"effort": effort, "itse": run["itse"], "j_optim": effort + run["itse"], **run}
+        completed = res.status == COMPLETED
+        missed_angle = self.requirements & (res.status == FELL)
+        violation = np.zeros(len(R))
+        if "settling_time" in terms and (self.requirements or self.name == "roa"):
+            limit = SETTLING_LIMIT - (ROA_SETTLING_MARGIN if self.name == "roa" else 0.0)
+            violation += _excess(terms["settling_time"], limit) + missed_angle
+        if self.name == "roa":  # only candidates that meet the constraints need the tilts
+            rows = np.flatnonzero(completed & (violation == 0))
+            tilt = np.full(len(R), np.nan)
+            if rows.size:
+                tilt[rows] = self.batch_max_tilt_deg(K[rows])
+            terms.update(max_equal_tilt_deg=tilt, neg_max_equal_tilt_deg=-tilt)
+        return terms, ~(completed | missed_angle), violation
+
+    def run_gains(
+        self, K: ArrayLike, Q: NDArray | None = None, R: NDArray | None = None
+    ) -> tuple[dict[str, NDArray[np.float64]], BatchResult]:
+        """The nonlinear runs of gains K (n, 1, 6) from ``x0`` to ``x_ref``: one batch call.
+
+        ``u = -K (x - x_ref)`` saturated at ``u_max``, RK4 with step ``dt`` over ``t_final``; a
+        row stops early when it falls (past 20 deg with ``requirements``, else 90 deg), leaves
+        the track, diverges or settles to ``SETTLE_TOL``. Q (n, 6), R (n,) are needed for the
+        ``quadratic`` objective only.
+
+        Returns the terms (n,) ``itse`` (paper eq. (30)'s second term), ``max_abs_u`` (N),
+        ``quadratic`` (objective ``quadratic`` only), ``settling_time`` (s; ``t_final`` for a
+        row stopped unsettled; only when :attr:`needs_response`) and ``u_squared_integral``
+        (``int u^2 dt``, N^2 s), and the :class:`~dipcontrol.sim.batch.BatchResult`.
+        """
+        from dipcontrol.sim.batch import COMPLETED, simulate_batch  # Numba: load on first use
 
         quadratic = self.name == "quadratic"
         band = settling_bands(self.x0, self.x_ref) if self.needs_response else None
         res = simulate_batch(
             self.params,
-            K,
+            np.asarray(K, dtype=float).reshape(-1, 1, 6),
             self.x0,
             self.t_final,
             dt=self.dt,
@@ -368,38 +373,56 @@ class Objective:
             band=band,
             settle_tol=SETTLE_TOL,
         )
-        effort = 0.5 * R * res.effort
-        terms = {"effort": effort, "itse": res.itse, "j_optim": effort + res.itse, "max_abs_u": res.max_abs_u}
+        terms = {"itse": res.itse, "max_abs_u": res.max_abs_u}
         if quadratic:
             terms["quadratic"] = res.quadratic
-        completed = res.status == COMPLETED
-        missed_angle = self.requirements & (res.status == FELL)
-        violation = np.zeros(len(R))
         if band is not None:
             # A row stopped before t_final without settling has not settled within the horizon.
-            settling = np.where(completed, res.last_outside[:, _SIGNALS].max(axis=1), self.t_final)
-            terms["settling_time"] = settling
-            if self.requirements or self.name == "roa":
-                limit = SETTLING_LIMIT - (ROA_SETTLING_MARGIN if self.name == "roa" else 0.0)
-                violation += _excess(settling, limit) + missed_angle
-        if self.name == "roa":  # only candidates that meet the constraints need the tilts
-            run = np.flatnonzero(completed & (violation == 0))
-            tilt = np.full(len(R), np.nan)
-            if run.size:
-                tilt[run] = np.rad2deg(
-                    max_recovered_tilt(
-                        self.params,
-                        K[run],
-                        self.tilts,
-                        self.t_final,
-                        self.dt,
-                        self.u_max,
-                        self.bisections,
-                        settle_tol=SETTLE_TOL,
-                    )
-                )
-            terms.update(max_equal_tilt_deg=tilt, neg_max_equal_tilt_deg=-tilt)
-        return terms, ~(completed | missed_angle), violation
+            completed = res.status == COMPLETED
+            terms["settling_time"] = np.where(
+                completed, res.last_outside[:, _SIGNALS].max(axis=1), self.t_final
+            )
+        terms["u_squared_integral"] = res.effort
+        return terms, res
+
+    def batch_max_tilt_deg(self, K: ArrayLike) -> NDArray[np.float64]:
+        """Largest equal tilt (n,) each gain K (n, 1, 6) recovers on the batch kernel, deg:
+        :func:`max_recovered_tilt` on ``tilts`` with ``bisections``, under ``u_max``."""
+        return np.rad2deg(
+            max_recovered_tilt(
+                self.params,
+                K,
+                self.tilts,
+                self.t_final,
+                self.dt,
+                self.u_max,
+                self.bisections,
+                settle_tol=SETTLE_TOL,
+            )
+        )
+
+    def exact_max_tilt_deg(self, K: ArrayLike, tol_deg: float = ROA_TOL_DEG) -> float:
+        """Largest equal tilt (deg) the gain K (1, 6) recovers on the exact simulator (DOP853).
+
+        The bracket comes from the batch kernel on ``0, tilts`` (no early stops); then
+        :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` moves it until its ends agree
+        with DOP853 and bisects to ``tol_deg``, as ``dipcontrol analyze roa`` does, balancing
+        at ``x = 0`` under ``u_max`` (N) for ``t_final`` s.
+        """
+        K = np.asarray(K, dtype=float).reshape(1, 6)
+        angles = np.r_[0.0, self.tilts]
+        diagonal = equal_tilt_recovery(self.params, K, angles, self.t_final, self.dt, self.u_max)[0]
+        ctrl = StateFeedback(K=K, x_ref=np.zeros(6), name="roa-check")
+        return max_equal_tilt(
+            self.params,
+            ctrl,
+            angles,
+            diagonal,
+            t_final=self.t_final,
+            u_max=self.u_max,
+            x_max=None,
+            tol_deg=tol_deg,
+        )
 
 
 def equal_tilt_recovery(

@@ -1,67 +1,16 @@
 """Multi-objective tuning of the LQR weights: the Pareto front, with the paper's designs on it.
 
-The paper folds its design into one number (eq. (30)). :func:`pareto_front` instead searches
-the same weights (:class:`~dipcontrol.tuning.search.SearchSpace`, ``paper`` or ``diagonal``,
-log scaling) for the designs that no other design beats in every one of several objectives
-(``FRONT_OBJECTIVES``), all measured on the nonlinear plant:
-
-================  ==============  ========================================================
-objective         column          definition
-================  ==============  ========================================================
-``settling``      ``settling_s``  the largest band settling time (the "band" definition of
-                                  :data:`dipcontrol.sim.outcome.SETTLING_DEFINITIONS`: last entry
-                                  into 2 % of the cart step / 0.5 deg) of cart, theta1 and
-                                  theta2, from the paper's ``PAPER_X0`` to the set-point
-                                  0.1 m; ``t_final`` if a signal is still outside at the end
-``peak_force``    ``peak_force_N``  max ``|u|`` of that run (saturated at ``u_max``), N
-``roa``           ``roa_deg``     the largest equal tilt ``theta1_0 = theta2_0`` from rest
-                                  recovered to ``x = 0`` under ``u_max`` ("recovered",
-                                  :func:`dipcontrol.sim.outcome.recovered`), deg, maximised
-``effort``        ``effort_N2s``  ``int u^2 dt`` of that run, N^2 s (the run's J_optim
-                                  effort term is ``R / 2`` times this)
-``itse``          ``itse``        ``int t e^2 dt`` of that run, paper eq. (30)'s second term
-                                  (``e^2`` = cart error^2 + theta1^2 + theta2^2: m^2 s^2 and
-                                  rad^2 s^2 summed)
-================  ==============  ========================================================
-
-The run is the default ``dipcontrol run`` scenario (``t_final`` = 10 s, no track limit) with
-that Q, R, simulated by :func:`dipcontrol.sim.batch.simulate_batch` (RK4, zero-order hold,
-``dt`` = 1 ms; rows that settle to ``SETTLE_TOL`` stop early), the same run and definitions
-as the single-objective ``settling`` objective of :mod:`.objectives`. ``dipcontrol run``
-integrates the same loop with DOP853 and continuous feedback: its ``band_settling_time`` and
-``max_abs_u`` agree to well within 1 % (``tests/test_pareto.py``).
-
-Region of attraction: the batch score is :func:`~.objectives.max_recovered_tilt` (the tilt
-grid, then batched bisections to 1/64 deg), which differs from the exact simulator by up to
-about 0.1 deg (the 1 ms hold moves the boundary). The front's ``roa_deg`` is therefore
-re-measured after the search by the routine ``dipcontrol analyze roa`` ends with
-(:func:`dipcontrol.analysis.equal_tilt.max_equal_tilt`, DOP853, bisected to ``ROA_TOL_DEG``), the batch
-value kept as ``roa_search_deg``; the front is then filtered again with the exact values.
-
-Constraints: a candidate whose CARE has no stabilising solution, or whose run falls
-(``|theta| > 90 deg``), leaves the track or diverges, is infeasible: its constraint value
-``G > 0`` (pymoo's inequality constraint, 3 for no design, ``1 + (1 - t_end / t_final)`` for a
-run that failed at ``t_end``), never a large objective value. pymoo ranks infeasible
-candidates by ``G`` alone (the binary tournament and the survival compare constraint values
-first), so their objective entries, a finite placeholder ``UNSCORED``, are never compared.
-
-Optimiser: pymoo's NSGA-II, driven by ask/tell, each generation scored in one batch call.
-NSGA-III and AGE-MOEA were not chosen: NSGA-III's reference directions pay off from four
-objectives on, and with two or three NSGA-II's crowding distance spreads the front as well
-with no extra parameter; AGE-MOEA's front-geometry estimate costs more per generation than
-scoring does here.
-
-The front is the non-dominated set of every feasible candidate scored (an archive over the
-whole run, not only the last population, which NSGA-II's truncation can let slip). The
-paper's LQR designs that lie in the search space (their other Q entries 1, every gene within
-its bounds) are put into the initial population (``seed_designs``), so the front is at least
-as good as each of them by construction; the others (pole placement, Q3 below the bounds, the
-course report outside the paper space) are placed and compared honestly.
+:func:`pareto_front` runs pymoo's NSGA-II over the weights of a
+:class:`~dipcontrol.tuning.search.SearchSpace` and returns the designs that no other design
+beats in every one of two or more objectives (``FRONT_OBJECTIVES``). Each objective is a
+named term of the one evaluation of :mod:`.objectives` on the nonlinear plant
+(:meth:`~.objectives.Objective.run_gains`); dominance, crowding and the knee are
+:mod:`.dominance`'s. The region of attraction of the front is re-measured exactly after the
+search. Definitions, constraints and the choice of optimiser: ``docs/design/tuning.md``.
 """
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -71,30 +20,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dipcontrol import validation as check
-from dipcontrol.analysis.equal_tilt import max_equal_tilt
-from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_X0, controller_preset, paper_setpoint
-from dipcontrol.control.state_feedback import StateFeedback
+from dipcontrol.control.presets import CONTROLLER_PRESETS, controller_preset
 from dipcontrol.errors import ConfigError
-from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
-from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
-from dipcontrol.sim.outcome import SETTLING_DEFINITIONS, settling_bands
-from dipcontrol.tuning.linear_batch import care_batch
-from dipcontrol.tuning.objectives import (
-    ROA_BISECTIONS,
-    ROA_TILTS,
-    SETTLE_TOL,
-    equal_tilt_recovery,
-    max_recovered_tilt,
-    roa_tilts,
-)
-from dipcontrol.tuning.search import SPACES, SearchSpace
+from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
+from dipcontrol.tuning.dominance import compare_to_front, covers, knee_point, non_dominated, thin_front
+from dipcontrol.tuning.objectives import ROA_BISECTIONS, ROA_TOL_DEG, Objective
+from dipcontrol.tuning.search import SPACES, SearchSpace, population_problem
 
 __all__ = [
     "FRONT_METHODS",
     "FRONT_OBJECTIVES",
-    "ROA_TOL_DEG",
+    "FRONT_POINT_PREFIX",
     "UNSCORED",
     "FrontObjective",
     "FrontObjectives",
@@ -102,27 +40,16 @@ __all__ = [
     "FrontScores",
     "ParetoResult",
     "check_pick",
-    "crowding_distance",
-    "exact_roa",
     "front_point_name",
-    "non_dominated",
     "pareto_front",
     "parse_objectives",
-    "thin_front",
 ]
 
 FRONT_METHODS = ("nsga2",)
 #: Placeholder objective value of an infeasible candidate (pymoo never compares it).
 UNSCORED = 1e10
-#: Tolerance of the exact re-measurement of the front's region of attraction, deg (as
-#: ``dipcontrol analyze roa``).
-ROA_TOL_DEG = 0.01
-_SIGNALS = (0, 2, 4)  # cart, theta1, theta2 in the state
-_NO_DESIGN, _FAILED_RUN = 3.0, 1.0  # constraint values (see the module docstring)
-#: Relative tolerance of "at least as good" between a design and a front point: a preset's
-#: gain (SciPy's CARE) and the search's (the batched CARE) differ in the last digits.
-COVER_RTOL = 1e-6
-
+# Constraint values G of pymoo (> 0 infeasible): no design, and the base of a failed run.
+_NO_DESIGN, _FAILED_RUN = 3.0, 1.0
 
 #: Start of the name of a controller taken from a Pareto front (``dipcontrol tune --method
 #: nsga2``), e.g. "pareto point 3 of 41, pick knee, objectives settling,peak_force"; the
@@ -132,24 +59,33 @@ FRONT_POINT_PREFIX = "pareto point "
 
 @dataclass(frozen=True)
 class FrontObjective:
-    """One objective of the front: its name, CSV column, unit and sense (+1 min, -1 max)."""
+    """One objective of the front: its name, CSV column, unit, sense (+1 min, -1 max), plot
+    label, and the term of :meth:`~.objectives.Objective.run_gains` it is (``term``)."""
 
     name: str
     column: str
     unit: str
     sense: int
     label: str
+    term: str
 
 
-#: The objectives :func:`pareto_front` offers, by name (see the module docstring).
+#: The objectives :func:`pareto_front` offers, by name. Every one is measured on the run from
+#: the paper's ``PAPER_X0`` to the set-point 0.1 m (the default ``dipcontrol run`` scenario):
+#: ``settling`` the largest "band" settling time of cart, theta1, theta2 (s); ``peak_force``
+#: max ``|u|`` (N); ``effort`` ``int u^2 dt`` (N^2 s); ``itse`` ``int t e^2 dt`` (paper eq. (30)'s
+#: second term); ``roa`` the largest equal tilt recovered to ``x = 0`` under ``u_max`` (deg,
+#: maximised).
 FRONT_OBJECTIVES: dict[str, FrontObjective] = {
     o.name: o
     for o in (
-        FrontObjective("settling", "settling_s", "s", 1, "settling time, band (s)"),
-        FrontObjective("peak_force", "peak_force_N", "N", 1, "peak force max |u| (N)"),
-        FrontObjective("roa", "roa_deg", "deg", -1, "equal-tilt ROA (deg), larger is better"),
-        FrontObjective("effort", "effort_N2s", "N^2 s", 1, "effort ∫u² dt (N² s)"),
-        FrontObjective("itse", "itse", "m^2 s^2 + rad^2 s^2", 1, "ITSE ∫t e² dt"),
+        FrontObjective("settling", "settling_s", "s", 1, "settling time, band (s)", "settling_time"),
+        FrontObjective("peak_force", "peak_force_N", "N", 1, "peak force max |u| (N)", "max_abs_u"),
+        FrontObjective(
+            "roa", "roa_deg", "deg", -1, "equal-tilt ROA (deg), larger is better", "max_equal_tilt_deg"
+        ),
+        FrontObjective("effort", "effort_N2s", "N^2 s", 1, "effort ∫u² dt (N² s)", "u_squared_integral"),
+        FrontObjective("itse", "itse", "m^2 s^2 + rad^2 s^2", 1, "ITSE ∫t e² dt", "itse"),
     )
 }
 
@@ -169,54 +105,6 @@ def parse_objectives(objectives: str | Sequence[str]) -> tuple[str, ...]:
             f"{', '.join(FRONT_OBJECTIVES)}), got {','.join(names) or 'none'}"
         )
     return tuple(names)
-
-
-def non_dominated(F: ArrayLike, against: ArrayLike | None = None) -> NDArray[np.bool_]:
-    """Which rows of F (n, k) (all minimised) no other row dominates (<= everywhere, < once).
-
-    With ``against`` (m, k), the rows of it count as the other rows instead. Equal rows do not
-    dominate each other, so all of them are kept.
-    """
-    F = np.asarray(F, dtype=float)
-    other = F if against is None else np.asarray(against, dtype=float)
-    keep = np.ones(len(F), dtype=bool)
-    if len(other) == 0:
-        return keep
-    chunk = max(1, 2_000_000 // (len(other) * F.shape[1]))
-    for i in range(0, len(F), chunk):
-        a = F[i : i + chunk, None, :]
-        dominated = (np.all(other[None] <= a, axis=2) & np.any(other[None] < a, axis=2)).any(axis=1)
-        keep[i : i + chunk] = ~dominated
-    return keep
-
-
-def crowding_distance(F: ArrayLike) -> NDArray[np.float64]:
-    """NSGA-II's crowding distance of the rows of F (n, k): inf at each objective's extremes."""
-    F = np.asarray(F, dtype=float)
-    n, k = F.shape
-    distance = np.zeros(n)
-    for j in range(k):
-        order = np.argsort(F[:, j], kind="stable")
-        f = F[order, j]
-        span = f[-1] - f[0]
-        gap = np.full(n, np.inf)
-        if n > 2:
-            gap[1:-1] = (f[2:] - f[:-2]) / (span if span > 0 else 1.0)
-        distance[order] += gap
-    return distance
-
-
-def thin_front(F: ArrayLike, size: int) -> NDArray[np.intp]:
-    """Rows of F (n, k) to keep, at most ``size``: the most crowded are removed a few at a time
-    (a tenth of the excess per round, the distances recomputed between rounds), extremes kept."""
-    F = np.asarray(F, dtype=float)
-    rows = np.arange(len(F))
-    while len(rows) > size:
-        excess = len(rows) - size
-        d = crowding_distance(F[rows])
-        drop = np.argsort(d, kind="stable")[: max(1, excess // 10)]
-        rows = np.delete(rows, drop)
-    return rows
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,37 +133,35 @@ class FrontScores:
 
 @dataclass(frozen=True, eq=False)
 class FrontObjectives:
-    """The batched multi-objective score: ``FrontObjectives(...)(Q, R) -> FrontScores``.
+    """The batched multi-objective score: ``FrontObjectives(names, evaluation)(Q, R) -> FrontScores``.
 
     Parameters
     ----------
     objectives : names of FRONT_OBJECTIVES (at least two)
-    params : plant (default the paper's);  u_max : saturation, N (None: none; ``roa`` needs it)
-    t_final : horizon of every run, s;  dt : RK4 step, s
-    tilts : (m,) increasing equal tilts of ``roa``, rad (None: ``ROA_TILTS``)
-    bisections : batched bisections of the ``roa`` bracket (0 .. 50)
+    evaluation : the run whose terms the objectives are: an :class:`~.objectives.Objective`
+        on the nonlinear plant with a settling band (name ``settling`` or ``roa``) and without
+        ``requirements``; its ``u_max`` saturates the force (``roa`` needs one), its ``tilts``
+        and ``bisections`` measure ``roa``. Default: the paper's plant, no force limit.
+
+    A candidate without a stabilising CARE solution, or whose run falls (``|theta| > 90 deg``),
+    leaves the track or diverges, is infeasible: its constraint value ``G > 0`` (3 for no
+    design, ``1 + (1 - t_end / t_final)`` for a run that failed at ``t_end``) ranks it, and its
+    objective entries are the placeholder ``UNSCORED``.
     """
 
     objectives: tuple[str, ...]
-    params: Params = field(default_factory=Params)
-    u_max: float | None = None
-    t_final: float = 10.0
-    dt: float = 1e-3
-    tilts: NDArray[np.float64] | None = None
-    bisections: int = ROA_BISECTIONS
-    linear: LinearModel = field(init=False)
+    evaluation: Objective = field(default_factory=lambda: Objective("settling", "nonlinear"))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objectives", parse_objectives(self.objectives))
-        if self.u_max is not None:
-            check.positive("u_max", self.u_max, unit="N")
-        check.positive("t_final", self.t_final, unit="s")
-        check.positive("dt", self.dt, unit="s")
-        if "roa" in self.objectives and self.u_max is None:
+        e = self.evaluation
+        if e.plant != "nonlinear" or e.name not in ("settling", "roa") or e.requirements:
+            raise ConfigError(
+                "the front scores the nonlinear settling run: give Objective('settling', 'nonlinear') "
+                "without requirements"
+            )
+        if "roa" in self.objectives and e.u_max is None:
             raise ConfigError("objective roa needs a force limit; give u_max in N (e.g. --u-max 20)")
-        object.__setattr__(self, "tilts", roa_tilts(self.tilts))
-        check.count("bisections", self.bisections, 0)
-        object.__setattr__(self, "linear", DoublePendulumCart(self.params).linearize())
 
     @property
     def specs(self) -> list[FrontObjective]:
@@ -283,17 +169,13 @@ class FrontObjectives:
 
     def __call__(self, Q: ArrayLike, R: ArrayLike) -> FrontScores:
         """Score candidates: Q (n, 6) diagonals, R (n,) input weights (LQR by batched CARE)."""
-        Q = np.asarray(Q, dtype=float)
-        R = np.asarray(R, dtype=float)
-        if Q.ndim != 2 or Q.shape[1] != 6 or R.shape != (Q.shape[0],):
-            raise ConfigError(f"Q must be (n, 6) diagonals and R (n,), got {Q.shape}, {R.shape}")
-        care = care_batch(self.linear.A, self.linear.B, Q, R)
+        care = self.evaluation.design(Q, R)
         return self.score_gains(care.K, designed=care.ok)
 
     def score_gains(self, K: ArrayLike, designed: ArrayLike | None = None) -> FrontScores:
         """Score gains K (n, 6) or (n, 1, 6) of ``u = -K (x - x_ref)``; ``designed`` (n,) False
         marks rows without a design (their K is ignored)."""
-        from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES, simulate_batch  # Numba: lazy
+        from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES  # Numba: load on first use
 
         K = np.asarray(K, dtype=float).reshape(-1, 1, 6)
         n = len(K)
@@ -304,76 +186,21 @@ class FrontObjectives:
         status = np.where(ok, "ok", "no_design").astype("<U10")
         rows = np.flatnonzero(ok)
         if rows.size:
-            x_ref = paper_setpoint()
-            res = simulate_batch(
-                self.params,
-                K[rows],
-                PAPER_X0,
-                self.t_final,
-                dt=self.dt,
-                x_ref=x_ref,
-                u_max=self.u_max,
-                error_weight=PAPER_ERROR_WEIGHT,
-                band=settling_bands(PAPER_X0, x_ref),
-                settle_tol=SETTLE_TOL,
-            )
+            terms, res = self.evaluation.run_gains(K[rows])
             completed = res.status == COMPLETED
             failed = rows[~completed]
-            violation[failed] = _FAILED_RUN + (1.0 - res.t_end[~completed] / self.t_final)
+            violation[failed] = _FAILED_RUN + (1.0 - res.t_end[~completed] / self.evaluation.t_final)
             status[failed] = [STATUS_NAMES[c] for c in res.status[~completed]]
-            measured = {
-                "settling": res.last_outside[:, _SIGNALS].max(axis=1),
-                "peak_force": res.max_abs_u,
-                "effort": res.effort,
-                "itse": res.itse,
-            }
             good = rows[completed]
-            for j, name in enumerate(self.objectives):
-                if name == "roa":
-                    if good.size:
-                        values[good, j] = np.rad2deg(
-                            max_recovered_tilt(
-                                self.params,
-                                K[good],
-                                self.tilts,
-                                self.t_final,
-                                self.dt,
-                                self.u_max,
-                                self.bisections,
-                                settle_tol=SETTLE_TOL,
-                            )
-                        )
-                else:
-                    values[good, j] = measured[name][completed]
+            if good.size:
+                picked = {key: v[completed] for key, v in terms.items()}
+                if "roa" in self.objectives:
+                    picked["max_equal_tilt_deg"] = self.evaluation.batch_max_tilt_deg(K[good])
+                values[good] = np.column_stack([picked[spec.term] for spec in self.specs])
         feasible = violation == 0
         sense = np.array([s.sense for s in self.specs], dtype=float)
         F = np.where(feasible[:, None], values * sense, UNSCORED)
         return FrontScores(values=values, F=F, violation=violation, K=K, status=status)
-
-
-def exact_roa(
-    params: Params,
-    K: ArrayLike,
-    u_max: float,
-    t_final: float = 10.0,
-    dt: float = 1e-3,
-    tilts: ArrayLike | None = None,
-    tol_deg: float = ROA_TOL_DEG,
-) -> float:
-    """Largest equal tilt (deg) the gain K (6,) recovers on the exact simulator (DOP853).
-
-    The bracket comes from the batch kernel on ``0, tilts`` (rad, default ``ROA_TILTS``); then
-    :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` moves it until its ends agree with DOP853 and
-    bisects to ``tol_deg``, as ``dipcontrol analyze roa`` does, balancing at ``x = 0`` under
-    ``u_max`` (N) for ``t_final`` s.
-    """
-    K = np.asarray(K, dtype=float).reshape(1, 6)
-    angles = np.r_[0.0, ROA_TILTS if tilts is None else np.asarray(tilts, dtype=float)]
-    diagonal = equal_tilt_recovery(params, K, angles, t_final, dt, u_max)[0]
-    ctrl = StateFeedback(K=K, x_ref=np.zeros(6), name="front-point")
-    return max_equal_tilt(
-        params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max, x_max=None, tol_deg=tol_deg
-    )
 
 
 def check_pick(spec: str, objectives: Sequence[str]) -> str:
@@ -461,10 +288,7 @@ class ParetoResult:
         """
         spec = check_pick(spec, self.objectives)
         if spec == "knee":
-            F = self.values * np.array([FRONT_OBJECTIVES[n].sense for n in self.objectives])
-            span = F.max(axis=0) - F.min(axis=0)
-            scaled = (F - F.min(axis=0)) / np.where(span > 0, span, 1.0)
-            return int(np.argmin(np.sqrt((scaled**2).sum(axis=1))))
+            return knee_point(self.values * np.array([FRONT_OBJECTIVES[n].sense for n in self.objectives]))
         if spec.isdigit():
             point = int(spec)
             if not 1 <= point <= self.size:
@@ -563,29 +387,6 @@ class ParetoResult:
 # --- the search -------------------------------------------------------------------------
 
 
-@functools.cache
-def _front_problem() -> type:
-    """A pymoo Problem class scoring the whole population in one call (pymoo loaded lazily)."""
-    from pymoo.core.problem import Problem
-
-    class FrontProblem(Problem):
-        def __init__(
-            self,
-            lower: NDArray,
-            upper: NDArray,
-            n_obj: int,
-            evaluate: Callable[[NDArray], tuple[NDArray, NDArray]],
-        ) -> None:
-            super().__init__(n_var=len(lower), n_obj=n_obj, n_ieq_constr=1, xl=lower, xu=upper)
-            self.score = evaluate
-
-        def _evaluate(self, X: NDArray, out: dict, *args: Any, **kwargs: Any) -> None:
-            out["F"], G = self.score(X)
-            out["G"] = G[:, None]
-
-    return FrontProblem
-
-
 def _design_genes(space: SearchSpace) -> dict[str, NDArray]:
     """Search coordinates of the paper's LQR designs that lie in ``space``."""
     linear = DoublePendulumCart(Params()).linearize()
@@ -603,13 +404,6 @@ def _design_genes(space: SearchSpace) -> dict[str, NDArray]:
     return out
 
 
-def _covers(front_F: NDArray, F: NDArray) -> NDArray[np.bool_]:
-    """Rows of ``front_F`` (m, k) at least as good as ``F`` (k,) in every objective (all
-    minimised), to ``COVER_RTOL``."""
-    slack = COVER_RTOL * np.maximum(np.abs(F), 1e-300)
-    return np.all(front_F <= F + slack, axis=1)
-
-
 def _design_F(entry: dict[str, Any], score: FrontObjectives) -> NDArray[np.float64]:
     """The minimised objectives (k,) of a placed design (NaN if it has none)."""
     return np.array(
@@ -619,22 +413,6 @@ def _design_F(entry: dict[str, Any], score: FrontObjectives) -> NDArray[np.float
         ],
         dtype=float,
     )
-
-
-def _compare(front_F: NDArray, F: NDArray) -> dict[str, Any]:
-    """How a design (F (k,), minimised) stands against the front (m, k): ``covered`` (a point is
-    at least as good in every objective), ``on_front`` (a point equals it, to ``COVER_RTOL``)
-    and ``dominated_by`` (the first ten point numbers at least as good and better somewhere)."""
-    if not np.isfinite(F).all():
-        return {"covered": False, "on_front": False, "dominated_by": None}
-    covers = _covers(front_F, F)
-    equal = covers & _covers(-front_F, -F)
-    by = np.flatnonzero(covers & ~equal)
-    return {
-        "covered": bool(covers.any()),
-        "on_front": bool(equal.any()),
-        "dominated_by": [int(i) + 1 for i in by[:10]] if by.size else None,
-    }
 
 
 def pareto_front(
@@ -687,8 +465,10 @@ def pareto_front(
     if time_limit is not None:
         check.positive("time_limit", time_limit, unit="s")
     params = params if params is not None else Params()
-    score = FrontObjectives(
-        parse_objectives(objectives),
+    names = parse_objectives(objectives)
+    evaluation = Objective(
+        "settling",
+        "nonlinear",
         params,
         u_max=u_max,
         t_final=t_final,
@@ -696,17 +476,18 @@ def pareto_front(
         tilts=tilts,
         bisections=bisections,
     )
+    score = FrontObjectives(names, evaluation)
     search_space = SearchSpace(space, scaling, lower, upper)
     steps = population * generations * t_final / dt
     if "roa" in score.objectives:
-        steps *= len(score.tilts) + bisections + 1
+        steps *= len(evaluation.tilts) + bisections + 1
     check.check_steps(
         steps,
         f"{population} x {generations} candidates on the nonlinear plant",
         "use a smaller population, fewer generations or a larger dt",
     )
     check.check_memory(
-        population * check.BATCH_ROW_BYTES * len(score.tilts),
+        population * check.BATCH_ROW_BYTES * len(evaluation.tilts),
         f"a population of {population}",
         "use a smaller population",
     )
@@ -743,7 +524,7 @@ def pareto_front(
     seeded = _design_genes(search_space) if seed_designs else {}
     for i, genes in enumerate(list(seeded.values())[:population]):
         start_genes[i] = genes
-    problem = _front_problem()(lo, hi, len(score.objectives), evaluate)
+    problem = population_problem(lo, hi, len(score.objectives), evaluate, constrained=True)
     algorithm = NSGA2(pop_size=population, sampling=start_genes, eliminate_duplicates=True)
     algorithm.setup(problem, seed=seed)
 
@@ -771,13 +552,13 @@ def pareto_front(
         )
     _, unique = np.unique(archive["Y"], axis=0, return_index=True)
     Y, F, values, K = (archive[key][np.sort(unique)] for key in ("Y", "F", "values", "K"))
-    designs = _place_designs(score, params)
+    designs = _place_designs(score)
     rows = thin_front(F, population if max_points is None else max_points)
     # a design the thinning uncovered gets back one archive point at least as good as it
     for entry in designs.values():
         d = _design_F(entry, score)
-        if np.isfinite(d).all() and not _covers(F[rows], d).any():
-            rows = np.r_[rows, np.flatnonzero(_covers(F, d))[:1]]
+        if np.isfinite(d).all() and not covers(F[rows], d).any():
+            rows = np.r_[rows, np.flatnonzero(covers(F, d))[:1]]
     Y, values, K = Y[rows], values[rows], K[rows]
     sense = np.array([s.sense for s in score.specs], dtype=float)
     roa_search = None
@@ -785,7 +566,7 @@ def pareto_front(
     if "roa" in score.objectives:
         j = score.objectives.index("roa")
         roa_search = values[:, j].copy()
-        values[:, j] = [exact_roa(params, g, score.u_max, t_final, dt, score.tilts) for g in K]
+        values[:, j] = [evaluation.exact_max_tilt_deg(g) for g in K]
         keep = non_dominated(values * sense)
         dropped = int((~keep).sum())
         Y, values, K, roa_search = Y[keep], values[keep], K[keep], roa_search[keep]
@@ -794,7 +575,7 @@ def pareto_front(
     roa_search = None if roa_search is None else roa_search[order]
     Q, R = search_space.weights(Y)
     for entry in designs.values():
-        entry.update(_compare(values * sense, _design_F(entry, score)))
+        entry.update(compare_to_front(values * sense, _design_F(entry, score)))
     return ParetoResult(
         objectives=score.objectives,
         method="nsga2",
@@ -820,10 +601,10 @@ def pareto_front(
     )
 
 
-def _place_designs(score: FrontObjectives, params: Params) -> dict[str, dict[str, Any]]:
+def _place_designs(score: FrontObjectives) -> dict[str, dict[str, Any]]:
     """Every controller preset scored on the front's definitions (ROA exactly, as the front)."""
     names = list(CONTROLLER_PRESETS)
-    K = np.stack([controller_preset(n, score.linear).K for n in names])
+    K = np.stack([controller_preset(n, score.evaluation.linear).K for n in names])
     s = score.score_gains(K)
     out = {}
     for i, name in enumerate(names):
@@ -832,7 +613,7 @@ def _place_designs(score: FrontObjectives, params: Params) -> dict[str, dict[str
         }
         if "roa" in score.objectives and s.feasible[i]:
             vals["roa_search_deg"] = vals["roa_deg"]
-            vals["roa_deg"] = exact_roa(params, K[i], score.u_max, score.t_final, score.dt, score.tilts)
+            vals["roa_deg"] = score.evaluation.exact_max_tilt_deg(K[i])
         out[name] = {
             "values": vals,
             "status": str(s.status[i]),

@@ -78,7 +78,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dipcontrol import validation as check
-from dipcontrol.analysis.equal_tilt import max_equal_tilt
 from dipcontrol.analysis.evaluation import SETTLING_LIMIT, evaluate
 from dipcontrol.control.presets import PAPER_X0, controller_preset, paper_setpoint
 from dipcontrol.control.state_feedback import LQR, DesignError
@@ -87,12 +86,7 @@ from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim import simulate
 from dipcontrol.sim.outcome import band_settling_times, settling_bands
-from dipcontrol.tuning.objectives import (
-    OBJECTIVES,
-    ROA_BISECTIONS,
-    Objective,
-    equal_tilt_recovery,
-)
+from dipcontrol.tuning.objectives import OBJECTIVES, ROA_BISECTIONS, ROA_TOL_DEG, Objective
 
 __all__ = [
     "METHODS",
@@ -103,6 +97,7 @@ __all__ = [
     "TuneResult",
     "nonlinear_check",
     "paper_weights_status",
+    "population_problem",
     "roa_check",
     "tune",
 ]
@@ -331,19 +326,41 @@ class _ParticleSwarm:
 
 
 @functools.cache
-def _batch_problem() -> type:
-    """A pymoo Problem class scoring the whole population in one call (pymoo loaded lazily)."""
+def _problem_class() -> type:
+    """The pymoo Problem class of :func:`population_problem` (pymoo loaded on first use)."""
     from pymoo.core.problem import Problem
 
-    class BatchProblem(Problem):
-        def __init__(self, lower: NDArray, upper: NDArray, evaluate: Evaluate) -> None:
-            super().__init__(n_var=len(lower), n_obj=1, xl=lower, xu=upper)
-            self.score = evaluate
+    class PopulationProblem(Problem):
+        def __init__(
+            self, lower: NDArray, upper: NDArray, n_obj: int, evaluate: Callable, constrained: bool
+        ) -> None:
+            super().__init__(n_var=len(lower), n_obj=n_obj, n_ieq_constr=int(constrained), xl=lower, xu=upper)
+            self.score, self.constrained = evaluate, constrained
 
         def _evaluate(self, X: NDArray, out: dict, *args: Any, **kwargs: Any) -> None:
-            out["F"] = self.score(X)[:, None]
+            if self.constrained:
+                out["F"], G = self.score(X)
+                out["G"] = G[:, None]
+            else:
+                out["F"] = self.score(X).reshape(len(X), -1)
 
-    return BatchProblem
+    return PopulationProblem
+
+
+def population_problem(
+    lower: NDArray,
+    upper: NDArray,
+    n_obj: int,
+    evaluate: Callable[[NDArray], Any],
+    constrained: bool = False,
+) -> Any:
+    """A pymoo ``Problem`` that scores a whole population (n, d) in one ``evaluate`` call.
+
+    ``lower``, ``upper`` (d,) bound the search coordinates. ``evaluate(X)`` returns the
+    minimised objectives, (n,) or (n, n_obj); with ``constrained`` it returns ``(F, G)``,
+    F (n, n_obj) and G (n,) one inequality constraint (feasible where ``G <= 0``).
+    """
+    return _problem_class()(lower, upper, n_obj, evaluate, constrained)
 
 
 class _Genetic:
@@ -354,7 +371,7 @@ class _Genetic:
     ) -> None:
         from pymoo.algorithms.soo.nonconvex.ga import GA
 
-        self._problem = _batch_problem()(lower, upper, evaluate)
+        self._problem = population_problem(lower, upper, 1, evaluate)
         self._algorithm = GA(pop_size=population, eliminate_duplicates=True)
         self._algorithm.setup(self._problem, seed=seed)
 
@@ -553,7 +570,7 @@ def roa_check(
     t_final: float = 10.0,
     tilts: ArrayLike | None = None,
     dt: float = 1e-3,
-    tol_deg: float = 0.01,
+    tol_deg: float = ROA_TOL_DEG,
 ) -> dict[str, Any]:
     """The exact check of an ``roa`` design: equal-tilt region of attraction and settling.
 
@@ -575,14 +592,10 @@ def roa_check(
     params = params if params is not None else Params()
     checked = Objective("roa", params=params, u_max=u_max, t_final=t_final, dt=dt, tilts=tilts)
     plant = DoublePendulumCart(params)
-    ctrl = LQR(checked.linear, Q, R, x_ref=np.zeros(6), name="roa-check")
-    angles = np.r_[0.0, checked.tilts]
-    diagonal = equal_tilt_recovery(params, ctrl.K, angles, t_final, dt, u_max)[0]
-    tilt = max_equal_tilt(
-        params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max, x_max=None, tol_deg=tol_deg
-    )
     x_ref = paper_setpoint()
-    traj = simulate(plant, ctrl.with_setpoint(x_ref), PAPER_X0, t_final, u_max=u_max, dt_out=1e-3)
+    ctrl = LQR(checked.linear, Q, R, x_ref=x_ref, name="roa-check")
+    tilt = checked.exact_max_tilt_deg(ctrl.K, tol_deg)
+    traj = simulate(plant, ctrl, PAPER_X0, t_final, u_max=u_max, dt_out=1e-3)
     settling = band_settling_times(traj.t, traj.x, x_ref, settling_bands(PAPER_X0, x_ref))
     if traj.status not in ("stabilized", "not_settled"):
         settling[:] = t_final
@@ -592,7 +605,7 @@ def roa_check(
         "settling_times": dict(zip(("cart", "theta1", "theta2"), settling.tolist(), strict=True)),
         "settles": bool(settling.max() < SETTLING_LIMIT),
         "paper_status": traj.status,
-        "tilts_deg": np.rad2deg(angles[[1, -1]]).tolist(),
+        "tilts_deg": np.rad2deg(checked.tilts[[0, -1]]).tolist(),
         "seconds": time.perf_counter() - start,
     }
 
