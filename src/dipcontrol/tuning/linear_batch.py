@@ -1,38 +1,18 @@
 """Exact, batched scoring of LQR weight candidates on a linear plant (no time stepping).
 
-GA/PSO tuning of the LQR weights (paper eq. (30)) scores a whole population of (Q, R)
-candidates per generation. On the linear plant every piece of that score has a closed form:
-the CARE solution ``S`` and gain ``K``, and the infinite-horizon integrals of quadratic forms
-of the closed-loop state, which are quadratic forms of Lyapunov solutions. This module
-computes them for the whole population at once with stacked NumPy linear algebra.
+GA/PSO tuning scores a whole population of (Q, R) candidates per generation. On the linear
+plant every piece of that score has a closed form: the CARE solution ``S`` and gain ``K``,
+and the infinite-horizon integrals of quadratic forms of the closed-loop state, which are
+quadratic forms of Lyapunov solutions. This module computes them for the whole population at
+once with stacked NumPy linear algebra; an ill-posed candidate gets ``ok=False`` / NaN rows,
+never an exception.
 
-Why hand-written: ``scipy.linalg.solve_continuous_are`` / ``solve_continuous_lyapunov`` take
-one problem per call (a Python loop over the population) and raise on an ill-posed candidate,
-which would abort the generation. Here a bad candidate gets ``ok=False`` / NaN rows instead.
-
-Method
-------
-CARE: one batched ``eig`` of the (n, 2nx, 2nx) Hamiltonians ``[[A, -B R^-1 B^T], [-Q, -A^T]]``;
-their stable eigenvectors ``[U1; U2]`` give ``S = U2 U1^-1``, their eigenvalues the closed-loop
-poles. Newton-Kleinman steps in correction form, ``Acl^T dS + dS Acl = -Res(S)``, then take
-each row to its rounding floor (most DIP candidates need one step from the eigenvector start).
-U1 diagonalises the start's closed loop, so the corrections are solved in that basis, a few
-6 x 6 products (a chord method: the basis is not updated); a row that this does not bring to
-the target continues with exact Lyapunov solves. A row is accepted only on a certificate:
-relative CARE residual below 1e-10, poles left of the axis, and a Hurwitz closed loop ``A - B K``
-(Lyapunov's theorem on S, which holds for Q > 0; the other rows by their eigenvalues), which
-catches every way to be ill-posed (NaN or inf, R not > 0, Hamiltonian eigenvalues on the axis,
-singular U1) without a tolerance per case.
-
-Lyapunov equations are solved for the nx(nx+1)/2 unknowns of the symmetric solution in one
-batched LU (21 x 21 for nx = 6): a linear solve without eigenvectors, so repeated and defective
-poles are no special case. The two equations of :func:`j_optim_terms` share one operator, and
-it takes the poles of ``CareBatch`` instead of computing them again.
-
-The public functions run with BLAS limited to one thread (threadpoolctl): the stacked matrices
-are tiny, and with OpenBLAS's threads the medians and maxima rose 2-3x (thread wake-up stalls
-while other jobs ran) for the same minima. ``benchmarks/bench_tuning.py`` prints the timings
-of these functions beside a loop of ``scipy.linalg.solve_continuous_are``.
+CARE (:func:`care_batch`): one batched ``eig`` of the Hamiltonians, stable eigenvectors
+``[U1; U2]`` give ``S = U2 U1^-1``, then Newton-Kleinman corrections to the rounding floor; a
+row is accepted only on a certificate (relative residual below 1e-10, a Hurwitz closed loop).
+Lyapunov equations (:func:`lyapunov_batch`): one batched LU over the nx(nx+1)/2 unknowns of
+the symmetric solution. The public functions run with BLAS on one thread. The method in
+full, and why it is hand-written: ``docs/design/tuning.md``.
 """
 
 from __future__ import annotations

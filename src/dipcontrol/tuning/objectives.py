@@ -247,8 +247,7 @@ class Objective:
         """Score candidates: Q (n, 6) diagonals, R (n,) input weights.
 
         BLAS runs on one thread meanwhile (threadpoolctl): the stacked products of the
-        sampled response are tiny, and on OpenBLAS's threads they stalled many times over
-        while another job held the other core; ``benchmarks/bench_tuning.py`` prints both.
+        sampled response are tiny (``docs/design/tuning.md``).
         """
         with one_blas_thread():
             return self._score(Q, R)

@@ -27,7 +27,7 @@ from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 from dipcontrol.tuning.dominance import compare_to_front, covers, knee_point, non_dominated, thin_front
 from dipcontrol.tuning.objectives import ROA_BISECTIONS, ROA_TOL_DEG, Objective
-from dipcontrol.tuning.search import SPACES, SearchSpace, population_problem
+from dipcontrol.tuning.search import SPACES, SearchRun, SearchSpace, population_problem
 
 __all__ = [
     "FRONT_METHODS",
@@ -233,7 +233,7 @@ class FrontProgress:
 
 
 @dataclass(frozen=True, eq=False)
-class ParetoResult:
+class ParetoResult(SearchRun):
     """The front found by :func:`pareto_front` (SI units, angles in deg).
 
     Attributes
@@ -263,12 +263,6 @@ class ParetoResult:
     values: NDArray[np.float64]
     roa_search: NDArray[np.float64] | None
     designs: dict[str, dict[str, Any]]
-    evaluations: int
-    generations: int
-    seconds: float
-    check_seconds: float
-    stop_reason: str
-    history: NDArray[np.float64]
     seeded: tuple[str, ...]
     dropped: int = 0
 
@@ -375,12 +369,7 @@ class ParetoResult:
             "front": [self.point(i) for i in range(self.size)],
             "paper_designs": self.designs,
             "seeded_designs": list(self.seeded),
-            "evaluations": self.evaluations,
-            "generations": self.generations,
-            "seconds": self.seconds,
-            "check_seconds": self.check_seconds,
-            "stop_reason": self.stop_reason,
-            "history": self.history.tolist(),
+            **self.run_dict(),
         }
 
 

@@ -2,67 +2,19 @@
 
 Search space (:class:`SearchSpace`): the paper's ``z = [Q11, Q33, Q55, R]`` with the other
 diagonal entries of Q at 1, bounds ``lb = [1, 1, 1, 0.001]``, ``ub = [1e4, 1e4, 1e4, 10]``;
-or ``"diagonal"``, all six diagonal entries of Q and R (Q entries in [1, 1e4]). By default
-the optimisers search ``y = log10 z`` (``scaling="log"``): the bounds span four decades and a
-uniform step in ``z`` would never explore the small values; ``scaling="linear"`` searches
-``z`` itself. Each generation is scored in one call of an :class:`~.objectives.Objective`
+or ``"diagonal"``, all six diagonal entries of Q and R (Q entries in [1, 1e4]). The
+optimisers search ``y = log10 z`` (``scaling="log"``, the default) or ``z`` itself
+(``"linear"``). Each generation is scored in one call of an :class:`~.objectives.Objective`
 (the whole population at once, linear or nonlinear plant).
 
-Optimisers
-----------
-``"ga"``  pymoo's ``GA`` (tournament selection, SBX crossover, polynomial mutation, duplicate
-          elimination), driven by ask/tell with a vectorised ``Problem._evaluate``. SBX and
-          the mutation clamp to the bounds, so a gene can sit on a bound.
-``"pso"`` a global-best particle swarm written here, on the unit cube of the search
-          coordinates, with the SPSO-2007 constants (inertia ``1 / (2 ln 2)``, acceleration
-          ``1/2 + ln 2``). Walls absorb as in MATLAB's ``particleswarm``: a particle that
-          leaves the box is put on the bound and that velocity component set to 0, so it can
-          sit exactly on a bound (the paper's PSO weights have R on its lower bound and Q11
-          on its upper one; the J_optim optimum here has R, Q33 and Q55 on their lower ones).
-
-Both are seeded (``seed``): the same call gives the same result.
-
-Why PSO is hand-written: pymoo's ``PSO`` keeps every particle as an ``Individual`` object,
-and on the linear plant its bookkeeping alone (with an objective that costs nothing) is of the
-order of scoring the whole population exactly, so about half of the run; ours is whole-array
-NumPy, a negligible part of a generation, and reaches the same optimum. (pymoo's PSO also
-reaches a bound: it re-draws escaped particles between their old position and the bound, and
-clamps its perturbed best.) pymoo's GA bookkeeping costs about as much; it stays, because its
-operators are the standard ones. On the nonlinear plant scoring dominates.
-``benchmarks/bench_tuning.py`` measures all of these in one run.
-
-BLAS runs on one thread while an :class:`~.objectives.Objective` scores (threadpoolctl), which
-matters for the sampled linear response (see there); the optimisers' own arrays are tiny.
-
-Robust tuning (objective ``roa``)
----------------------------------
-Maximises the equal-tilt region of attraction under ``u_max`` subject to settling < 3 s from
-the paper's start (:mod:`.objectives`); the winner is then checked exactly by
-:func:`roa_check`: :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` (bisection on DOP853) and a
-DOP853 run from ``PAPER_X0``. Paper's plant, ``u_max = 20`` N, tilts 1 ... 40 deg, seed 0
-(search tilt / exact tilt, exact settling time):
-
-===============================================  ===================  =========
-run                                              tilt (deg)           settling
-===============================================  ===================  =========
-PSO 40 x 30, paper space                         19.05 / 19.11        2.989 s
-PSO 40 x 60, paper space, Q33, Q55 >= 0.01       19.22 / 19.27        2.992 s
-PSO 40 x 30, diagonal space                      19.61 / 19.67        2.983 s
-PSO 100 x 80, diagonal space                     20.05 / 20.10        2.990 s
-GA 100 x 80, diagonal space                      20.08 / 20.13        2.991 s
-===============================================  ===================  =========
-
-The paper space tops out near 19.2 deg: its winners sit on the lower bounds of Q33 and Q55
-with Q22 = Q44 = Q66 = 1 fixed; the diagonal space, which weights the velocities too, reaches
-20 deg. Seeds differ: PSO 60 x 100 gave 20.07 exact with seed 0 and 19.41 with seed 1 (the
-swarm settles early); GA 60 x 100 19.99 (seed 0), and 20.09 with Q >= 0.01 (seed 1). The
-optimum seems to be about 20.1 deg: Nelder-Mead from the PSO 60 x 100 winner gained 0.004 deg,
-and every winner settles at the 2.99 s limit (the constraint is active).
-
-Stopping rules, checked after every generation: ``generations``; ``time_limit`` (s of wall
-time, so the last generation may overrun it); ``tol``: stop when the best value improved by
-at most ``tol`` times its magnitude over the last ``STALL_GENERATIONS`` generations (MATLAB's
-``FunctionTolerance``). Generation 1 scores the initial population.
+Optimisers: ``"ga"``, pymoo's ``GA`` driven by ask/tell; ``"pso"``, a global-best particle
+swarm written here (SPSO-2007 constants, absorbing walls as MATLAB's ``particleswarm``).
+Both are seeded: the same call gives the same result. Stopping rules, checked after every
+generation: ``generations``; ``time_limit`` (s of wall time, so the last generation may
+overrun it); ``tol``, the relative improvement over the last ``STALL_GENERATIONS``
+generations (MATLAB's ``FunctionTolerance``). The winner is checked on the nonlinear plant
+(:func:`nonlinear_check`) and, for ``roa``, exactly (:func:`roa_check`). Why PSO is
+hand-written, and the measured robust-tuning searches: ``docs/design/tuning.md``.
 """
 
 from __future__ import annotations
@@ -93,6 +45,7 @@ __all__ = [
     "SPACES",
     "STALL_GENERATIONS",
     "Progress",
+    "SearchRun",
     "SearchSpace",
     "TuneResult",
     "nonlinear_check",
@@ -188,8 +141,40 @@ class Progress:
 
 
 @dataclass(frozen=True, eq=False)
-class TuneResult:
-    """The outcome of :func:`tune` (SI units).
+class SearchRun:
+    """How a search ran, as :func:`tune` and :func:`~.pareto.pareto_front` report it.
+
+    Attributes
+    ----------
+    evaluations : candidates scored;  generations : generations run
+    seconds : wall time of the search alone, s;  check_seconds : wall time of the checks of
+        its result that follow it, s
+    stop_reason : the stopping rule that ended it ("generations", "tolerance", "time_limit")
+    history : (generations, c) one row per generation, the search's own columns
+    """
+
+    evaluations: int
+    generations: int
+    seconds: float
+    check_seconds: float
+    stop_reason: str
+    history: NDArray[np.float64]
+
+    def run_dict(self) -> dict[str, Any]:
+        """These attributes as JSON-ready entries, in the order above."""
+        return {
+            "evaluations": self.evaluations,
+            "generations": self.generations,
+            "seconds": self.seconds,
+            "check_seconds": self.check_seconds,
+            "stop_reason": self.stop_reason,
+            "history": self.history.tolist(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class TuneResult(SearchRun):
+    """The outcome of :func:`tune` (SI units), with the :class:`SearchRun` attributes.
 
     Attributes
     ----------
@@ -224,12 +209,6 @@ class TuneResult:
     value: float
     terms: dict[str, float]
     feasible: bool
-    evaluations: int
-    generations: int
-    seconds: float
-    check_seconds: float
-    stop_reason: str
-    history: NDArray[np.float64]
     nonlinear_status: str
     metrics: dict[str, Any] = field(repr=False)
     u_max: float | None = None
@@ -261,12 +240,7 @@ class TuneResult:
                 "terms": self.terms,
                 "feasible": self.feasible,
             },
-            "evaluations": self.evaluations,
-            "generations": self.generations,
-            "seconds": self.seconds,
-            "check_seconds": self.check_seconds,
-            "stop_reason": self.stop_reason,
-            "history": self.history.tolist(),
+            **self.run_dict(),
             "u_max": self.u_max,
             "nonlinear_status": self.nonlinear_status,
             "metrics": self.metrics,
