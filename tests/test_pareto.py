@@ -95,6 +95,16 @@ def test_objectives_and_pick_are_checked():
     for bad in ("settling", "settling,settling", "settling,speed", ""):
         with pytest.raises(ConfigError):
             parse_objectives(bad)
+    for bad in (
+        Objective("j_optim", "nonlinear"),
+        Objective("settling"),
+        Objective("settling", "nonlinear", requirements=True),
+    ):
+        with pytest.raises(ConfigError, match="nonlinear settling run") as info:
+            FrontObjectives(("settling", "peak_force"), bad)
+        assert "\n" not in str(info.value)
+    with pytest.raises(ConfigError, match="needs a force limit"):
+        FrontObjectives(("settling", "roa"))
     assert check_pick("max:roa", ("settling", "roa")) == "max:roa"
     for bad in ("max:peak_force", "middle", "min:"):
         with pytest.raises(ConfigError):
