@@ -2,67 +2,19 @@
 
 Search space (:class:`SearchSpace`): the paper's ``z = [Q11, Q33, Q55, R]`` with the other
 diagonal entries of Q at 1, bounds ``lb = [1, 1, 1, 0.001]``, ``ub = [1e4, 1e4, 1e4, 10]``;
-or ``"diagonal"``, all six diagonal entries of Q and R (Q entries in [1, 1e4]). By default
-the optimisers search ``y = log10 z`` (``scaling="log"``): the bounds span four decades and a
-uniform step in ``z`` would never explore the small values; ``scaling="linear"`` searches
-``z`` itself. Each generation is scored in one call of an :class:`~.objectives.Objective`
+or ``"diagonal"``, all six diagonal entries of Q and R (Q entries in [1, 1e4]). The
+optimisers search ``y = log10 z`` (``scaling="log"``, the default) or ``z`` itself
+(``"linear"``). Each generation is scored in one call of an :class:`~.objectives.Objective`
 (the whole population at once, linear or nonlinear plant).
 
-Optimisers
-----------
-``"ga"``  pymoo's ``GA`` (tournament selection, SBX crossover, polynomial mutation, duplicate
-          elimination), driven by ask/tell with a vectorised ``Problem._evaluate``. SBX and
-          the mutation clamp to the bounds, so a gene can sit on a bound.
-``"pso"`` a global-best particle swarm written here, on the unit cube of the search
-          coordinates, with the SPSO-2007 constants (inertia ``1 / (2 ln 2)``, acceleration
-          ``1/2 + ln 2``). Walls absorb as in MATLAB's ``particleswarm``: a particle that
-          leaves the box is put on the bound and that velocity component set to 0, so it can
-          sit exactly on a bound (the paper's PSO weights have R on its lower bound and Q11
-          on its upper one; the J_optim optimum here has R, Q33 and Q55 on their lower ones).
-
-Both are seeded (``seed``): the same call gives the same result.
-
-Why PSO is hand-written: pymoo's ``PSO`` keeps every particle as an ``Individual`` object,
-and on the linear plant its bookkeeping alone (with an objective that costs nothing) is of the
-order of scoring the whole population exactly, so about half of the run; ours is whole-array
-NumPy, a negligible part of a generation, and reaches the same optimum. (pymoo's PSO also
-reaches a bound: it re-draws escaped particles between their old position and the bound, and
-clamps its perturbed best.) pymoo's GA bookkeeping costs about as much; it stays, because its
-operators are the standard ones. On the nonlinear plant scoring dominates.
-``benchmarks/bench_tuning.py`` measures all of these in one run.
-
-BLAS runs on one thread while an :class:`~.objectives.Objective` scores (threadpoolctl), which
-matters for the sampled linear response (see there); the optimisers' own arrays are tiny.
-
-Robust tuning (objective ``roa``)
----------------------------------
-Maximises the equal-tilt region of attraction under ``u_max`` subject to settling < 3 s from
-the paper's start (:mod:`.objectives`); the winner is then checked exactly by
-:func:`roa_check`: :func:`dipcontrol.analysis.equal_tilt.max_equal_tilt` (bisection on DOP853) and a
-DOP853 run from ``PAPER_X0``. Paper's plant, ``u_max = 20`` N, tilts 1 ... 40 deg, seed 0
-(search tilt / exact tilt, exact settling time):
-
-===============================================  ===================  =========
-run                                              tilt (deg)           settling
-===============================================  ===================  =========
-PSO 40 x 30, paper space                         19.05 / 19.11        2.989 s
-PSO 40 x 60, paper space, Q33, Q55 >= 0.01       19.22 / 19.27        2.992 s
-PSO 40 x 30, diagonal space                      19.61 / 19.67        2.983 s
-PSO 100 x 80, diagonal space                     20.05 / 20.10        2.990 s
-GA 100 x 80, diagonal space                      20.08 / 20.13        2.991 s
-===============================================  ===================  =========
-
-The paper space tops out near 19.2 deg: its winners sit on the lower bounds of Q33 and Q55
-with Q22 = Q44 = Q66 = 1 fixed; the diagonal space, which weights the velocities too, reaches
-20 deg. Seeds differ: PSO 60 x 100 gave 20.07 exact with seed 0 and 19.41 with seed 1 (the
-swarm settles early); GA 60 x 100 19.99 (seed 0), and 20.09 with Q >= 0.01 (seed 1). The
-optimum seems to be about 20.1 deg: Nelder-Mead from the PSO 60 x 100 winner gained 0.004 deg,
-and every winner settles at the 2.99 s limit (the constraint is active).
-
-Stopping rules, checked after every generation: ``generations``; ``time_limit`` (s of wall
-time, so the last generation may overrun it); ``tol``: stop when the best value improved by
-at most ``tol`` times its magnitude over the last ``STALL_GENERATIONS`` generations (MATLAB's
-``FunctionTolerance``). Generation 1 scores the initial population.
+Optimisers: ``"ga"``, pymoo's ``GA`` driven by ask/tell; ``"pso"``, a global-best particle
+swarm written here (SPSO-2007 constants, absorbing walls as MATLAB's ``particleswarm``).
+Both are seeded: the same call gives the same result. Stopping rules, checked after every
+generation: ``generations``; ``time_limit`` (s of wall time, so the last generation may
+overrun it); ``tol``, the relative improvement over the last ``STALL_GENERATIONS``
+generations (MATLAB's ``FunctionTolerance``). The winner is checked on the nonlinear plant
+(:func:`nonlinear_check`) and, for ``roa``, exactly (:func:`roa_check`). Why PSO is
+hand-written, and the measured robust-tuning searches: ``docs/design/tuning.md``.
 """
 
 from __future__ import annotations
@@ -78,7 +30,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dipcontrol import validation as check
-from dipcontrol.analysis.equal_tilt import max_equal_tilt
 from dipcontrol.analysis.evaluation import SETTLING_LIMIT, evaluate
 from dipcontrol.control.presets import PAPER_X0, controller_preset, paper_setpoint
 from dipcontrol.control.state_feedback import LQR
@@ -87,22 +38,19 @@ from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim import simulate
 from dipcontrol.sim.outcome import band_settling_times, settling_bands
-from dipcontrol.tuning.objectives import (
-    OBJECTIVES,
-    ROA_BISECTIONS,
-    Objective,
-    equal_tilt_recovery,
-)
+from dipcontrol.tuning.objectives import OBJECTIVES, ROA_BISECTIONS, ROA_TOL_DEG, Objective
 
 __all__ = [
     "METHODS",
     "SPACES",
     "STALL_GENERATIONS",
     "Progress",
+    "SearchRun",
     "SearchSpace",
     "TuneResult",
     "nonlinear_check",
     "paper_weights_status",
+    "population_problem",
     "roa_check",
     "tune",
 ]
@@ -193,8 +141,40 @@ class Progress:
 
 
 @dataclass(frozen=True, eq=False)
-class TuneResult:
-    """The outcome of :func:`tune` (SI units).
+class SearchRun:
+    """How a search ran, as :func:`tune` and :func:`~.pareto.pareto_front` report it.
+
+    Attributes
+    ----------
+    evaluations : candidates scored;  generations : generations run
+    seconds : wall time of the search alone, s;  check_seconds : wall time of the checks of
+        its result that follow it, s
+    stop_reason : the stopping rule that ended it ("generations", "tolerance", "time_limit")
+    history : (generations, c) one row per generation, the search's own columns
+    """
+
+    evaluations: int
+    generations: int
+    seconds: float
+    check_seconds: float
+    stop_reason: str
+    history: NDArray[np.float64]
+
+    def run_dict(self) -> dict[str, Any]:
+        """These attributes as JSON-ready entries, in the order above."""
+        return {
+            "evaluations": self.evaluations,
+            "generations": self.generations,
+            "seconds": self.seconds,
+            "check_seconds": self.check_seconds,
+            "stop_reason": self.stop_reason,
+            "history": self.history.tolist(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class TuneResult(SearchRun):
+    """The outcome of :func:`tune` (SI units), with the :class:`SearchRun` attributes.
 
     Attributes
     ----------
@@ -229,12 +209,6 @@ class TuneResult:
     value: float
     terms: dict[str, float]
     feasible: bool
-    evaluations: int
-    generations: int
-    seconds: float
-    check_seconds: float
-    stop_reason: str
-    history: NDArray[np.float64]
     nonlinear_status: str
     metrics: dict[str, Any] = field(repr=False)
     u_max: float | None = None
@@ -266,12 +240,7 @@ class TuneResult:
                 "terms": self.terms,
                 "feasible": self.feasible,
             },
-            "evaluations": self.evaluations,
-            "generations": self.generations,
-            "seconds": self.seconds,
-            "check_seconds": self.check_seconds,
-            "stop_reason": self.stop_reason,
-            "history": self.history.tolist(),
+            **self.run_dict(),
             "u_max": self.u_max,
             "nonlinear_status": self.nonlinear_status,
             "metrics": self.metrics,
@@ -331,19 +300,41 @@ class _ParticleSwarm:
 
 
 @functools.cache
-def _batch_problem() -> type:
-    """A pymoo Problem class scoring the whole population in one call (pymoo loaded lazily)."""
+def _problem_class() -> type:
+    """The pymoo Problem class of :func:`population_problem` (pymoo loaded on first use)."""
     from pymoo.core.problem import Problem
 
-    class BatchProblem(Problem):
-        def __init__(self, lower: NDArray, upper: NDArray, evaluate: Evaluate) -> None:
-            super().__init__(n_var=len(lower), n_obj=1, xl=lower, xu=upper)
-            self.score = evaluate
+    class PopulationProblem(Problem):
+        def __init__(
+            self, lower: NDArray, upper: NDArray, n_obj: int, evaluate: Callable, constrained: bool
+        ) -> None:
+            super().__init__(n_var=len(lower), n_obj=n_obj, n_ieq_constr=int(constrained), xl=lower, xu=upper)
+            self.score, self.constrained = evaluate, constrained
 
         def _evaluate(self, X: NDArray, out: dict, *args: Any, **kwargs: Any) -> None:
-            out["F"] = self.score(X)[:, None]
+            if self.constrained:
+                out["F"], G = self.score(X)
+                out["G"] = G[:, None]
+            else:
+                out["F"] = self.score(X).reshape(len(X), -1)
 
-    return BatchProblem
+    return PopulationProblem
+
+
+def population_problem(
+    lower: NDArray,
+    upper: NDArray,
+    n_obj: int,
+    evaluate: Callable[[NDArray], Any],
+    constrained: bool = False,
+) -> Any:
+    """A pymoo ``Problem`` that scores a whole population (n, d) in one ``evaluate`` call.
+
+    ``lower``, ``upper`` (d,) bound the search coordinates. ``evaluate(X)`` returns the
+    minimised objectives, (n,) or (n, n_obj); with ``constrained`` it returns ``(F, G)``,
+    F (n, n_obj) and G (n,) one inequality constraint (feasible where ``G <= 0``).
+    """
+    return _problem_class()(lower, upper, n_obj, evaluate, constrained)
 
 
 class _Genetic:
@@ -354,7 +345,7 @@ class _Genetic:
     ) -> None:
         from pymoo.algorithms.soo.nonconvex.ga import GA
 
-        self._problem = _batch_problem()(lower, upper, evaluate)
+        self._problem = population_problem(lower, upper, 1, evaluate)
         self._algorithm = GA(pop_size=population, eliminate_duplicates=True)
         self._algorithm.setup(self._problem, seed=seed)
 
@@ -553,7 +544,7 @@ def roa_check(
     t_final: float = 10.0,
     tilts: ArrayLike | None = None,
     dt: float = 1e-3,
-    tol_deg: float = 0.01,
+    tol_deg: float = ROA_TOL_DEG,
 ) -> dict[str, Any]:
     """The exact check of an ``roa`` design: equal-tilt region of attraction and settling.
 
@@ -575,14 +566,10 @@ def roa_check(
     params = params if params is not None else Params()
     checked = Objective("roa", params=params, u_max=u_max, t_final=t_final, dt=dt, tilts=tilts)
     plant = DoublePendulumCart(params)
-    ctrl = LQR(checked.linear, Q, R, x_ref=np.zeros(6), name="roa-check")
-    angles = np.r_[0.0, checked.tilts]
-    diagonal = equal_tilt_recovery(params, ctrl.K, angles, t_final, dt, u_max)[0]
-    tilt = max_equal_tilt(
-        params, ctrl, angles, diagonal, t_final=t_final, u_max=u_max, x_max=None, tol_deg=tol_deg
-    )
     x_ref = paper_setpoint()
-    traj = simulate(plant, ctrl.with_setpoint(x_ref), PAPER_X0, t_final, u_max=u_max, dt_out=1e-3)
+    ctrl = LQR(checked.linear, Q, R, x_ref=x_ref, name="roa-check")
+    tilt = checked.exact_max_tilt_deg(ctrl.K, tol_deg)
+    traj = simulate(plant, ctrl, PAPER_X0, t_final, u_max=u_max, dt_out=1e-3)
     settling = band_settling_times(traj.t, traj.x, x_ref, settling_bands(PAPER_X0, x_ref))
     if traj.status not in ("stabilized", "not_settled"):
         settling[:] = t_final
@@ -592,7 +579,7 @@ def roa_check(
         "settling_times": dict(zip(("cart", "theta1", "theta2"), settling.tolist(), strict=True)),
         "settles": bool(settling.max() < SETTLING_LIMIT),
         "paper_status": traj.status,
-        "tilts_deg": np.rad2deg(angles[[1, -1]]).tolist(),
+        "tilts_deg": np.rad2deg(checked.tilts[[0, -1]]).tolist(),
         "seconds": time.perf_counter() - start,
     }
 
