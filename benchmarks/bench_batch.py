@@ -102,11 +102,11 @@ def block_kernel(run):
     """``run`` with every row on the block kernel (the ideal-loop kernel switched off)."""
 
     def blocked():
-        ideal, batch_module._ideal_kernel = batch_module._ideal_kernel, None
+        batch_module.IDEAL_LOOP = False
         try:
             return run()
         finally:
-            batch_module._ideal_kernel = ideal
+            batch_module.IDEAL_LOOP = True
 
     return blocked
 

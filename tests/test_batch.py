@@ -299,7 +299,7 @@ def test_ideal_kernel_matches_the_block_kernel(K_lqr, monkeypatch):
     )
     for p, u_max in ((Params(), None), (params, None), (Params(), 40.0)):
         ideal = simulate_batch(p, K, x0, u_max=u_max, **kw)
-        monkeypatch.setattr(batch_module, "_ideal_kernel", None)  # every row: the block kernel
+        monkeypatch.setattr(batch_module, "IDEAL_LOOP", False)  # every row: the block kernel
         block = simulate_batch(p, K, x0, u_max=u_max, **kw)
         monkeypatch.undo()
         if u_max is None:

@@ -95,6 +95,52 @@ def floats(name: str, value: Any) -> np.ndarray:
         raise ConfigError(f"{name} must be a number or an array of numbers, got {value!r}") from None
 
 
+def float_rows(name: str, value: Any, width: int | None, form: str, allow_3d: bool = False) -> np.ndarray:
+    """``value`` as finite float rows: an (m, width) array, or (m,) when ``width`` is None.
+
+    A single row ((width,) or a scalar) gives m = 1; with ``allow_3d`` an (m, 1, width) array
+    (a batched gain ``K``) is read as (m, width). ``form`` names the accepted shapes in the error.
+    """
+    arr = floats(name, value)
+    if allow_3d and arr.ndim == 3 and arr.shape[1] == 1:
+        arr = arr[:, 0, :]
+    ok = arr.ndim <= 1 if width is None else arr.ndim in (1, 2) and arr.shape[-1] == width
+    if not ok:
+        raise ConfigError(f"{name} must have shape {form}, got {np.shape(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} contains NaN or inf; give finite values")
+    return arr.reshape(-1) if width is None else arr.reshape(-1, width)
+
+
+def require(name: str, arr: np.ndarray, ok: np.ndarray, rule: str) -> np.ndarray:
+    """``arr``, or a one-line error naming its first entry where the mask ``ok`` is False."""
+    bad = arr[~ok]
+    if bad.size:
+        raise ConfigError(f"{name} must be {rule}, got {bad.flat[0]:g}")
+    return arr
+
+
+def nonnegative_vector(
+    name: str, value: Any, meaning: str, allow_inf: bool = False, size: int = 6
+) -> np.ndarray:
+    """``value`` as a (size,) float array of entries >= 0 (inf allowed with ``allow_inf``)."""
+    arr = floats(name, value)
+    if (
+        arr.shape != (size,)
+        or np.any(np.isnan(arr))
+        or np.any(arr < 0)
+        or (not allow_inf and np.any(np.isinf(arr)))
+    ):
+        raise ConfigError(f"{name} must be {size} numbers >= 0 ({meaning}), got {value!r}")
+    return arr
+
+
+def limit(name: str, value: Any, unit: str = "") -> float:
+    """A limit > 0 as a float; None and inf both mean no limit (inf)."""
+    v = positive(name, value, allow_none=True, allow_inf=True, unit=unit)
+    return math.inf if v is None else v
+
+
 def physical_memory() -> int:
     """Bytes of physical memory of this machine (8 GiB if the system does not say)."""
     try:

@@ -1,0 +1,358 @@
+"""The block kernel: rows with rig effects (or a tabulated law), ``BLOCK`` rows at a time.
+
+It steps ``BLOCK = 32`` rows together as structure-of-arrays lanes (state ``(6, BLOCK)``, each
+RK4 stage one loop over the lanes that LLVM vectorises), with sensors (noise, quantisation,
+finite-difference velocities), delay, actuator lag and a time-varying law; blocks are dealt
+round-robin to the threads. The conventions are in ``docs/design/batch-kernel.md``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+
+from dipcontrol.sim.batch.bands import updated_last_outside
+from dipcontrol.sim.batch.jit import FASTMATH, compile_kernel, physics_key
+from dipcontrol.sim.batch.physics import column_params, column_state, rhs
+from dipcontrol.sim.batch.result import COMPLETED, DIVERGED, FELL, LEFT_TRACK
+
+if TYPE_CHECKING:
+    from dipcontrol.sim.batch.inputs import RigInputs, RowInputs, StepRules
+    from dipcontrol.sim.batch.result import KernelOutputs
+
+BLOCK = 32  # rows stepped together, one SIMD lane each
+
+
+@numba.njit(inline="always")
+def _derivatives(PB, Z, F, s, D):
+    """D[:, i] = dz/dt of lane i's state Z[:, i] under the force F[s, i] (one vectorised loop)."""
+    for i in range(BLOCK):
+        d = rhs(column_params(PB, 0, i), column_state(Z, 0, i), F[s, i])
+        for r in range(6):
+            D[r, i] = d[r]
+
+
+@numba.njit(inline="always")
+def _axpy(out, Z, a, D):
+    """out = Z + a D over the block."""
+    for r in range(6):
+        for i in range(BLOCK):
+            out[r, i] = Z[r, i] + a * D[r, i]
+
+
+@numba.njit(inline="always")
+def _weighted_square(Z, i, ref, w):
+    """sum_j w_j (Z[j, i] - ref[j, i])^2 for one lane."""
+    total = 0.0
+    for j in range(6):
+        total += w[j, i] * (Z[j, i] - ref[j, i]) ** 2
+    return total
+
+
+@numba.njit(inline="always")
+def _quantised(v, quantum):
+    """v rounded to a multiple of quantum (half to even, as np.round); quantum 0: unchanged."""
+    return np.rint(v / quantum) * quantum if quantum > 0.0 else v
+
+
+@numba.njit(inline="always")
+def _lag_stages(f, u, tau, h):
+    """Forces at the four RK4 stages and at the step end of ``tau df/dt = u - f`` (tau > 0)."""
+    l1 = (u - f) / tau
+    f2 = f + h / 2 * l1
+    l2 = (u - f2) / tau
+    f3 = f + h / 2 * l2
+    l3 = (u - f3) / tau
+    f4 = f + h * l3
+    l4 = (u - f4) / tau
+    return f, f2, f3, f4, f + h / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
+
+
+@numba.njit(inline="always")
+def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
+    """The tabulated law at time t into every lane, as ``TimeVaryingFeedback.at``; -> knot.
+
+    ``knot`` is the interval of the previous sample (times only grow): it moves forward to the
+    last ``i`` with ``TT[i] <= t``, which is ``searchsorted(TT, t, 'right') - 1``.
+    """
+    m = TT.shape[0]
+    if m == 1:
+        for i in range(BLOCK):
+            for j in range(6):
+                LK[j, i], LR[j, i] = TK[0, j], TX[0, j]
+            LU[i] = TU[0]
+        return knot
+    if t <= TT[0]:
+        k, w = 0, 0.0
+    elif t >= TT[m - 1]:
+        k, w = m - 2, 1.0
+    else:
+        while TT[knot + 1] <= t:
+            knot += 1
+        k, w = knot, (t - TT[knot]) / (TT[knot + 1] - TT[knot])
+    gain = (
+        (1.0 - w) * TK[k, 0] + w * TK[k + 1, 0],
+        (1.0 - w) * TK[k, 1] + w * TK[k + 1, 1],
+        (1.0 - w) * TK[k, 2] + w * TK[k + 1, 2],
+        (1.0 - w) * TK[k, 3] + w * TK[k + 1, 3],
+        (1.0 - w) * TK[k, 4] + w * TK[k + 1, 4],
+        (1.0 - w) * TK[k, 5] + w * TK[k + 1, 5],
+    )
+    ref = (
+        (1.0 - w) * TX[k, 0] + w * TX[k + 1, 0],
+        (1.0 - w) * TX[k, 1] + w * TX[k + 1, 1],
+        (1.0 - w) * TX[k, 2] + w * TX[k + 1, 2],
+        (1.0 - w) * TX[k, 3] + w * TX[k + 1, 3],
+        (1.0 - w) * TX[k, 4] + w * TX[k + 1, 4],
+        (1.0 - w) * TX[k, 5] + w * TX[k + 1, 5],
+    )
+    u_ff = (1.0 - w) * TU[k] + w * TU[k + 1]
+    for i in range(BLOCK):
+        for j in range(6):
+            LK[j, i], LR[j, i] = gain[j], ref[j]
+        LU[i] = u_ff
+    return knot
+
+
+@numba.njit(fastmath=FASTMATH, error_model="numpy")
+def _simulate_block(b, loop, rules, rig, out):
+    """Run rows ``b BLOCK ...`` together, one lane each, and write their outputs into ``out``.
+
+    Lanes past the last row repeat it and are inactive from the start. A stopped lane keeps
+    being computed with the others (a masked lane costs what an active one does) but nothing
+    of it is taken; the block ends when no lane is active.
+    """
+    P, K, X0, XR, UEQ, QD, R = loop
+    w, band, dt, n_steps, t_final, u_max, x_max, fall_angle, settle_tol = rules
+    TT, TK, TU, TX, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise = rig
+    status, t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside = out
+    n = P.shape[0]
+    first = b * BLOCK
+    rows = min(BLOCK, n - first)
+    PB = np.empty((13, BLOCK))
+    lanes6 = np.empty((15, 6, BLOCK))  # states, stages, derivatives, law and weights by lane
+    Z, ZN, Z2, Z3, Z4 = lanes6[0], lanes6[1], lanes6[2], lanes6[3], lanes6[4]
+    D1, D2, D3, D4 = lanes6[5], lanes6[6], lanes6[7], lanes6[8]
+    LK, LR, XRB, QB, WB = lanes6[9], lanes6[10], lanes6[11], lanes6[12], lanes6[13]
+    XS = lanes6[14]  # the state the controller sees
+    YOLD = np.zeros((3, BLOCK))  # last measured positions
+    lanes = np.zeros((18, BLOCK))  # scalars by lane
+    D_ISE, D_EFF, D_QUAD = lanes[15], lanes[16], lanes[17]  # the step's integrals
+    LU, RB, TAUB, CQ, AQ = lanes[0], lanes[1], lanes[2], lanes[3], lanes[4]
+    FS = np.empty((4, BLOCK))  # applied force at the four RK4 stages
+    FN, F, U_CMD, U_APP, U2 = lanes[5], lanes[6], lanes[7], lanes[8], lanes[9]
+    T_END, PEAK, EFF, ISE, QUAD = lanes[10], lanes[11], lanes[12], lanes[13], lanes[14]
+    LO = np.zeros((6, BLOCK))
+    DEL = np.zeros(BLOCK, dtype=np.int64)
+    HEAD = np.zeros(BLOCK, dtype=np.int64)
+    NOISE_ROW = np.zeros(BLOCK, dtype=np.int64)
+    SENS = np.zeros(BLOCK, dtype=np.bool_)
+    ACTIVE = np.zeros(BLOCK, dtype=np.bool_)
+    TAKE = np.zeros(BLOCK, dtype=np.bool_)  # lanes whose step is taken
+    CODE = np.zeros(BLOCK, dtype=np.int8)
+    for i in range(BLOCK):
+        row = first + min(i, rows - 1)
+        for j in range(13):
+            PB[j, i] = P[row, j]
+        for j in range(6):
+            Z[j, i], LK[j, i], LR[j, i] = X0[row, j], K[row, j], XR[row, j]
+            XRB[j, i], QB[j, i], WB[j, i] = XR[row, j], QD[row, j], w[j]
+        LU[i], RB[i], TAUB[i] = UEQ[row], R[row], TAU[row]
+        CQ[i], AQ[i], SENS[i], DEL[i] = QUANTUM[row, 0], QUANTUM[row, 1], SENSOR[row], DELAY[row]
+        NOISE_ROW[i] = row if noise.shape[0] > 1 else 0
+        if abs(Z[2, i]) > fall_angle or abs(Z[4, i]) > fall_angle:
+            CODE[i] = FELL
+        elif abs(Z[0, i]) > x_max:
+            CODE[i] = LEFT_TRACK
+        ACTIVE[i] = i < rows and CODE[i] == COMPLETED
+    any_sensor, any_lag, with_q = SENS.any(), (TAUB > 0.0).any(), (QB > 0.0).any()
+    any_delay = DEL.max() > 0
+    track_band = (band < np.inf).any()
+    noisy = noise.shape[0] > 0
+    fifo = np.zeros((max(1, DEL.max()), BLOCK))  # commands in flight, one per step and lane
+    table = TT.shape[0] > 0
+    knot = 0
+    sample, sub = 0, 0  # controller samples taken, steps since the last one
+    n_active = ACTIVE.sum()
+    step = 0
+    while n_active > 0 and step < n_steps:
+        t0 = step * dt
+        h = dt if step < n_steps - 1 else t_final - t0
+        if sub == 0:  # a controller sample
+            if table:
+                knot = _law_from_table(TT, TK, TU, TX, t0, knot, LK, LR, LU)
+            if not any_sensor:  # the controller sees the true state
+                for j in range(6):
+                    for i in range(BLOCK):
+                        XS[j, i] = Z[j, i]
+            else:
+                for i in range(BLOCK):
+                    if not SENS[i]:  # without sensor effects the controller sees the state
+                        for j in range(6):
+                            XS[j, i] = Z[j, i]
+                        continue
+                    y0, y1, y2 = Z[0, i], Z[2, i], Z[4, i]
+                    if noisy:
+                        y0 += noise[NOISE_ROW[i], sample, 0]
+                        y1 += noise[NOISE_ROW[i], sample, 1]
+                        y2 += noise[NOISE_ROW[i], sample, 2]
+                    y0, y1, y2 = _quantised(y0, CQ[i]), _quantised(y1, AQ[i]), _quantised(y2, AQ[i])
+                    if sample == 0:
+                        v0, v1, v2 = 0.0, 0.0, 0.0
+                    else:
+                        v0, v1, v2 = (y0 - YOLD[0, i]) / Ts, (y1 - YOLD[1, i]) / Ts, (y2 - YOLD[2, i]) / Ts
+                    XS[0, i], XS[1, i], XS[2, i], XS[3, i], XS[4, i], XS[5, i] = y0, v0, y1, v1, y2, v2
+                    YOLD[0, i], YOLD[1, i], YOLD[2, i] = y0, y1, y2
+            n_active = 0
+            for i in range(BLOCK):  # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback
+                u = LU[i] - (
+                    (XS[0, i] - LR[0, i]) * LK[0, i]
+                    + (XS[1, i] - LR[1, i]) * LK[1, i]
+                    + (XS[2, i] - LR[2, i]) * LK[2, i]
+                    + (XS[3, i] - LR[3, i]) * LK[3, i]
+                    + (XS[4, i] - LR[4, i]) * LK[4, i]
+                    + (XS[5, i] - LR[5, i]) * LK[5, i]
+                )
+                bad = ACTIVE[i] and not np.isfinite(u)  # no step is taken on it
+                CODE[i] = DIVERGED if bad else CODE[i]
+                ACTIVE[i] = ACTIVE[i] and not bad
+                n_active += ACTIVE[i]
+                U_CMD[i] = min(max(u, -u_max), u_max)
+            sample += 1
+            if n_active == 0:
+                break
+        sub = sub + 1 if sub < n_sub - 1 else 0
+        if not any_delay:
+            for i in range(BLOCK):
+                U_APP[i] = U_CMD[i]
+        else:  # the command computed DELAY steps ago arrives now
+            for i in range(BLOCK):
+                if DEL[i] > 0:
+                    U_APP[i], fifo[HEAD[i], i] = fifo[HEAD[i], i], U_CMD[i]
+                    HEAD[i] = HEAD[i] + 1 if HEAD[i] < DEL[i] - 1 else 0
+                else:
+                    U_APP[i] = U_CMD[i]
+        if any_lag:
+            for i in range(BLOCK):
+                if TAUB[i] > 0.0:
+                    f1, f2, f3, f4, f_new = _lag_stages(F[i], U_APP[i], TAUB[i], h)
+                    U2[i] = (f1 * f1 + 2.0 * (f2 * f2 + f3 * f3) + f4 * f4) / 6.0  # mean f^2
+                else:
+                    f1 = f2 = f3 = f4 = f_new = U_APP[i]
+                    U2[i] = f_new * f_new
+                FS[0, i], FS[1, i], FS[2, i], FS[3, i], FN[i] = f1, f2, f3, f4, f_new
+        else:
+            for i in range(BLOCK):
+                u = U_APP[i]
+                FS[0, i] = FS[1, i] = FS[2, i] = FS[3, i] = FN[i] = u
+                U2[i] = u * u
+        _derivatives(PB, Z, FS, 0, D1)
+        _axpy(Z2, Z, 0.5 * h, D1)
+        _derivatives(PB, Z2, FS, 1, D2)
+        _axpy(Z3, Z, 0.5 * h, D2)
+        _derivatives(PB, Z3, FS, 2, D3)
+        _axpy(Z4, Z, h, D3)
+        _derivatives(PB, Z4, FS, 3, D4)
+        for r in range(6):
+            for i in range(BLOCK):
+                ZN[r, i] = Z[r, i] + h / 6.0 * (D1[r, i] + 2.0 * (D2[r, i] + D3[r, i]) + D4[r, i])
+        t_mid, t_new = t0 + 0.5 * h, t_final if step == n_steps - 1 else t0 + h
+        for i in range(BLOCK):  # the step's integrals; branch-free, so that it vectorises
+            d_ise = (
+                h
+                / 6.0
+                * (
+                    t0 * _weighted_square(Z, i, XRB, WB)
+                    + 2.0 * t_mid * (_weighted_square(Z2, i, XRB, WB) + _weighted_square(Z3, i, XRB, WB))
+                    + (t0 + h) * _weighted_square(Z4, i, XRB, WB)
+                )
+            )
+            d_eff = h * U2[i]
+            d_quad = RB[i] * d_eff
+            if with_q:
+                d_quad += (
+                    h
+                    / 6.0
+                    * (
+                        _weighted_square(Z, i, XRB, QB)
+                        + 2.0 * (_weighted_square(Z2, i, XRB, QB) + _weighted_square(Z3, i, XRB, QB))
+                        + _weighted_square(Z4, i, XRB, QB)
+                    )
+                )
+            D_ISE[i], D_EFF[i], D_QUAD[i] = d_ise, d_eff, d_quad
+            finite = np.isfinite(
+                ZN[0, i]
+                + ZN[1, i]
+                + ZN[2, i]
+                + ZN[3, i]
+                + ZN[4, i]
+                + ZN[5, i]
+                + d_ise
+                + d_quad
+                + d_eff
+                + FN[i]
+            )
+            CODE[i] = DIVERGED if ACTIVE[i] & (not finite) else CODE[i]  # the step is not taken
+            TAKE[i] = ACTIVE[i] & finite
+        if track_band:
+            for j in range(6):
+                for i in range(BLOCK):
+                    last = updated_last_outside(
+                        LO[j, i], Z[j, i] - XRB[j, i], ZN[j, i] - XRB[j, i], band[j], t0, h, t_new
+                    )
+                    LO[j, i] = last if TAKE[i] else LO[j, i]
+        n_active = 0
+        for i in range(BLOCK):  # take the step where it is taken, then the stop rules
+            take = TAKE[i]
+            for j in range(6):
+                Z[j, i] = ZN[j, i] if take else Z[j, i]
+            F[i] = FN[i] if take else F[i]
+            T_END[i] = t_new if take else T_END[i]
+            PEAK[i] = max(PEAK[i], abs(FN[i])) if take else PEAK[i]
+            EFF[i] += D_EFF[i] if take else 0.0
+            ISE[i] += D_ISE[i] if take else 0.0
+            QUAD[i] += D_QUAD[i] if take else 0.0
+            fell = (abs(Z[2, i]) > fall_angle) | (abs(Z[4, i]) > fall_angle)
+            left = abs(Z[0, i]) > x_max
+            CODE[i] = (FELL if fell else LEFT_TRACK if left else CODE[i]) if take else CODE[i]
+            settled = (abs(Z[1, i]) < settle_tol) & (abs(Z[3, i]) < settle_tol) & (abs(Z[5, i]) < settle_tol)
+            for j in range(6):
+                settled = settled & (abs(Z[j, i] - XRB[j, i]) < settle_tol)
+            ACTIVE[i] = take & (not (fell | left | settled))
+            n_active += ACTIVE[i]
+        step += 1
+    for i in range(rows):
+        row = first + i
+        status[row] = CODE[i]
+        t_end[row] = T_END[i]
+        for j in range(6):
+            x_final[row, j] = Z[j, i]
+            last_outside[row, j] = LO[j, i]
+        max_abs_u[row] = PEAK[i]
+        effort[row] = EFF[i]
+        itse[row] = ISE[i]
+        quadratic[row] = QUAD[i]
+
+
+def make_block_kernel(key: str) -> numba.core.registry.CPUDispatcher:
+    """The parallel block kernel; ``key`` (:func:`~dipcontrol.sim.batch.jit.physics_key`) enters
+    Numba's cache key as a closure cell."""
+
+    def block_kernel(loop, rules, rig, n_chunks, out):
+        key  # noqa: B018 - referenced so that it is a closure cell (the cache key)
+        n_blocks = (loop.P.shape[0] + BLOCK - 1) // BLOCK
+        for chunk in numba.prange(n_chunks):
+            for b in range(chunk, n_blocks, n_chunks):
+                _simulate_block(b, loop, rules, rig, out)
+
+    return compile_kernel(block_kernel)
+
+
+KERNEL = make_block_kernel(physics_key())
+
+
+def run_blocks(loop: RowInputs, rules: StepRules, rig: RigInputs, out: KernelOutputs) -> None:
+    """Simulate the n rows of ``loop`` (and ``rig``) on the block kernel, writing ``out`` (n rows)."""
+    KERNEL(loop, rules, rig, min(numba.get_num_threads(), -(-len(loop.K) // BLOCK)), out)

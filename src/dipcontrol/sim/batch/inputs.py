@@ -1,0 +1,351 @@
+"""Normalisation of :func:`~dipcontrol.sim.batch.simulate_batch`'s inputs into kernel inputs.
+
+Every input becomes checked per-row arrays (one row is shared by all n rows), the time grid is
+checked against the work and memory bounds before anything large is allocated, and the result
+is bundled in the named tuples the kernels take: :class:`RowInputs`, :class:`StepRules` and
+:class:`RigInputs`. Bad input raises one line of :class:`~dipcontrol.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from dipcontrol.control.time_varying import TimeVaryingFeedback
+from dipcontrol.errors import ConfigError, ParameterError
+from dipcontrol.model.params import Params
+from dipcontrol.validation import (
+    check_memory,
+    check_steps,
+    float_rows,
+    floats,
+    limit,
+    nonnegative_vector,
+    positive,
+    require,
+)
+
+N_PARAMS = len(Params().as_tuple())
+MAX_STEPS = 100_000_000  # bound on the time loop (about 10 s of kernel time per row)
+_STEP_SLACK = 1e-9  # fraction of dt below which a remainder of t_final / dt is not a step
+
+
+class RowInputs(NamedTuple):
+    """Per-row inputs of both kernels, n rows (SI units)."""
+
+    P: np.ndarray | tuple  #: (n, 13) rows of ``Params.as_tuple()``, or one shared 13-tuple
+    K: np.ndarray  #: (n, 6) gains, N per state unit
+    X0: np.ndarray  #: (n, 6) initial states
+    XR: np.ndarray  #: (n, 6) set-points
+    UEQ: np.ndarray  #: (n,) feed-forward forces, N
+    QD: np.ndarray  #: (n, 6) state weights of ``quadratic``
+    R: np.ndarray  #: (n,) force weights of ``quadratic``
+
+
+class StepRules(NamedTuple):
+    """The time grid, the integrals' weights and the stop rules, shared by all rows."""
+
+    w: np.ndarray  #: (6,) diagonal of ``W`` in ``itse``
+    band: np.ndarray  #: (6,) bands on ``|e_i|``, inf: not tracked
+    dt: float  #: RK4 step h, s
+    n_steps: int  #: steps to ``t_final`` (the last one shortened to end there)
+    t_final: float  #: end time, s
+    u_max: float  #: saturation, N (inf: none)
+    x_max: float  #: track limit, m (inf: none)
+    fall_angle: float  #: rad (inf: never)
+    settle_tol: float  #: stop once settled within it (0: never)
+
+
+class RigInputs(NamedTuple):
+    """Inputs of the block kernel only: the tabulated law and the rig effects, n rows."""
+
+    TT: np.ndarray  #: (m,) knot times of a time-varying law, s ((0,): the constant law)
+    TK: np.ndarray  #: (m, 6) its gains
+    TU: np.ndarray  #: (m,) its feed-forward forces, N
+    TX: np.ndarray  #: (m, 6) its planned states
+    n_sub: int  #: RK4 steps per controller sample
+    Ts: float  #: controller period, s
+    DELAY: np.ndarray  #: (n,) int64 delay, steps
+    TAU: np.ndarray  #: (n,) actuator time constant, s (0: no lag)
+    QUANTUM: np.ndarray  #: (n, 2) cart (m) and angle (rad) quanta (0: exact)
+    SENSOR: np.ndarray  #: (n,) bool: the row has sensor effects
+    noise: np.ndarray  #: (m, n_samples, 3) noise on [x, theta1, theta2], m = 0, 1 or n
+
+
+class Law(NamedTuple):
+    """The control law of a batch: a constant law per row, or one tabulated law for all."""
+
+    K: np.ndarray | None
+    x_ref: np.ndarray | None
+    u_eq: np.ndarray | float | None
+    table: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  #: TT, TK, TU, TX
+    sample_time: float | None
+
+
+class StepGrid(NamedTuple):
+    """The time grid of a batch: RK4 step h (s), ``n_sub`` steps per period Ts (s)."""
+
+    t_final: float
+    h: float
+    n_sub: int
+    Ts: float
+    n_steps: int
+    n_samples: int  #: controller samples, ceil(n_steps / n_sub)
+
+
+_NO_TABLE = (np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
+
+
+def law_inputs(K, x_ref, u_eq, feedback: TimeVaryingFeedback | None, sample_time) -> Law:
+    """The constant law ``K, x_ref, u_eq``, or ``feedback`` as a table (one knot: constant)."""
+    if feedback is None:
+        if K is None:
+            raise ConfigError("give K (a gain per row or one shared) or feedback")
+        return Law(K, x_ref, u_eq, _NO_TABLE, sample_time)
+    if not isinstance(feedback, TimeVaryingFeedback):
+        raise ConfigError(f"feedback must be a TimeVaryingFeedback, got {type(feedback).__name__}")
+    if K is not None or x_ref is not None or u_eq is not None:
+        raise ConfigError("give either feedback or K (with x_ref, u_eq), not both")
+    table = _table(feedback)
+    K, x_ref, u_eq = np.zeros(6), feedback.x_ref, 0.0
+    if len(table[0]) == 1 and np.array_equal(table[3][0], x_ref):  # the constant law
+        K, u_eq = table[1][0], table[2][0]
+        table = _NO_TABLE
+    if feedback.sample_time is not None:
+        if sample_time is not None and abs(sample_time - feedback.sample_time) > 1e-12 * feedback.sample_time:
+            raise ConfigError(
+                f"the feedback was made for a {feedback.sample_time} s period; "
+                f"sample_time {sample_time} s differs"
+            )
+        sample_time = feedback.sample_time
+    return Law(K, x_ref, u_eq, table, sample_time)
+
+
+def row_inputs(
+    params: Params | np.ndarray, x0, law: Law, q_diag, r, delay, actuator_tau, counts_per_rev, cart_resolution
+) -> dict[str, np.ndarray]:
+    """Checked per-row arrays (m rows each, m = 1 or n) of every per-row input."""
+    return {
+        "params": _param_rows(params),
+        "K": float_rows("K", law.K, 6, "(6,), (n, 6) or (n, 1, 6)", allow_3d=True),
+        "x0": float_rows("x0", x0, 6, "(6,) or (n, 6)"),
+        "x_ref": float_rows("x_ref", np.zeros(6) if law.x_ref is None else law.x_ref, 6, "(6,) or (n, 6)"),
+        "u_eq": float_rows("u_eq", 0.0 if law.u_eq is None else law.u_eq, None, "scalar or (n,) (N)"),
+        "q_diag": _weight_rows("q_diag", np.zeros(6) if q_diag is None else q_diag, 6, "(6,) or (n, 6)"),
+        "r": _weight_rows("r", 0.0 if r is None else r, None, "scalar or (n,)"),
+        "delay": _effect_rows("delay", delay, ">= 0 s (0: none)"),
+        "actuator_tau": _effect_rows("actuator_tau", actuator_tau, ">= 0 s (0: no lag)"),
+        "counts_per_rev": _effect_rows(
+            "counts_per_rev",
+            0 if counts_per_rev is None else counts_per_rev,
+            "a whole number >= 0 (0: exact angles)",
+            whole=True,
+        ),
+        "cart_resolution": _effect_rows(
+            "cart_resolution",
+            0 if cart_resolution is None else cart_resolution,
+            ">= 0 m (0: exact cart position)",
+        ),
+    }
+
+
+def noise_rows(noise, noise_std, seeds) -> dict[str, np.ndarray]:
+    """The noise inputs that take part in the row count: the array, or its std and seeds."""
+    if noise is not None and (noise_std is not None or seeds is not None):
+        raise ConfigError("give either noise (pre-drawn) or noise_std and seeds, not both")
+    if noise is not None:
+        arr = floats("noise", noise)
+        if arr.ndim != 3 or arr.shape[2] != 3 or not np.all(np.isfinite(arr)):
+            raise ConfigError(
+                f"noise must be a finite array (n, n_samples, 3) of noise on "
+                f"[x, theta1, theta2], got shape {arr.shape}"
+            )
+        return {"noise": arr}
+    if (noise_std is None) != (seeds is None):
+        raise ConfigError("noise_std and seeds go together: give both (or pass noise)")
+    if noise_std is None:
+        return {}
+    std = float_rows("noise_std", noise_std, 3, "(3,) or (n, 3) (m, rad, rad)")
+    return {
+        "noise_std": require("noise_std", std, std >= 0, ">= 0 (m, rad, rad)"),
+        "seeds": _seed_rows(seeds),
+    }
+
+
+def row_count(per_row: dict[str, np.ndarray], drawn: dict[str, np.ndarray]) -> int:
+    """The batch size n: the common row count of the inputs with more than one row (else 1)."""
+    counts = {name: len(a) for name, a in {**per_row, **drawn}.items() if len(a) != 1}
+    if len(set(counts.values())) > 1:
+        given = ", ".join(f"{name} has {m}" for name, m in counts.items())
+        raise ConfigError(f"row counts differ ({given}); give each either one row or n rows")
+    return next(iter(counts.values()), 1)
+
+
+def step_grid(n: int, t_final, dt, sample_time, drawn: dict[str, np.ndarray]) -> StepGrid:
+    """The time grid of n rows, refused beyond the step, work and memory bounds."""
+    t_final = positive("t_final", t_final, unit="s")
+    dt = positive("dt", dt, unit="s")
+    Ts = dt if sample_time is None else positive("sample_time", sample_time, unit="s")
+    n_sub = max(1, math.ceil(Ts / dt - _STEP_SLACK))
+    h = Ts / n_sub
+    n_steps = max(1, math.ceil(t_final / h - _STEP_SLACK))
+    if n_steps > MAX_STEPS:
+        raise ConfigError(
+            f"t_final / dt = {t_final / h:.3g} steps per row is more than "
+            f"{MAX_STEPS:.0e}; increase dt or shorten t_final"
+        )
+    check_steps(
+        float(n) * n_steps,
+        f"simulate_batch of {n} rows x {n_steps} steps",
+        "simulate fewer rows per call (chunks), a larger dt or a shorter t_final",
+    )
+    n_samples = (n_steps + n_sub - 1) // n_sub
+    noise_rows = n if drawn and ("noise" not in drawn or len(drawn["noise"]) > 1) else 1
+    # noise (and its draw) 2 x 24 bytes per row and sample; inputs, lanes and outputs per row
+    planned = (48.0 * noise_rows * n_samples if drawn else 0.0) + 8.0 * n * (N_PARAMS + 64)
+    check_memory(
+        planned,
+        f"simulate_batch of {n} rows x {n_samples} controller samples",
+        "simulate fewer rows per call (chunks), or a longer sample_time",
+    )
+    return StepGrid(t_final, h, n_sub, Ts, n_steps, n_samples)
+
+
+def kernel_inputs(
+    n: int, per_row: dict[str, np.ndarray], drawn: dict[str, np.ndarray], law: Law, grid: StepGrid
+) -> tuple[RowInputs, RigInputs]:
+    """The per-row inputs broadcast to n rows, and the rig inputs (noise drawn here)."""
+    # Fresh C-ordered writable copies: one Numba signature whatever the caller passed.
+    rows = {name: np.array(np.broadcast_to(a, (n, *a.shape[1:])), order="C") for name, a in per_row.items()}
+    late = rows["delay"][rows["delay"] >= grid.t_final]
+    if late.size:
+        raise ConfigError(
+            f"delay {late[0]:g} s is not shorter than t_final {grid.t_final:g} s; "
+            "shorten the delay or simulate longer"
+        )
+    noise_arr = _noise(drawn, grid.n_samples)
+    quantum = np.zeros((n, 2))  # cart (m) and angle (rad) quanta, 0: exact
+    quantum[:, 0] = rows["cart_resolution"]
+    np.divide(2 * np.pi, rows["counts_per_rev"], out=quantum[:, 1], where=rows["counts_per_rev"] > 0)
+    noisy = (
+        np.broadcast_to(np.any(noise_arr != 0, axis=(1, 2)), (n,))
+        if len(noise_arr)
+        else np.zeros(n, dtype=bool)
+    )
+    sensor = noisy | np.any(quantum > 0, axis=1)  # without sensor effects: the true state
+    loop = RowInputs(
+        rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"], rows["q_diag"], rows["r"]
+    )
+    rig = RigInputs(
+        *law.table,
+        n_sub=grid.n_sub,
+        Ts=grid.Ts,
+        DELAY=np.rint(rows["delay"] / grid.h).astype(np.int64),
+        TAU=rows["actuator_tau"],
+        QUANTUM=quantum,
+        SENSOR=sensor,
+        noise=noise_arr,
+    )
+    return loop, rig
+
+
+def step_rules(grid: StepGrid, u_max, x_max, fall_angle, settle_tol, error_weight, band) -> StepRules:
+    """The checked weights, bands and stop rules on the grid."""
+    scalars = (
+        limit("u_max", u_max, "N"),
+        limit("x_max", x_max, "m"),
+        positive("fall_angle", fall_angle, allow_inf=True, unit="rad"),
+        0.0 if settle_tol is None else positive("settle_tol", settle_tol),
+    )
+    w = nonnegative_vector("error_weight", error_weight, "the diagonal of W")
+    bands = np.full(6, np.inf) if band is None else nonnegative_vector("band", band, "inf: not tracked", True)
+    return StepRules(w, bands, grid.h, grid.n_steps, grid.t_final, *scalars)
+
+
+def ideal_rows(rig: RigInputs) -> np.ndarray:
+    """(n,) bool: rows without rig effects under a constant law, which the ideal loop can take."""
+    if rig.n_sub != 1 or len(rig.TT):
+        return np.zeros(len(rig.SENSOR), dtype=bool)
+    return ~rig.SENSOR & (rig.DELAY == 0) & (rig.TAU == 0.0)
+
+
+def select(rows: RowInputs, rig: RigInputs, index: np.ndarray) -> tuple[RowInputs, RigInputs]:
+    """The inputs of rows ``index`` only (C-ordered copies; shared noise stays shared)."""
+    taken = RowInputs(*(np.ascontiguousarray(a[index]) for a in rows))
+    per_row = {
+        name: np.ascontiguousarray(getattr(rig, name)[index])
+        for name in ("DELAY", "TAU", "QUANTUM", "SENSOR")
+    }
+    noise = rig.noise if len(rig.noise) <= 1 else np.ascontiguousarray(rig.noise[index])
+    return taken, rig._replace(**per_row, noise=noise)
+
+
+def _noise(drawn: dict[str, np.ndarray], n_samples: int) -> np.ndarray:
+    """(m, n_samples, 3) noise, m = 1 (shared) or n; (0, 1, 3) without noise.
+
+    Row i of drawn noise is ``default_rng(seed_i).normal(0, 1, (n_samples, 3)) * noise_std_i``,
+    the values of :meth:`dipcontrol.sim.rig.RigEffects.measure`'s successive draws.
+    """
+    if "noise" in drawn:
+        arr = drawn["noise"]
+        if arr.shape[1] != n_samples:
+            raise ConfigError(
+                f"noise must have shape (n, {n_samples}, 3): one row per controller sample, got {arr.shape}"
+            )
+        return np.ascontiguousarray(arr)
+    if not drawn:
+        return np.zeros((0, 1, 3))
+    normal = np.stack(
+        [np.random.default_rng(int(seed)).normal(0.0, 1.0, (n_samples, 3)) for seed in drawn["seeds"]]
+    )  # one generator per row: setup, not the loop
+    return np.ascontiguousarray(normal * drawn["noise_std"][:, None, :])
+
+
+def _param_rows(params: Params | np.ndarray) -> np.ndarray:
+    """(m, 13) parameter rows; every distinct row must be a valid :class:`Params`."""
+    if isinstance(params, Params):
+        return np.array([params.as_tuple()])
+    arr = float_rows(
+        "params", params, N_PARAMS, f"({N_PARAMS},) or (n, {N_PARAMS}) (rows of Params.as_tuple())"
+    )
+    unique, first = np.unique(arr, axis=0, return_index=True)
+    for row, index in zip(unique, first, strict=True):
+        try:
+            Params(*(float(v) for v in row))
+        except ParameterError as exc:
+            raise ParameterError(f"params row {index}: {exc}") from None
+    return arr
+
+
+def _table(feedback: TimeVaryingFeedback) -> tuple[np.ndarray, ...]:
+    """The knot tables (t, K (m, 6), u_ff, x_plan) of a time-varying law, C-ordered copies."""
+    return (
+        np.array(feedback.t, dtype=float),
+        np.array(feedback.K[:, 0, :], dtype=float),
+        np.array(feedback.u_ff, dtype=float),
+        np.array(feedback.x_plan, dtype=float),
+    )
+
+
+def _weight_rows(name: str, value, width: int | None, form: str) -> np.ndarray:
+    arr = float_rows(name, value, width, form)
+    return require(name, arr, arr >= 0, ">= 0 (weights of squares)")
+
+
+def _effect_rows(name: str, value, rule: str, whole: bool = False) -> np.ndarray:
+    """(m,) per-row values >= 0 of a rig effect (whole numbers if ``whole``)."""
+    arr = float_rows(name, value, None, "scalar or (n,)")
+    ok = arr >= 0
+    if whole:
+        ok &= arr == np.floor(arr)
+    return require(name, arr, ok, rule)
+
+
+def _seed_rows(seeds) -> np.ndarray:
+    arr = np.asarray(seeds)
+    rule = "whole numbers >= 0, one shared or one per row"
+    if arr.ndim > 1 or arr.dtype.kind not in "iu":
+        raise ConfigError(f"seeds must be {rule}, got {arr.dtype} values of shape {arr.shape}")
+    return require("seeds", arr.reshape(-1), arr.reshape(-1) >= 0, rule)
