@@ -3,6 +3,9 @@ single-run rig loop of :mod:`dipcontrol.rig` (sampling, noise, quantisation, del
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+
 import numba
 import numpy as np
 import pytest
@@ -15,7 +18,17 @@ from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.sim import RigEffects, simulate
 from dipcontrol.sim import batch as batch_module
-from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, STATUS_NAMES, simulate_batch
+from dipcontrol.sim.batch import (
+    COMPLETED,
+    DIVERGED,
+    FELL,
+    LEFT_TRACK,
+    STATUS_NAMES,
+    block_kernel,
+    ideal_kernel,
+    simulate_batch,
+)
+from dipcontrol.sim.batch.jit import COMPILED_MODULES, cache_key, compiled_sources, physics_key
 
 W_DEFAULT = np.array([1.0, 0, 1, 0, 1, 0])
 X0 = np.array([0.1, 0.0, 0.12, 0.0, -0.08, 0.1])
@@ -732,3 +745,65 @@ def test_too_much_noise_memory_is_refused_before_drawing():
             noise_std=(1e-4, 1e-3, 1e-3),
             seeds=np.arange(n),
         )
+
+
+# ------------------------------------------------------------------ the compiled cache
+BATCH_PACKAGE = Path(batch_module.__file__).parent
+
+
+def _runtime_package_imports(tree: ast.AST) -> set[str]:
+    """Modules of the batch package imported outside ``if TYPE_CHECKING:`` blocks."""
+    found, stack = set(), [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.If) and getattr(node.test, "id", None) == "TYPE_CHECKING":
+            continue
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dipcontrol.sim.batch."):
+            found.add(node.module.rsplit(".", 1)[1])
+        stack.extend(ast.iter_child_nodes(node))
+    return found
+
+
+def _uses_numba_compilation(tree: ast.AST) -> bool:
+    """Whether a module calls or decorates with ``numba.njit``, ``njit`` or ``overload``."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr == "njit":
+            return True
+        if isinstance(node, ast.Name) and node.id in ("njit", "overload"):
+            return True
+    return False
+
+
+def test_cache_key_covers_every_module_the_kernels_compile():
+    """COMPILED_MODULES is the set of package modules with jitted code and what they import."""
+    trees = {p.stem: ast.parse(p.read_text(encoding="utf-8")) for p in BATCH_PACKAGE.glob("*.py")}
+    jitted = {name for name, tree in trees.items() if _uses_numba_compilation(tree)}
+    assert {"physics", "bands", "block_kernel", "ideal_kernel"} <= jitted  # the checker sees them
+    covered, todo = set(), list(jitted)
+    while todo:  # the jitted modules and the package modules they take constants and code from
+        name = todo.pop()
+        if name not in covered:
+            covered.add(name)
+            todo.extend(_runtime_package_imports(trees[name]))
+    assert set(COMPILED_MODULES) == covered
+    assert set(compiled_sources()) == {
+        *(f"sim/batch/{name}.py" for name in COMPILED_MODULES),
+        "model/_generated.py",
+        "model/plant.py:solve_symmetric3",
+    }
+
+
+def test_cache_key_changes_when_any_compiled_source_changes():
+    sources = compiled_sources()
+    key = cache_key(sources)
+    assert key == physics_key() == cache_key(dict(reversed(sources.items())))  # order-free
+    for name, text in sources.items():
+        assert cache_key({**sources, name: text.replace("\n", "\n ", 1)}) != key, name
+    assert "def mass_matrix" in sources["model/_generated.py"]
+    assert "def solve_symmetric3" in sources["model/plant.py:solve_symmetric3"]
+
+
+def test_both_kernels_close_over_the_cache_key():
+    """The key is a closure cell of each compiled kernel (so it enters Numba's cache index)."""
+    for kernel in (block_kernel.KERNEL, ideal_kernel.KERNEL):
+        assert physics_key() in [cell.cell_contents for cell in kernel.py_func.__closure__]
