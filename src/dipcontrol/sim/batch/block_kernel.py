@@ -71,6 +71,19 @@ def _lag_stages(f, u, tau, h):
 
 
 @numba.njit(inline="always")
+def _knot_blend(T, k, w):
+    """``(1 - w) T[k] + w T[k + 1]`` of a (m, 6) knot table, as a 6-tuple."""
+    return (
+        (1.0 - w) * T[k, 0] + w * T[k + 1, 0],
+        (1.0 - w) * T[k, 1] + w * T[k + 1, 1],
+        (1.0 - w) * T[k, 2] + w * T[k + 1, 2],
+        (1.0 - w) * T[k, 3] + w * T[k + 1, 3],
+        (1.0 - w) * T[k, 4] + w * T[k + 1, 4],
+        (1.0 - w) * T[k, 5] + w * T[k + 1, 5],
+    )
+
+
+@numba.njit(inline="always")
 def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
     """The tabulated law at time t into every lane, as ``TimeVaryingFeedback.at``; -> knot.
 
@@ -92,22 +105,7 @@ def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
         while TT[knot + 1] <= t:
             knot += 1
         k, w = knot, (t - TT[knot]) / (TT[knot + 1] - TT[knot])
-    gain = (
-        (1.0 - w) * TK[k, 0] + w * TK[k + 1, 0],
-        (1.0 - w) * TK[k, 1] + w * TK[k + 1, 1],
-        (1.0 - w) * TK[k, 2] + w * TK[k + 1, 2],
-        (1.0 - w) * TK[k, 3] + w * TK[k + 1, 3],
-        (1.0 - w) * TK[k, 4] + w * TK[k + 1, 4],
-        (1.0 - w) * TK[k, 5] + w * TK[k + 1, 5],
-    )
-    ref = (
-        (1.0 - w) * TX[k, 0] + w * TX[k + 1, 0],
-        (1.0 - w) * TX[k, 1] + w * TX[k + 1, 1],
-        (1.0 - w) * TX[k, 2] + w * TX[k + 1, 2],
-        (1.0 - w) * TX[k, 3] + w * TX[k + 1, 3],
-        (1.0 - w) * TX[k, 4] + w * TX[k + 1, 4],
-        (1.0 - w) * TX[k, 5] + w * TX[k + 1, 5],
-    )
+    gain, ref = _knot_blend(TK, k, w), _knot_blend(TX, k, w)
     u_ff = (1.0 - w) * TU[k] + w * TU[k + 1]
     for i in range(BLOCK):
         for j in range(6):

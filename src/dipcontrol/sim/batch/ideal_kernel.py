@@ -129,6 +129,24 @@ def _stops_at_start(X0, row, x_max, fall_angle):
 
 
 @numba.njit(inline="always")
+def _next_running_row(ORDER, q, stride, X0, x_max, fall_angle, out):
+    """``(q, row)``: the next row from ``ORDER[q::stride]`` that runs (-1: none left).
+
+    Rows on the way that stop at t = 0 get their status and ``x_final`` written into ``out``.
+    """
+    while q < ORDER.shape[0]:
+        row = ORDER[q]
+        q += stride
+        code = _stops_at_start(X0, row, x_max, fall_angle)
+        if code == COMPLETED:
+            return q, row
+        out.status[row] = code
+        for j in range(6):
+            out.x_final[row, j] = X0[row, j]
+    return q, np.int64(-1)
+
+
+@numba.njit(inline="always")
 def _write_lane(F, i, out):
     """Lane ``i``'s outputs into its row of ``out``."""
     row = int(F[_ROW, i])
@@ -146,23 +164,16 @@ def _ideal_chunk(c, n_chunks, ORDER, P, loop, rules, out):
     """Run rows ``ORDER[c::n_chunks]`` of the ideal loop into ``out`` (``P``: 13-tuple or (n, 13))."""
     _, K, X0, XR, UEQ, QD, R = loop
     w, band, dt, n_steps, t_final, u_max, x_max, fall_angle, settle_tol = rules
-    status, x_final = out.status, out.x_final
     F = np.zeros((_NF, LANES))
     STOP = np.zeros(LANES, dtype=np.bool_)
     wt = (w[0], w[1], w[2], w[3], w[4], w[5])
     last_step = float(n_steps - 1)
-    n_rows = ORDER.shape[0]
     q, stride = np.int64(c), np.int64(n_chunks)  # next entry of ORDER for this chunk
     nl = 0  # lanes in flight, packed at the front
-    while nl < LANES and q < n_rows:
-        row = ORDER[q]
-        q += stride
-        code = _stops_at_start(X0, row, x_max, fall_angle)
-        if code != COMPLETED:
-            status[row] = code
-            for j in range(6):
-                x_final[row, j] = X0[row, j]
-            continue
+    while nl < LANES:
+        q, row = _next_running_row(ORDER, q, stride, X0, x_max, fall_angle, out)
+        if row < 0:
+            break
         _load_lane(P, QD, F, nl, row, X0, K, XR, UEQ, R)
         nl += 1
     for i in range(nl, LANES):  # the spare lanes repeat lane 0 (computed, never taken)
@@ -242,19 +253,10 @@ def _ideal_chunk(c, n_chunks, ORDER, P, loop, rules, out):
             if not STOP[i]:
                 continue
             _write_lane(F, i, out)
-            loaded = False
-            while q < n_rows and not loaded:
-                row = ORDER[q]
-                q += stride
-                code = _stops_at_start(X0, row, x_max, fall_angle)
-                if code != COMPLETED:
-                    status[row] = code
-                    for j in range(6):
-                        x_final[row, j] = X0[row, j]
-                    continue
+            q, row = _next_running_row(ORDER, q, stride, X0, x_max, fall_angle, out)
+            if row >= 0:
                 _load_lane(P, QD, F, i, row, X0, K, XR, UEQ, R)
-                loaded = True
-            if not loaded:
+            else:
                 nl -= 1
                 for r in range(_NF):
                     F[r, i] = F[r, nl]

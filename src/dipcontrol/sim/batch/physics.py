@@ -100,26 +100,12 @@ def rhs(p, z, u):
 
 
 @numba.njit(inline="always")
-def column_params(A, j0, i):
-    """The 13 parameters (``Params.as_tuple()`` order) in ``A[j0:j0 + 13, i]``, as a tuple."""
-    return (
-        A[j0, i],
-        A[j0 + 1, i],
-        A[j0 + 2, i],
-        A[j0 + 3, i],
-        A[j0 + 4, i],
-        A[j0 + 5, i],
-        A[j0 + 6, i],
-        A[j0 + 7, i],
-        A[j0 + 8, i],
-        A[j0 + 9, i],
-        A[j0 + 10, i],
-        A[j0 + 11, i],
-        A[j0 + 12, i],
-    )
-
-
-@numba.njit(inline="always")
 def column_state(A, j0, i):
     """The 6 entries ``A[j0:j0 + 6, i]`` (a state or a set-point), as a tuple."""
     return (A[j0, i], A[j0 + 1, i], A[j0 + 2, i], A[j0 + 3, i], A[j0 + 4, i], A[j0 + 5, i])
+
+
+@numba.njit(inline="always")
+def column_params(A, j0, i):
+    """The 13 parameters (``Params.as_tuple()`` order) in ``A[j0:j0 + 13, i]``, as a tuple."""
+    return column_state(A, j0, i) + column_state(A, j0 + 6, i) + (A[j0 + 12, i],)
