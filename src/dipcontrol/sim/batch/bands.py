@@ -6,7 +6,9 @@ import numba
 
 
 @numba.njit(inline="always")
-def updated_last_outside(last, e_old, e_new, band, t_old, h, t_new):
+def updated_last_outside(
+    last: float, e_old: float, e_new: float, band: float, t_old: float, h: float, t_new: float
+) -> float:
     """Last time ``|e| > band`` (s) after a step of length h from (t_old, e_old) to (t_new, e_new).
 
     ``last`` is the value before the step; a band entry within the step is interpolated

@@ -12,6 +12,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError, ParameterError
@@ -98,7 +99,13 @@ class StepGrid(NamedTuple):
 _NO_TABLE = (np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
 
 
-def law_inputs(K, x_ref, u_eq, feedback: TimeVaryingFeedback | None, sample_time) -> Law:
+def law_inputs(
+    K: ArrayLike | None,
+    x_ref: ArrayLike | None,
+    u_eq: ArrayLike | None,
+    feedback: TimeVaryingFeedback | None,
+    sample_time: float | None,
+) -> Law:
     """The constant law ``K, x_ref, u_eq``, or ``feedback`` as a table (one knot: constant)."""
     if feedback is None:
         if K is None:
@@ -124,7 +131,15 @@ def law_inputs(K, x_ref, u_eq, feedback: TimeVaryingFeedback | None, sample_time
 
 
 def row_inputs(
-    params: Params | np.ndarray, x0, law: Law, q_diag, r, delay, actuator_tau, counts_per_rev, cart_resolution
+    params: Params | np.ndarray,
+    x0: ArrayLike,
+    law: Law,
+    q_diag: ArrayLike | None,
+    r: ArrayLike | None,
+    delay: ArrayLike,
+    actuator_tau: ArrayLike,
+    counts_per_rev: ArrayLike | None,
+    cart_resolution: ArrayLike | None,
 ) -> dict[str, np.ndarray]:
     """Checked per-row arrays (m rows each, m = 1 or n) of every per-row input."""
     return {
@@ -151,7 +166,9 @@ def row_inputs(
     }
 
 
-def noise_rows(noise, noise_std, seeds) -> dict[str, np.ndarray]:
+def noise_rows(
+    noise: ArrayLike | None, noise_std: ArrayLike | None, seeds: ArrayLike | None
+) -> dict[str, np.ndarray]:
     """The noise inputs that take part in the row count: the array, or its std and seeds."""
     if noise is not None and (noise_std is not None or seeds is not None):
         raise ConfigError("give either noise (pre-drawn) or noise_std and seeds, not both")
@@ -183,7 +200,9 @@ def row_count(per_row: dict[str, np.ndarray], drawn: dict[str, np.ndarray]) -> i
     return next(iter(counts.values()), 1)
 
 
-def step_grid(n: int, t_final, dt, sample_time, drawn: dict[str, np.ndarray]) -> StepGrid:
+def step_grid(
+    n: int, t_final: float, dt: float, sample_time: float | None, drawn: dict[str, np.ndarray]
+) -> StepGrid:
     """The time grid of n rows, refused beyond the step, work and memory bounds."""
     t_final = positive("t_final", t_final, unit="s")
     dt = positive("dt", dt, unit="s")
@@ -251,7 +270,15 @@ def kernel_inputs(
     return loop, rig
 
 
-def step_rules(grid: StepGrid, u_max, x_max, fall_angle, settle_tol, error_weight, band) -> StepRules:
+def step_rules(
+    grid: StepGrid,
+    u_max: float | None,
+    x_max: float | None,
+    fall_angle: float,
+    settle_tol: float | None,
+    error_weight: ArrayLike,
+    band: ArrayLike | None,
+) -> StepRules:
     """The checked weights, bands and stop rules on the grid."""
     scalars = (
         limit("u_max", u_max, "N"),
@@ -329,12 +356,12 @@ def _table(feedback: TimeVaryingFeedback) -> tuple[np.ndarray, ...]:
     )
 
 
-def _weight_rows(name: str, value, width: int | None, form: str) -> np.ndarray:
+def _weight_rows(name: str, value: ArrayLike, width: int | None, form: str) -> np.ndarray:
     arr = float_rows(name, value, width, form)
     return require(name, arr, arr >= 0, ">= 0 (weights of squares)")
 
 
-def _effect_rows(name: str, value, rule: str, whole: bool = False) -> np.ndarray:
+def _effect_rows(name: str, value: ArrayLike, rule: str, whole: bool = False) -> np.ndarray:
     """(m,) per-row values >= 0 of a rig effect (whole numbers if ``whole``)."""
     arr = float_rows(name, value, None, "scalar or (n,)")
     ok = arr >= 0
@@ -343,7 +370,7 @@ def _effect_rows(name: str, value, rule: str, whole: bool = False) -> np.ndarray
     return require(name, arr, ok, rule)
 
 
-def _seed_rows(seeds) -> np.ndarray:
+def _seed_rows(seeds: ArrayLike) -> np.ndarray:
     arr = np.asarray(seeds)
     rule = "whole numbers >= 0, one shared or one per row"
     if arr.ndim > 1 or arr.dtype.kind not in "iu":

@@ -69,7 +69,7 @@ _C4, _C6, _C8, _C10, _C12, _C14, _C16 = ((-1) ** j / math.factorial(2 * j) for j
 
 
 @numba.njit(inline="always")
-def sincos(a):
+def sincos(a: float) -> tuple[float, float]:
     """``(sin a, cos a)`` within about an ulp, without branches or calls (so it vectorises)."""
     k = np.rint(a * _TWO_OVER_PI)
     r = ((a - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
@@ -89,7 +89,7 @@ def sincos(a):
 
 
 @numba.njit(inline="always")
-def rhs(p, z, u):
+def rhs(p: tuple, z: tuple, u: float) -> tuple:
     """dz/dt (6-tuple) of the state z (6-tuple) under the force u, N; p: the 13 parameters."""
     th1 = Angle(*sincos(z[2]))
     th2 = Angle(*sincos(z[4]))
@@ -100,12 +100,12 @@ def rhs(p, z, u):
 
 
 @numba.njit(inline="always")
-def column_state(A, j0, i):
+def column_state(A: np.ndarray, j0: int, i: int) -> tuple:
     """The 6 entries ``A[j0:j0 + 6, i]`` (a state or a set-point), as a tuple."""
     return (A[j0, i], A[j0 + 1, i], A[j0 + 2, i], A[j0 + 3, i], A[j0 + 4, i], A[j0 + 5, i])
 
 
 @numba.njit(inline="always")
-def column_params(A, j0, i):
+def column_params(A: np.ndarray, j0: int, i: int) -> tuple:
     """The 13 parameters (``Params.as_tuple()`` order) in ``A[j0:j0 + 13, i]``, as a tuple."""
     return column_state(A, j0, i) + column_state(A, j0 + 6, i) + (A[j0 + 12, i],)
