@@ -807,3 +807,11 @@ def test_both_kernels_close_over_the_cache_key():
     """The key is a closure cell of each compiled kernel (so it enters Numba's cache index)."""
     for kernel in (block_kernel.KERNEL, ideal_kernel.KERNEL):
         assert physics_key() in [cell.cell_contents for cell in kernel.py_func.__closure__]
+
+
+def test_the_batch_codes_name_the_simulators_failures():
+    """One vocabulary: a code's name is the status simulate gives the same failure."""
+    from dipcontrol.sim.outcome import FAILURES
+
+    assert ("completed", *FAILURES) == STATUS_NAMES
+    assert [STATUS_NAMES[c] for c in (FELL, LEFT_TRACK, DIVERGED)] == ["fell", "left_track", "diverged"]

@@ -8,8 +8,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-#: Row status names, indexed by the codes in :attr:`BatchResult.status`.
-STATUS_NAMES = ("completed", "fell", "left_track", "diverged")
+from dipcontrol.sim.outcome import FAILURES
+
+#: Row status names, indexed by the codes in :attr:`BatchResult.status`: the failures are the
+#: simulator's own (:data:`dipcontrol.sim.outcome.FAILURES`), in its order; "completed" is a row
+#: that ran to ``t_final`` (or settled), whose verdict is then :func:`~dipcontrol.sim.outcome.recovered`.
+STATUS_NAMES = ("completed", *FAILURES)
 COMPLETED, FELL, LEFT_TRACK, DIVERGED = range(4)
 
 
