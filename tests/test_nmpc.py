@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dipcontrol.control import nmpc
+from dipcontrol.control import nmpc, nmpc_solvers
 from dipcontrol.control.contract import Controller
+from dipcontrol.control.nmpc_config import NMPCConfig
 from dipcontrol.control.presets import CONTROLLER_PRESETS, controller_preset
 from dipcontrol.control.state_feedback import DLQR
 from dipcontrol.model.params import Params
@@ -30,6 +31,63 @@ def test_contract():
     assert ctrl.describe()["type"] == "nmpc"
     moved = ctrl.with_setpoint([0.1, 0, 0, 0, 0, 0])
     assert moved.x_ref[0] == 0.1 and ctrl.x_ref[0] == 0.0
+
+
+def test_one_frozen_configuration_serves_keywords_from_config_and_with_setpoint():
+    import dataclasses
+
+    ctrl = nmpc.NMPC(horizon=10, sample_time=0.025, Q=[1, 2, 3, 4, 5, 6], u_max=15.0, name="m")
+    c = ctrl.config
+    assert isinstance(c, NMPCConfig) and (c.horizon, c.sample_time, c.u_max, c.name) == (10, 0.025, 15.0, "m")
+    np.testing.assert_array_equal(c.Q, np.diag([1.0, 2, 3, 4, 5, 6]))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.horizon = 20
+    same = nmpc.NMPC.from_config(ctrl.params, c)
+    assert same.describe() == ctrl.describe()
+    moved = ctrl.with_setpoint([0.1, 0, 0, 0, 0, 0])
+    assert dataclasses.replace(moved.config, x_ref=None).to_dict() == c.to_dict()
+    assert moved.config.x_ref.tolist() == [0.1, 0, 0, 0, 0, 0] and c.x_ref is None
+    from dipcontrol.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown NMPC option"):
+        nmpc.NMPC(horizons=10)
+    with pytest.raises(ConfigError, match="not both"):
+        nmpc.NMPC(config=c, horizon=5)
+
+
+def test_warm_up_is_recorded_apart_and_the_compile_happens_before_the_first_step(monkeypatch):
+    """Construction compiles and warms up; the loop then builds no CasADi function, and its step
+    statistics count only its own samples, the warm-up reported beside them."""
+    ctrl = nmpc.NMPC(horizon=12, substeps=3)  # a prediction model no other test compiles
+    assert ctrl.stats.t == [] and ctrl.warm_up_seconds > 0
+
+    def built_in_the_loop(*args, **kwargs):
+        raise AssertionError("a CasADi function was built inside the loop")
+
+    monkeypatch.setattr(nmpc, "horizon_functions", built_in_the_loop)
+    monkeypatch.setattr(nmpc_solvers, "stage_functions", built_in_the_loop)
+    traj = simulate(PLANT, ctrl, tilt(3.0), 0.2, u_max=U_MAX, x_max=X_MAX)
+    st = ctrl.statistics()
+    assert st.fallbacks == 0 and ctrl.stats.t[0] == 0.0
+    assert st.steps == len(ctrl.stats.seconds) == round(0.2 / 0.02)  # the two warm-up solves are not steps
+    assert st.warm_up_ms == ctrl.warm_up_seconds * 1e3
+    assert traj.inputs["controller"]["solve_stats"]["warm_up_ms"] == st.warm_up_ms
+
+
+@pytest.mark.parametrize("solver", ["qrqp", "daqp"])
+def test_mean_qp_iterations_is_the_mean_of_the_reported_counts(solver):
+    """qrqp reports its iterations; daqp (through CasADi) reports -1, which is no count, not a
+    negative one: the mean is then NaN (null in metrics.json)."""
+    ctrl = nmpc.NMPC(horizon=15, solver=solver)
+    simulate(PLANT, ctrl, tilt(3.0), 0.4, u_max=U_MAX, x_max=X_MAX)
+    reported = [n for n in ctrl.stats.qp_iterations if n is not None]
+    st = ctrl.statistics()
+    assert all(n >= 0 for n in reported)
+    if solver == "qrqp":
+        assert len(reported) == st.steps and st.mean_qp_iterations >= 0
+        assert st.mean_qp_iterations == pytest.approx(np.mean(reported), rel=1e-12)
+    else:
+        assert reported == [] and np.isnan(st.mean_qp_iterations)
 
 
 @pytest.mark.parametrize("solver", ["qpoases", "daqp", "qrqp"])
@@ -235,6 +293,7 @@ def test_run_cli_writes_solve_time_statistics_and_plot(tmp_path, capsys):
     st = metrics["solve_time"]
     assert st["steps"] == 50 and st["sample_time_ms"] == 20.0
     assert st["median_ms"] <= st["p95_ms"] <= st["max_ms"]
+    assert st["mean_qp_iterations"] is None and st["warm_up_ms"] > 0  # daqp counts no QP iterations
     assert (out / "solve_time.png").is_file()
     assert "Solve time per step" in (out / "report.html").read_text()
     scenario = Scenario.from_toml(out / "scenario.toml")
