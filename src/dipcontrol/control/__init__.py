@@ -4,7 +4,8 @@
 - :mod:`.state_feedback` -- :class:`LQR`, :class:`DLQR`, :class:`PolePlacement`, a plain gain;
 - :mod:`.time_varying` -- :class:`TimeVaryingFeedback` (a tracked plan) and :class:`OpenLoop`;
 - :mod:`.tvlqr` -- the time-varying LQR along a plan;
-- :mod:`.nmpc` -- the real-time nonlinear MPC (CasADi, imported on use);
+- :mod:`.nmpc` -- the real-time nonlinear MPC (CasADi, imported on use), its settings
+  :mod:`.nmpc_config` and its numerical pieces :mod:`.nmpc_solvers`;
 - :mod:`.presets` -- the seeds' named controllers and the paper's test condition.
 """
 
@@ -19,6 +20,7 @@ __getattr__ = lazy_exports(
     {
         "tvlqr": "dipcontrol.control.tvlqr",
         "NMPC": "dipcontrol.control.nmpc",
+        "NMPCConfig": "dipcontrol.control.nmpc_config",
         "controller_preset": "dipcontrol.control.presets",
         "CONTROLLER_PRESETS": "dipcontrol.control.presets",
     },
@@ -31,6 +33,7 @@ __all__ = [
     "NMPC",
     "Controller",
     "DesignError",
+    "NMPCConfig",
     "OpenLoop",
     "PolePlacement",
     "StateFeedback",
