@@ -1,61 +1,18 @@
-"""Trajectory optimisation: swing-up (and any other transfer) plans by direct collocation.
+"""Swing-up (and any other transfer) plans: the :class:`Plan` result and :func:`plan_swingup`.
 
-A plan moves the plant from a start state ``x0`` to a state at rest at ``x_goal`` (default
-upright at ``x = 0``) in a fixed time ``T`` under ``|u| <= u_max`` and ``|x| <= x_max``. It is
-found by **Hermite-Simpson collocation** (separated form) on the exact nonlinear model: the
-CasADi expressions of :mod:`dipcontrol.model.casadi_model`, generated from the same SymPy derivation
-as the NumPy model the simulators run. On ``N`` intervals of ``h = T / N`` the decision
-variables are the knot states ``x_k`` and forces ``u_k`` (k = 0..N) and the midpoint states and
-forces ``x_m``, ``u_m`` (per interval), and the constraints are
-
-    x_m = (x_k + x_{k+1}) / 2 + h / 8 (f_k - f_{k+1})          (Hermite interpolation)
-    x_{k+1} - x_k = h / 6 (f_k + 4 f_m + f_{k+1})                (Simpson quadrature)
-
-with ``f = f(x, u)``; the end ``x_N = x_goal`` and ``u_N = u_eq = 0`` (at rest upright the force
-is 0, so that the tracking controller hands off to the balancing LQR without a jump in force).
-The objective is the effort ``int (u / u_max)^2 dt`` (Simpson's rule): of all plans that fit
-in ``T`` it keeps the force furthest from the limit, which leaves the feedback room.
-
-**Scaling.** Every decision variable is divided by a typical magnitude (0.5 m, 3 m/s, pi rad,
-15 rad/s, pi rad, 20 rad/s, ``u_max``) and every defect by the same state scale, so IPOPT sees
-numbers of order 1 whatever the units.
-
-**Margins.** The plan uses ``|u| <= u_max - u_margin`` and ``|x| <= x_max - x_margin`` at knots
-and midpoints; the closed loop has the difference for its corrections (defaults: 10 % of the
-force, 5 cm of the track).
-
-**Windings.** Each angle may end at any multiple of ``2 pi``: from ``theta`` the candidates are
-``2 pi floor(theta / 2 pi)`` and ``2 pi ceil(theta / 2 pi)`` (from down-down 0 and 2 pi for
-each link, 4 combinations). Every combination is tried.
-
-**Multi-start.** ``starts`` seeded initial guesses per winding: the first is a smooth
-(half-cosine) blend of the angles from start to end with the cart at rest, the others add a
-random cart excursion and random angle detours (``numpy.random.default_rng(seed)``). The best
-converged plan (least effort) wins; the statistics count starts tried and converged.
-
-**Continuation in T.** A short swing-up is a hard NLP from a naive guess (from down-down at
-T = 2 s about 1 in 6 naive starts converge, at 3 s 5 in 6). So every start is first solved at an
-easy horizon (``T_bounds[1]``, 3 s) and then continued down in steps of ``t_step`` to the
-requested ``T``, each step warm-started from the last (the plan resampled in normalised time,
-velocities and forces rescaled); a start counts as converged when it reaches ``T``.
-
-**Shortest time.** With ``T=None`` each start is continued down until a step fails; the start
-that got furthest is then bisected between its last feasible and first infeasible ``T`` until
-the bracket is narrower than ``t_tol``.
-
-**Mirror symmetry.** When the request is symmetric under ``x -> -x, theta -> -theta`` (start and
-goal at x = 0 at rest, angles whole multiples of pi, goal upright), windings come in mirror
-pairs with the same T and effort, and only one of each pair is solved.
-
-CasADi is imported lazily (in the functions that build or run solvers).
+A plan moves the plant from a start state ``x0`` to rest at ``x_goal`` (default upright at
+``x = 0``) in a time ``T`` under ``|u| <= u_max - u_margin`` and ``|x| <= x_max - x_margin``, with
+the least effort ``int (u / u_max)^2 dt``. :func:`plan_swingup` validates the request, the
+search (:mod:`.strategy`: windings, multi-start, continuation in T, bisection, mirror symmetry)
+runs the Hermite-Simpson transcription (:mod:`.collocation`) on the exact nonlinear model, and
+the best solve becomes a :class:`Plan`, which interpolates, simulates itself and designs its
+tracking TVLQR. The method and its measurements: ``docs/design/planning.md``.
 """
 
 from __future__ import annotations
 
-import functools
-import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -64,17 +21,24 @@ from dipcontrol import validation as check
 from dipcontrol.errors import DipcontrolError
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import EQUILIBRIA, DoublePendulumCart
+from dipcontrol.planning.collocation import MAX_INTERVALS, STATE_SCALE, CollocationProblem
+from dipcontrol.planning.strategy import search, winding_candidates, windings_to_try
 
 if TYPE_CHECKING:
     from dipcontrol.control.time_varying import TimeVaryingFeedback
     from dipcontrol.sim.rig import RigEffects
     from dipcontrol.sim.trajectory import Trajectory
 
-#: Typical magnitudes of [x, xdot, theta1, theta1dot, theta2, theta2dot] (m, m/s, rad, rad/s):
-#: the decision variables and the defects are divided by them.
-STATE_SCALE = np.array([0.5, 3.0, np.pi, 15.0, np.pi, 20.0])
-#: Largest number of intervals a plan may have (the NLP grows as 24 N variables).
-MAX_INTERVALS = 400
+__all__ = [
+    "MAX_INTERVALS",
+    "STATE_SCALE",
+    "Plan",
+    "PlanningError",
+    "SolverStats",
+    "named_state",
+    "plan_swingup",
+    "winding_candidates",
+]
 
 
 class PlanningError(DipcontrolError):
@@ -319,177 +283,6 @@ class Plan:
         }
 
 
-# ---------------------------------------------------------------------------- the NLP
-
-
-@functools.lru_cache(maxsize=8)
-def _collocation_solver(N: int, tol: float, max_iter: int) -> Any:
-    """IPOPT on the scaled Hermite-Simpson NLP with N intervals (built once per N, cached).
-
-    Decision vector w = [X (6, N+1), XM (6, N), U (N+1), UM (N)], all scaled. Parameters
-    P = [params (13), x0 (6), x_goal (6), T, u_scale].
-    """
-    import casadi as ca
-
-    from dipcontrol.model.casadi_model import N_PARAMS, dynamics_function
-
-    f = dynamics_function()
-    nx = 6
-    w = ca.SX.sym("w", nx * (2 * N + 1) + 2 * N + 1)
-    P = ca.SX.sym("P", N_PARAMS + 2 * nx + 2)
-    p, x0, xg = P[:N_PARAMS], P[N_PARAMS : N_PARAMS + nx], P[N_PARAMS + nx : N_PARAMS + 2 * nx]
-    T, u_scale = P[N_PARAMS + 2 * nx], P[N_PARAMS + 2 * nx + 1]
-    scale = ca.DM(STATE_SCALE)
-    Z = ca.reshape(w[: nx * (N + 1)], nx, N + 1)
-    ZM = ca.reshape(w[nx * (N + 1) : nx * (2 * N + 1)], nx, N)
-    ZU = w[nx * (2 * N + 1) : nx * (2 * N + 1) + N + 1]
-    ZUM = w[nx * (2 * N + 1) + N + 1 :]
-    X = ca.repmat(scale, 1, N + 1) * Z
-    XM = ca.repmat(scale, 1, N) * ZM
-    U, UM = u_scale * ZU.T, u_scale * ZUM.T
-    fm = f.map(N + 1)
-    F = fm(X, U, ca.repmat(p, 1, N + 1))
-    FM = f.map(N)(XM, UM, ca.repmat(p, 1, N))
-    h = T / N
-    inv = ca.repmat(1 / scale, 1, N)
-    hermite = (XM - (X[:, :-1] + X[:, 1:]) / 2 - h / 8 * (F[:, :-1] - F[:, 1:])) * inv
-    simpson = (X[:, 1:] - X[:, :-1] - h / 6 * (F[:, :-1] + 4 * FM + F[:, 1:])) * inv
-    g = ca.vertcat(ca.vec(hermite), ca.vec(simpson), (X[:, 0] - x0) / scale, (X[:, -1] - xg) / scale)
-    effort = h / 6 * (ca.sumsqr(ZU[:-1]) + 4 * ca.sumsqr(ZUM) + ca.sumsqr(ZU[1:]))
-    nlp = {"x": w, "p": P, "f": effort, "g": g}
-    opts = {
-        "print_time": False,
-        "ipopt.print_level": 0,
-        "ipopt.sb": "yes",
-        "ipopt.tol": tol,
-        "ipopt.constr_viol_tol": tol,
-        "ipopt.max_iter": max_iter,
-        "ipopt.mu_strategy": "adaptive",
-        "ipopt.linear_solver": "mumps",
-    }
-    return ca.nlpsol("dip_swingup", "ipopt", nlp, opts)
-
-
-def _pack(x: np.ndarray, xm: np.ndarray, u: np.ndarray, um: np.ndarray, u_scale: float) -> np.ndarray:
-    return np.concatenate([(x / STATE_SCALE).ravel(), (xm / STATE_SCALE).ravel(), u / u_scale, um / u_scale])
-
-
-def _unpack(w: np.ndarray, N: int, u_scale: float) -> tuple[np.ndarray, ...]:
-    n1 = 6 * (N + 1)
-    n2 = 6 * (2 * N + 1)
-    x = w[:n1].reshape(N + 1, 6) * STATE_SCALE
-    xm = w[n1:n2].reshape(N, 6) * STATE_SCALE
-    return x, xm, w[n2 : n2 + N + 1] * u_scale, w[n2 + N + 1 :] * u_scale
-
-
-def _bounds(
-    N: int, u_lim: float, u_scale: float, x_lim: float | None, xdot_max: float | None
-) -> tuple[np.ndarray, np.ndarray]:
-    n = 6 * (2 * N + 1)
-    lb = np.full(n + 2 * N + 1, -np.inf)
-    ub = np.full(n + 2 * N + 1, np.inf)
-    states = np.arange(n).reshape(-1, 6)
-    if x_lim is not None:
-        lb[states[:, 0]], ub[states[:, 0]] = -x_lim / STATE_SCALE[0], x_lim / STATE_SCALE[0]
-    if xdot_max is not None:
-        lb[states[:, 1]], ub[states[:, 1]] = -xdot_max / STATE_SCALE[1], xdot_max / STATE_SCALE[1]
-    lb[n:], ub[n:] = -u_lim / u_scale, u_lim / u_scale
-    lb[n + N] = ub[n + N] = 0.0  # u_N = 0: the force of the upright rest, the LQR's u_eq
-    return lb, ub
-
-
-def _guess(
-    x0: np.ndarray, xg: np.ndarray, T: float, N: int, rng: np.random.Generator | None, x_lim: float | None
-) -> tuple[np.ndarray, ...]:
-    """An initial guess on the knots and midpoints: a half-cosine blend, randomised unless rng is None."""
-    tk = np.linspace(0.0, T, N + 1)
-    tm = (tk[:-1] + tk[1:]) / 2
-
-    def states(t: np.ndarray) -> np.ndarray:
-        s = t / T
-        blend, dblend = (1 - np.cos(np.pi * s)) / 2, np.pi / (2 * T) * np.sin(np.pi * s)
-        out = np.empty((t.size, 6))
-        for i in (0, 2, 4):
-            out[:, i] = x0[i] + (xg[i] - x0[i]) * blend
-            out[:, i + 1] = (xg[i] - x0[i]) * dblend
-        if rng is not None:
-            amp = rng.uniform(-0.6, 0.6) * (x_lim if x_lim is not None else 0.5)
-            out[:, 0] += amp * np.sin(2 * np.pi * s) ** 2 * np.sign(np.sin(2 * np.pi * s))
-            out[:, 0] = out[:, 0] if x_lim is None else np.clip(out[:, 0], -0.9 * x_lim, 0.9 * x_lim)
-            for i, a in ((2, rng.uniform(-1.0, 1.0)), (4, rng.uniform(-1.0, 1.0))):
-                out[:, i] += a * np.sin(np.pi * s) ** 2
-                out[:, i + 1] += a * np.pi / T * np.sin(2 * np.pi * s)
-        return out
-
-    return states(tk), states(tm), np.zeros(N + 1), np.zeros(N)
-
-
-def _resample(
-    plan_x: np.ndarray,
-    plan_xm: np.ndarray,
-    plan_u: np.ndarray,
-    plan_um: np.ndarray,
-    T_new: float,
-    T_old: float,
-) -> tuple[np.ndarray, ...]:
-    """A warm start for another T: the same grid in normalised time, velocities rescaled."""
-    ratio = T_old / T_new
-    v = np.array([1, ratio, 1, ratio, 1, ratio], dtype=float)
-    return plan_x * v, plan_xm * v, plan_u * ratio**2, plan_um * ratio**2
-
-
-@dataclass
-class _Solve:
-    ok: bool
-    status: str
-    iterations: int
-    objective: float
-    parts: tuple[np.ndarray, ...] = field(default_factory=tuple)
-
-
-@dataclass(frozen=True)
-class _Request:
-    params: Params
-    x0: np.ndarray
-    N: int
-    u_lim: float
-    u_scale: float
-    x_lim: float | None
-    xdot_max: float | None
-    tol: float
-    max_iter: int
-
-
-def _solve(req: _Request, xg: np.ndarray, T: float, guess: tuple[np.ndarray, ...]) -> _Solve:
-    solver = _collocation_solver(req.N, req.tol, req.max_iter)
-    lbx, ubx = _bounds(req.N, req.u_lim, req.u_scale, req.x_lim, req.xdot_max)
-    w0 = np.clip(_pack(*guess, req.u_scale), lbx, ubx)
-    P = np.concatenate([req.params.as_tuple(), req.x0, xg, [T, req.u_scale]])
-    sol = solver(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-    st = solver.stats()
-    status = str(st.get("return_status", "unknown"))
-    w = np.asarray(sol["x"], dtype=float).ravel()
-    viol = float(np.abs(np.asarray(sol["g"], dtype=float)).max())
-    ok = bool(st.get("success", False)) and viol <= 10 * req.tol and np.all(np.isfinite(w))
-    return _Solve(ok, status, int(st.get("iter_count", -1)), float(sol["f"]), _unpack(w, req.N, req.u_scale))
-
-
-def winding_candidates(x0: np.ndarray, x_goal: np.ndarray) -> list[tuple[int, int]]:
-    """Whole turns (k1, k2) to try: for each angle the multiples of 2 pi either side of its start."""
-    options = []
-    for i in (2, 4):
-        d = (x0[i] - x_goal[i]) / (2 * np.pi)
-        options.append(sorted({math.floor(d + 1e-9), math.ceil(d - 1e-9)}))
-    return [(a, b) for a in options[0] for b in options[1]]
-
-
-def _goal(x_goal: np.ndarray, windings: tuple[int, int]) -> np.ndarray:
-    xg = x_goal.copy()
-    xg[2] += 2 * np.pi * windings[0]
-    xg[4] += 2 * np.pi * windings[1]
-    return xg
-
-
 def named_state(value: Any, what: str) -> np.ndarray:
     """A state (6,) from a named equilibrium (upright, down-down, up-down, down-up) or 6 numbers."""
     if isinstance(value, str):
@@ -520,7 +313,7 @@ def plan_swingup(
     tol: float = 1e-8,
     max_iter: int = 300,
 ) -> Plan:
-    """Plan a transfer of the plant from ``x0`` to rest at ``x_goal`` (see the module docstring).
+    """Plan a transfer of the plant from ``x0`` to rest at ``x_goal`` (``docs/design/planning.md``).
 
     Parameters
     ----------
@@ -562,7 +355,7 @@ def plan_swingup(
             f"the start and goal cart positions must lie on the track |x| <= {x_max:g} m "
             f"(the goal within the margin, |x| <= {x_max - x_margin:g} m)"
         )
-    req = _Request(
+    req = CollocationProblem(
         params,
         x0v,
         N,
@@ -573,111 +366,43 @@ def plan_swingup(
         float(tol),
         int(max_iter),
     )
-    wind = [tuple(windings)] if windings is not None else winding_candidates(x0v, xgv)
-    if windings is None and _mirror_symmetric(x0v, xgv):
-        wind = _mirror_representatives(x0v, wind)
-    T_lo, T_easy = (float(v) for v in T_bounds)
+    wind = windings_to_try(x0v, xgv, windings)
     if T is not None:
         T = check.positive("T", T, unit="s", error=PlanningError)
     rng = np.random.default_rng(check.count("seed", seed, error=PlanningError))
     clock = time.perf_counter()
-    solves = 0
-
-    def solve(xg: np.ndarray, T_try: float, guess: tuple[np.ndarray, ...]) -> _Solve:
-        nonlocal solves
-        solves += 1
-        return _solve(req, xg, T_try, guess)
-
-    # Each start: a solve at the easy horizon, then a continuation down in T (warm-started).
-    target = T_lo if T is None else T
-    found: list[tuple[float, float | None, _Solve, tuple[int, int]]] = []  # T, first failed T, plan, k
-    tried = 0
-    for k in wind:
-        xg = _goal(xgv, k)
-        for s in range(starts):
-            tried += 1
-            T_now = max(T_easy, target)
-            res = solve(xg, T_now, _guess(x0v, xg, T_now, N, None if s == 0 else rng, req.x_lim))
-            if not res.ok:
-                continue
-            failed = None
-            while T_now > target + 1e-12:
-                T_next = max(target, T_now - t_step)
-                nxt = solve(xg, T_next, _resample(*res.parts, T_next, T_now))
-                if not nxt.ok:
-                    failed = T_next
-                    break
-                res, T_now = nxt, T_next
-            if T is None or T_now <= T + 1e-12:
-                found.append((T_now, failed, res, k))
-    if not found:
-        what = f"no plan of T = {T:g} s" if T is not None else f"no plan even at T = {T_easy:g} s"
-        raise PlanningError(_infeasible(what, u_max, u_margin, x_max, x_margin, tried))
-    bisection: list[tuple[float, bool]] = []
-    if T is not None:
-        T_plan, _, best, best_w = min(found, key=lambda c: c[2].objective)
-    else:
-        T_plan, hi_fail, best, best_w = min(found, key=lambda c: (round(c[0], 9), c[2].objective))
-        lo = T_lo if hi_fail is None else hi_fail
-        xg = _goal(xgv, best_w)
-        while T_plan - lo > t_tol:
-            mid = 0.5 * (lo + T_plan)
-            res = solve(xg, mid, _resample(*best.parts, mid, T_plan))
-            bisection.append((mid, res.ok))
-            if res.ok:
-                best, T_plan = res, mid
-            else:
-                lo = mid
+    found = search(req, xgv, wind, T, starts, rng, T_bounds, t_step, t_tol)
+    best = found.best
+    if best is None:
+        what = f"no plan of T = {T:g} s" if T is not None else f"no plan even at T = {float(T_bounds[1]):g} s"
+        raise PlanningError(_infeasible(what, u_max, u_margin, x_max, x_margin, found.tried))
     x, xm, u, um = best.parts
     stats = SolverStats(
         converged=best.ok,
         iterations=best.iterations,
         solve_seconds=time.perf_counter() - clock,
-        starts_tried=tried,
-        starts_converged=len(found),
-        solves=solves,
+        starts_tried=found.tried,
+        starts_converged=found.converged,
+        solves=found.solves,
         solver="ipopt",
         return_status=best.status,
         objective=best.objective,
-        bisection=tuple(bisection),
+        bisection=found.bisection,
     )
     return Plan(
         params=params,
-        t=np.linspace(0.0, T_plan, N + 1),
+        t=np.linspace(0.0, found.T, N + 1),
         x=x,
         u=u,
         x_mid=xm,
         u_mid=um,
-        windings=best_w,
+        windings=found.windings,
         u_max=u_max,
         x_max=x_max,
         u_margin=u_margin,
         x_margin=x_margin,
         stats=stats,
     )
-
-
-def _mirror_symmetric(x0: np.ndarray, x_goal: np.ndarray) -> bool:
-    """Whether the mirror x -> -x, theta -> -theta maps the problem onto itself (up to whole turns)."""
-    turns = x0[[2, 4]] / np.pi
-    return bool(
-        x0[0] == 0
-        and x_goal[0] == 0
-        and np.all(x0[[1, 3, 5]] == 0)
-        and np.all(x_goal[[2, 4]] == 0)
-        and np.allclose(turns, np.round(turns), atol=1e-12)
-    )
-
-
-def _mirror_representatives(x0: np.ndarray, wind: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """One winding of each mirror pair: the mirror of k from theta0 = m pi ends at 2 pi (m - k)."""
-    m = np.round(x0[[2, 4]] / np.pi).astype(int)
-    keep: list[tuple[int, int]] = []
-    for k in wind:
-        mirror = (int(m[0] - k[0]), int(m[1] - k[1]))
-        if mirror not in keep:
-            keep.append(k)
-    return keep
 
 
 def _infeasible(

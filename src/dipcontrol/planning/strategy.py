@@ -1,0 +1,153 @@
+"""The search for a plan: windings, multi-start, continuation in T, bisection, mirror symmetry.
+
+:func:`search` runs :func:`~dipcontrol.planning.collocation.solve_collocation` over the whole
+turns :func:`windings_to_try` names and ``starts`` seeded initial guesses each, continues every
+converged start from an easy horizon down to the requested T (or, with none requested, as far
+down as it goes and then bisects), and keeps the best. ``docs/design/planning.md`` says why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dipcontrol.planning.collocation import CollocationProblem, CollocationSolve, initial_guess, resample
+from dipcontrol.planning.collocation import solve_collocation as solve
+
+
+@dataclass(frozen=True)
+class Search:
+    """What :func:`search` found.
+
+    ``best`` the chosen solve (None when no start converged) at duration ``T`` (s) with whole turns
+    ``windings``; ``tried`` and ``converged`` starts; ``solves`` fixed-T solves in total;
+    ``bisection`` (T, feasible) of every bisection step, in order.
+    """
+
+    best: CollocationSolve | None
+    T: float
+    windings: tuple[int, int]
+    tried: int
+    converged: int
+    solves: int
+    bisection: tuple[tuple[float, bool], ...]
+
+
+def winding_candidates(x0: np.ndarray, x_goal: np.ndarray) -> list[tuple[int, int]]:
+    """Whole turns (k1, k2) to try: for each angle the multiples of 2 pi either side of its start."""
+    options = []
+    for i in (2, 4):
+        d = (x0[i] - x_goal[i]) / (2 * np.pi)
+        options.append(sorted({math.floor(d + 1e-9), math.ceil(d - 1e-9)}))
+    return [(a, b) for a in options[0] for b in options[1]]
+
+
+def windings_to_try(
+    x0: np.ndarray, x_goal: np.ndarray, windings: tuple[int, int] | None = None
+) -> list[tuple[int, int]]:
+    """``[windings]`` if given, else the candidates, one of each mirror pair when the request is symmetric."""
+    if windings is not None:
+        return [tuple(windings)]
+    wind = winding_candidates(x0, x_goal)
+    return _mirror_representatives(x0, wind) if _mirror_symmetric(x0, x_goal) else wind
+
+
+def _goal(x_goal: np.ndarray, windings: tuple[int, int]) -> np.ndarray:
+    xg = x_goal.copy()
+    xg[2] += 2 * np.pi * windings[0]
+    xg[4] += 2 * np.pi * windings[1]
+    return xg
+
+
+def search(
+    problem: CollocationProblem,
+    x_goal: np.ndarray,
+    windings: list[tuple[int, int]],
+    T: float | None,
+    starts: int,
+    rng: np.random.Generator,
+    T_bounds: tuple[float, float],
+    t_step: float,
+    t_tol: float,
+) -> Search:
+    """The best plan of ``problem`` to rest at ``x_goal`` (6,) over ``windings`` and ``starts``.
+
+    With ``T`` (s): the least-effort plan of that duration. With None: the shortest, found by
+    continuing down from ``T_bounds[1]`` in steps of ``t_step`` to ``T_bounds[0]`` and bisecting
+    the best start's last feasible and first infeasible T to ``t_tol`` (s). The first start of
+    each winding is the plain half-cosine guess, the others draw from ``rng``.
+    """
+    x0, N = problem.x0, problem.N
+    T_lo, T_easy = (float(v) for v in T_bounds)
+    solves = 0
+
+    def counted(xg: np.ndarray, T_try: float, guess: tuple[np.ndarray, ...]) -> CollocationSolve:
+        nonlocal solves
+        solves += 1
+        return solve(problem, xg, T_try, guess)
+
+    # Each start: a solve at the easy horizon, then a continuation down in T (warm-started).
+    target = T_lo if T is None else T
+    found: list[tuple[float, float | None, CollocationSolve, tuple[int, int]]] = []  # T, first failed T
+    tried = 0
+    for k in windings:
+        xg = _goal(x_goal, k)
+        for s in range(starts):
+            tried += 1
+            T_now = max(T_easy, target)
+            res = counted(xg, T_now, initial_guess(x0, xg, T_now, N, None if s == 0 else rng, problem.x_lim))
+            if not res.ok:
+                continue
+            failed = None
+            while T_now > target + 1e-12:
+                T_next = max(target, T_now - t_step)
+                nxt = counted(xg, T_next, resample(*res.parts, T_next, T_now))
+                if not nxt.ok:
+                    failed = T_next
+                    break
+                res, T_now = nxt, T_next
+            if T is None or T_now <= T + 1e-12:
+                found.append((T_now, failed, res, k))
+    if not found:
+        return Search(None, math.nan, (0, 0), tried, 0, solves, ())
+    bisection: list[tuple[float, bool]] = []
+    if T is not None:
+        T_plan, _, best, best_w = min(found, key=lambda c: c[2].objective)
+    else:
+        T_plan, hi_fail, best, best_w = min(found, key=lambda c: (round(c[0], 9), c[2].objective))
+        lo = T_lo if hi_fail is None else hi_fail
+        xg = _goal(x_goal, best_w)
+        while T_plan - lo > t_tol:
+            mid = 0.5 * (lo + T_plan)
+            res = counted(xg, mid, resample(*best.parts, mid, T_plan))
+            bisection.append((mid, res.ok))
+            if res.ok:
+                best, T_plan = res, mid
+            else:
+                lo = mid
+    return Search(best, T_plan, best_w, tried, len(found), solves, tuple(bisection))
+
+
+def _mirror_symmetric(x0: np.ndarray, x_goal: np.ndarray) -> bool:
+    """Whether the mirror x -> -x, theta -> -theta maps the problem onto itself (up to whole turns)."""
+    turns = x0[[2, 4]] / np.pi
+    return bool(
+        x0[0] == 0
+        and x_goal[0] == 0
+        and np.all(x0[[1, 3, 5]] == 0)
+        and np.all(x_goal[[2, 4]] == 0)
+        and np.allclose(turns, np.round(turns), atol=1e-12)
+    )
+
+
+def _mirror_representatives(x0: np.ndarray, wind: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """One winding of each mirror pair: the mirror of k from theta0 = m pi ends at 2 pi (m - k)."""
+    m = np.round(x0[[2, 4]] / np.pi).astype(int)
+    keep: list[tuple[int, int]] = []
+    for k in wind:
+        mirror = (int(m[0] - k[0]), int(m[1] - k[1]))
+        if mirror not in keep:
+            keep.append(k)
+    return keep
