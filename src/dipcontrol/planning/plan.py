@@ -22,23 +22,13 @@ from dipcontrol.errors import DipcontrolError
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import EQUILIBRIA, DoublePendulumCart
 from dipcontrol.planning.collocation import MAX_INTERVALS, STATE_SCALE, CollocationProblem
-from dipcontrol.planning.strategy import search, winding_candidates, windings_to_try
+from dipcontrol.planning.strategy import search, windings_to_try
+from dipcontrol.planning.strategy import winding_candidates as winding_candidates  # callers import it here
 
 if TYPE_CHECKING:
     from dipcontrol.control.time_varying import TimeVaryingFeedback
     from dipcontrol.sim.rig import RigEffects
     from dipcontrol.sim.trajectory import Trajectory
-
-__all__ = [
-    "MAX_INTERVALS",
-    "STATE_SCALE",
-    "Plan",
-    "PlanningError",
-    "SolverStats",
-    "named_state",
-    "plan_swingup",
-    "winding_candidates",
-]
 
 
 class PlanningError(DipcontrolError):
