@@ -9,9 +9,10 @@ Tasks (the paper's plant, |u| <= 20 N, |x| <= 0.5 m, Ts = 20 ms, horizon 25 step
 Each solver choice runs the closed loop (DOP853 plant, the NMPC sampled every 20 ms) and reports
 the wall time of each controller call: median, p95 and max over the steps after the first, and
 the first (cold-start) call separately (it builds the run's QP solver and iterates to
-convergence; the first run of a process also builds and compiles the CasADi functions). Every
-solver choice runs once after a warm-up run, so compile time is not counted. The load average
-is printed: the 2 cores are shared and timings are noisy.
+convergence). The construction's compile and warm-up solves are not steps: they are the
+``warm-up`` column (the first NMPC of a process compiles, later ones find the compiled functions
+cached). Every solver choice also runs once before the measured run. The load average is
+printed: the 2 cores are shared and timings are noisy.
 
 Stretch goal: swing-up from down-down with no plan (set-point upright, long horizon).
 """
@@ -55,13 +56,14 @@ def _row(label: str, ctrl: NMPC, status: str, max_x: float, max_u: float) -> str
     fb = sum(1 for f in ctrl.stats.fallback if f)
     return (
         f"  {label:36s} {np.median(steady):7.2f} {np.percentile(steady, 95):7.2f} "
-        f"{steady.max():7.1f} {ms[0]:7.1f} {fb:4d}  {status:<11s} {max_u:5.1f} {max_x:5.3f}"
+        f"{steady.max():7.1f} {ms[0]:7.1f} {ctrl.statistics().warm_up_ms:8.1f} {fb:4d}  "
+        f"{status:<11s} {max_u:5.1f} {max_x:5.3f}"
     )
 
 
 def _header() -> str:
     return (
-        f"  {'solver choice':36s} {'median':>7} {'p95':>7} {'max':>7} {'cold':>7} {'fb':>4}  "
+        f"  {'solver choice':36s} {'median':>7} {'p95':>7} {'max':>7} {'cold':>7} {'warm-up':>8} {'fb':>4}  "
         f"{'status':<11s} {'|u|':>5} {'|x|':>5}   (ms; fb = fallback steps; max |u| N, |x| m)"
     )
 
@@ -74,7 +76,7 @@ def balancing(choices: list[tuple[str, dict]]) -> None:
     print(_header())
     for label, kwargs in choices:
         ctrl = NMPC(horizon=25, u_max=U_MAX, x_max=X_MAX, **kwargs)
-        simulate(plant, ctrl, x0, 0.5, u_max=U_MAX, x_max=X_MAX, max_wall_time=300)  # warm-up
+        simulate(plant, ctrl, x0, 0.5, u_max=U_MAX, x_max=X_MAX, max_wall_time=300)  # a run before
         traj = simulate(plant, ctrl, x0, 6.0, u_max=U_MAX, x_max=X_MAX, max_wall_time=300)
         print(_row(label, ctrl, traj.status, np.abs(traj.x[:, 0]).max(), np.abs(traj.u).max()), flush=True)
 
@@ -88,7 +90,7 @@ def tracking(choices: list[tuple[str, dict]]) -> None:
     print(_header())
     for label, kwargs in choices:
         ctrl = NMPC(plan.params, horizon=25, plan=plan, u_max=U_MAX, x_max=X_MAX, **kwargs)
-        plan.simulate(t_final=0.5, controller=ctrl, max_wall_time=300)  # warm-up
+        plan.simulate(t_final=0.5, controller=ctrl, max_wall_time=300)  # a run before
         traj = plan.simulate(controller=ctrl, max_wall_time=300)
         print(_row(label, ctrl, traj.status, np.abs(traj.x[:, 0]).max(), np.abs(traj.u).max()), flush=True)
 
