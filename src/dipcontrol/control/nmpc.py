@@ -141,8 +141,8 @@ class NMPC:
     def __init__(
         self,
         params: Params | None = None,
-        plan: Plan | None = None,
         *,
+        plan: Plan | None = None,
         config: NMPCConfig | None = None,
         **options: Any,
     ) -> None:
@@ -182,7 +182,7 @@ class NMPC:
     @classmethod
     def from_config(cls, params: Params | None, config: NMPCConfig, plan: Plan | None = None) -> NMPC:
         """The NMPC of a configuration, predicting with ``params`` (tracking ``plan`` if given)."""
-        return cls(params, plan, config=config)
+        return cls(params, plan=plan, config=config)
 
     def _warm_up(self) -> float:
         """Compile, run a cold and a warm solve from the reference's start, forget them (s taken)."""
