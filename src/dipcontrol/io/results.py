@@ -1,22 +1,127 @@
-"""Results folders: refuse to overwrite, and write through a staged temporary folder.
+"""Results folders: one writer for every kind, all or nothing.
 
-Every command that writes files (``run``, ``compare --plot``, ``tune``, ``analyze --out``) goes
-through these three functions, so that they all refuse a non-empty folder the same way and a
-failure half-way leaves nothing half-written.
+:func:`write_results` is the writer behind every command that writes files (``run``,
+``swingup``, ``tune``, ``tune --method nsga2``, ``analyze --out``, ``compare --plot``). It
+refuses a non-empty folder without ``force``, writes the kind's document (:data:`DOCUMENTS`,
+checked against :data:`SCHEMA`), the resolved inputs (:data:`INPUTS`) and ``report.html``, and
+then replaces the folder whole. The design and the rejected alternatives are in
+``docs/design/results-folders.md``.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
+from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from dipcontrol.errors import ConfigError
+from dipcontrol.formats import dumps
 
-__all__ = ["check_out_dir", "default_out_dir", "staged_folder"]
+__all__ = [
+    "DOCUMENTS",
+    "INPUTS",
+    "KINDS",
+    "SCHEMA",
+    "check_out_dir",
+    "default_out_dir",
+    "staged_folder",
+    "versions",
+    "write_results",
+]
+
+#: The kinds of results folder.
+KINDS = ("run", "swingup", "tune", "front", "analysis", "compare")
+#: The JSON document of each kind (the report reads it; ``compare`` writes figures only).
+DOCUMENTS = {
+    "run": "metrics.json",
+    "swingup": "metrics.json",
+    "tune": "result.json",
+    "front": "result.json",
+    "analysis": "result.json",
+}
+#: The file of the resolved inputs of each kind (TOML; run and swing-up: a scenario to rerun).
+INPUTS = {
+    "run": "scenario.toml",
+    "swingup": "scenario.toml",
+    "tune": "inputs.toml",
+    "front": "inputs.toml",
+    "analysis": "inputs.toml",
+}
+_COMMON = frozenset({"kind", "status", "command", "versions"})
+#: The keys every document of a kind carries at its top level (``kind`` and ``versions`` are
+#: added by the writer); the report reads these.
+SCHEMA: dict[str, frozenset[str]] = {
+    "run": _COMMON
+    | {
+        "message",
+        "t_event",
+        "settling_definitions",
+        "signals",
+        "max_abs_u",
+        "j_optim",
+        "quadratic",
+        "requirements_pass",
+        "scenario",
+        "plant",
+        "engine",
+        "controller",
+        "closed_loop_poles",
+        "linear_model",
+    },
+    "swingup": _COMMON
+    | {
+        "message",
+        "plan",
+        "t_caught",
+        "max_abs_u",
+        "max_abs_x",
+        "final_state",
+        "tracker",
+        "seconds",
+        "closed_loop",
+        "params",
+    },
+    "tune": _COMMON
+    | {
+        "method",
+        "plant",
+        "space",
+        "Q",
+        "R",
+        "K",
+        "objective",
+        "evaluations",
+        "generations",
+        "seconds",
+        "stop_reason",
+        "history",
+        "nonlinear_status",
+        "metrics",
+        "roa",
+        "paper_weights_nonlinear_status",
+    },
+    "front": _COMMON
+    | {
+        "method",
+        "space",
+        "objectives",
+        "front_size",
+        "front",
+        "paper_designs",
+        "pick",
+        "evaluations",
+        "generations",
+        "seconds",
+        "stop_reason",
+    },
+    "analysis": _COMMON | {"analysis", "results"},
+}
 
 
 def default_out_dir(name: str, root: str | Path = "runs") -> Path:
@@ -35,20 +140,93 @@ def check_out_dir(out_dir: str | Path, force: bool) -> Path:
     return out_dir
 
 
+def versions() -> dict[str, str]:
+    """Versions of Python, dipcontrol and its main dependencies."""
+    out = {"python": sys.version.split()[0]}
+    for dist in ("dipcontrol", "numpy", "scipy", "sympy", "control", "matplotlib", "numba"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
 @contextmanager
-def staged_folder(out_dir: Path) -> Iterator[Path]:
-    """Yield a temporary folder beside ``out_dir``; on success move its files into ``out_dir``,
-    on any error delete it, so that a failure leaves no half-written results."""
+def staged_folder(out_dir: str | Path) -> Iterator[Path]:
+    """Yield an empty staging folder ``.dipcontrol-*`` beside ``out_dir``; on success it
+    replaces ``out_dir`` whole (an old folder is renamed aside, the new one moved in, the old
+    one deleted), on any error it is deleted and ``out_dir`` is left as it was."""
+    out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".dipcontrol-", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's 0700 is for the staging, not the results
     try:
         yield tmp
         if out_dir.exists():
-            for path in tmp.iterdir():
-                os.replace(path, out_dir / path.name)
-            tmp.rmdir()
+            old = Path(tempfile.mkdtemp(prefix=".dipcontrol-old-", dir=out_dir.parent))
+            os.replace(out_dir, old)  # an empty directory is replaced by a rename
+            try:
+                os.rename(tmp, out_dir)
+            except BaseException:
+                os.replace(old, out_dir)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
         else:
             os.rename(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextmanager
+def write_results(
+    out_dir: str | Path,
+    *,
+    kind: str,
+    document: Mapping[str, Any] | None = None,
+    inputs: str | None = None,
+    force: bool = False,
+    report: bool = True,
+) -> Iterator[Path]:
+    """Write one results folder of ``kind``, all or nothing.
+
+    Yields the staging folder, into which the caller writes the kind's own files (CSV tables,
+    plots, the animation). When the block ends without error the writer adds the document
+    (:data:`DOCUMENTS`; ``{"kind": kind, **document}``, with :func:`versions` unless given), the
+    resolved inputs (``inputs``, TOML text, as :data:`INPUTS`) and, if ``report``,
+    ``report.html`` titled with ``out_dir``'s name, and moves the folder in place of
+    ``out_dir`` (:func:`staged_folder`). Any error leaves ``out_dir`` exactly as it was.
+
+    Parameters
+    ----------
+    out_dir : the results folder; an existing non-empty one is refused unless ``force``, and
+        replaced whole (its old files gone) with it
+    kind : one of :data:`KINDS`
+    document : the kind's JSON document; it must carry the keys of :data:`SCHEMA` (``kind``
+        and ``versions`` aside); None only for ``compare``
+    inputs : the resolved inputs as TOML text, or None
+    force : replace a non-empty ``out_dir``
+    report : write ``report.html`` (needs a document)
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown results kind {kind!r}; known: {', '.join(KINDS)}")
+    out_dir = check_out_dir(out_dir, force)
+    doc = None
+    if document is not None:
+        doc = {"kind": kind, **document}
+        doc.setdefault("versions", versions())
+        missing = sorted(SCHEMA[kind] - set(doc))
+        if missing:
+            raise RuntimeError(f"the {kind} document lacks {', '.join(missing)}")
+    with staged_folder(out_dir) as tmp:
+        yield tmp
+        if doc is not None:
+            (tmp / DOCUMENTS[kind]).write_text(dumps(doc), encoding="utf-8")
+        if inputs is not None:
+            (tmp / INPUTS[kind]).write_text(inputs, encoding="utf-8")
+        if report and doc is not None:
+            from dipcontrol.viz.report import build_report
+
+            build_report(tmp, name=out_dir.resolve().name)

@@ -3,26 +3,23 @@
 ``run_scenario`` designs the controller on the upright linearisation, simulates, evaluates and
 writes into ``out_dir``: the resolved ``scenario.toml`` (running it again reproduces the run),
 ``metrics.json`` (with the solve-time statistics of an NMPC), ``trajectory.csv`` and, unless
-switched off, the plots, ``animation.gif`` and ``report.html``. Everything is written into a
-temporary folder first and moved into place at the end, so a failure leaves no half-written
-results; a non-empty ``out_dir`` is refused unless ``force`` is set.
+switched off, the plots, ``animation.gif`` and ``report.html``, through the one writer
+:func:`dipcontrol.io.results.write_results` (all or nothing; a non-empty ``out_dir`` is refused
+unless ``force``, and then replaced whole).
 """
 
 from __future__ import annotations
 
 import shlex
-import sys
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from dipcontrol.analysis.evaluation import evaluate
 from dipcontrol.analysis.paper import PAPER_RESULTS
 from dipcontrol.control.contract import Controller
-from dipcontrol.formats import dumps
 from dipcontrol.io.controller_spec import build_controller
-from dipcontrol.io.results import check_out_dir, staged_folder
+from dipcontrol.io.results import check_out_dir, versions, write_results
 from dipcontrol.io.scenario import Scenario
 from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.plant import DoublePendulumCart
@@ -42,17 +39,6 @@ class RunResult:
     files: list[str] = field(default_factory=list)
 
 
-def versions() -> dict[str, str]:
-    """Versions of Python, dipcontrol and its main dependencies."""
-    out = {"python": sys.version.split()[0]}
-    for dist in ("dipcontrol", "numpy", "scipy", "sympy", "control", "matplotlib", "numba"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "not installed"
-    return out
-
-
 def execute(scenario: Scenario) -> RunResult:
     """Design, simulate and evaluate ``scenario`` (no files)."""
     plant = DoublePendulumCart(scenario.params)
@@ -69,7 +55,7 @@ def execute(scenario: Scenario) -> RunResult:
         traj = mujoco.simulate(scenario.params, ctrl, scenario.x0, scenario.t_final, options)
     else:
         traj = simulate(target, ctrl, scenario.x0, scenario.t_final, options)
-    metrics = evaluate(traj)
+    metrics = {"kind": "run", **evaluate(traj)}
     paper = PAPER_RESULTS.get(ctrl.name)
     for name, row in metrics["signals"].items():
         row["paper"] = paper[name] if paper else None
@@ -118,9 +104,14 @@ def run_scenario(
     result.metrics["command"] = command or "dipcontrol run --config " + shlex.quote(
         str(out_dir / "scenario.toml")
     )
-    with staged_folder(out_dir) as tmp:
-        (tmp / "scenario.toml").write_text(scenario.to_toml(result.controller), encoding="utf-8")
-        (tmp / "metrics.json").write_text(dumps(result.metrics), encoding="utf-8")
+    with write_results(
+        out_dir,
+        kind="run",
+        document=result.metrics,
+        inputs=scenario.to_toml(result.controller),
+        force=force,
+        report=report,
+    ) as tmp:
         result.trajectory.to_csv(str(tmp / "trajectory.csv"))
         plant = DoublePendulumCart(scenario.params)
         if plots:
@@ -134,11 +125,7 @@ def run_scenario(
             animator.save_gif(tmp / "animation.gif")
             if mp4:
                 animator.save_mp4(tmp / "animation.mp4")
-        if report:
-            from dipcontrol.viz.report import build_report
-
-            build_report(tmp)
-        files = sorted(p.name for p in tmp.iterdir())
+    files = sorted(p.name for p in out_dir.iterdir())
     return RunResult(
         result.scenario, result.linear, result.controller, result.trajectory, result.metrics, out_dir, files
     )
