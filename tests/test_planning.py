@@ -226,6 +226,7 @@ def test_cli_swingup_writes_its_folder_and_limits_hold_on_the_csv(tmp_path, caps
         "plan.csv",
         "report.html",
         "scenario.toml",
+        "states.png",
         "swingup.png",
         "trajectory.csv",
     ]

@@ -1,8 +1,11 @@
 """Arguments and helpers shared by several commands.
 
 Each option group shared by commands is defined here once, with its parsing and validation:
-``--preset | --params`` (:func:`add_plant_arguments`), ``--controller | --controller-file``
-(:func:`add_controller_arguments`) and ``--format png,svg`` (:func:`add_format_argument`).
+``--preset | --params | --mjcf`` (:func:`add_plant_arguments`), ``--controller |
+--controller-file`` (:func:`add_controller_arguments`), ``--out/--force/--json``
+(:func:`add_output_arguments`), the rig effects (:func:`add_rig_arguments`), the limits
+``--u-max/--x-max`` (:func:`add_limit_arguments`) and ``--format png,svg``
+(:func:`add_format_argument`).
 """
 
 from __future__ import annotations
@@ -23,15 +26,20 @@ from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 __all__ = [
     "FIGURE_FORMATS",
     "NMPC_NAME",
+    "RIG_FLAGS",
     "add_controller_arguments",
     "add_format_argument",
+    "add_limit_arguments",
+    "add_output_arguments",
     "add_plant_arguments",
+    "add_rig_arguments",
     "command_line",
     "controller_from_args",
     "dumps",
     "fmt_num",
     "format_matrix",
     "params_from_args",
+    "plant_flags",
     "signal_table",
 ]
 
@@ -68,6 +76,70 @@ def params_from_args(args: argparse.Namespace) -> Params:
     if getattr(args, "params", None):
         return Params.from_toml(args.params)
     return Params.preset(args.preset or "habib-ayankoso")
+
+
+def plant_flags(args: argparse.Namespace) -> list[str]:
+    """The plant flags as given (``["--preset", NAME]`` ...), for a command that reproduces a result."""
+    return [
+        word
+        for flag in ("preset", "params", "mjcf")
+        if getattr(args, flag, None)
+        for word in (f"--{flag}", getattr(args, flag))
+    ]
+
+
+def add_output_arguments(
+    parser: argparse.ArgumentParser, default: str | None, json_help: str = "print one JSON object"
+) -> None:
+    """``--out DIR``, ``--force`` and ``--json``; ``default`` is the folder name after
+    ``runs/<time>-`` without ``--out`` (None: nothing is written without ``--out``)."""
+    where = f"default runs/<time>-{default}" if default else "none without it"
+    parser.add_argument("--out", metavar="DIR", help=f"results folder ({where})")
+    parser.add_argument("--force", action="store_true", help="replace a non-empty --out (its old files go)")
+    parser.add_argument("--json", action="store_true", help=json_help)
+
+
+#: The rig-effect flags: dest -> (add_argument keywords). Commands take a subset.
+RIG_FLAGS: dict[str, dict[str, Any]] = {
+    "sample_time": {"type": float, "metavar": "S", "help": "controller period (ZOH), s"},
+    "noise_std": {
+        "type": float,
+        "nargs": 3,
+        "metavar": ("X", "T1", "T2"),
+        "help": "sensor noise std on x (m), theta1, theta2 (rad)",
+    },
+    "counts_per_rev": {"type": int, "metavar": "N", "help": "angle encoder counts per rev"},
+    "cart_resolution": {"type": float, "metavar": "M", "help": "cart encoder m per count"},
+    "delay": {"type": float, "metavar": "S", "help": "computation delay, s"},
+    "actuator_tau": {"type": float, "metavar": "S", "help": "actuator lag time constant, s"},
+}
+
+
+def add_rig_arguments(
+    parser: argparse.ArgumentParser,
+    names: tuple[str, ...],
+    title: str,
+    defaults: dict[str, Any] | None = None,
+) -> None:
+    """The rig-effect flags ``names`` (keys of :data:`RIG_FLAGS`, e.g. ``--sample-time``) in a
+    group ``title``; ``defaults`` maps a dest to its default (else None: off)."""
+    group = parser.add_argument_group(title)
+    for name in names:
+        default = (defaults or {}).get(name)
+        options = dict(RIG_FLAGS[name])
+        if default is not None:
+            options["help"] += f" (default {default:g})"
+        group.add_argument("--" + name.replace("_", "-"), default=default, **options)
+
+
+def add_limit_arguments(
+    parser: argparse.ArgumentParser, x_max: bool = True, u_help: str = "", x_help: str = ""
+) -> None:
+    """``--u-max N`` (force limit) and, if ``x_max``, ``--x-max M`` (track half-length), both
+    None unless given; ``u_help`` / ``x_help`` are appended to their help (a command's default)."""
+    parser.add_argument("--u-max", type=float, metavar="N", help=f"force limit |u| <= N{u_help}")
+    if x_max:
+        parser.add_argument("--x-max", type=float, metavar="M", help=f"track half-length |x| <= M{x_help}")
 
 
 def add_controller_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
