@@ -1,39 +1,26 @@
 """``dipcontrol tune --method nsga2``: the Pareto front of LQR weights on the nonlinear plant.
 
-Runs :func:`dipcontrol.tuning.pareto.pareto_front`, prints the front's ends, the picked point
-and where the paper's designs stand, and writes into ``--out`` (all or nothing, through
-:func:`dipcontrol.io.results.staged_folder`): ``pareto.csv`` (one row per front point),
-``pareto.png`` (pairwise scatter with the paper's designs), ``result.json``, ``history.csv``
-and ``tuned.toml`` (the ``--pick`` point as a ``[controller]`` table whose name says which
-point of which front it is, for ``dipcontrol run --controller-file``).
+Checks the flags that do not go with nsga2, calls :func:`dipcontrol.workflows.front.run_front`
+(which writes the folder) and prints the front's ends, the picked point and where the paper's
+designs stand.
 """
 
 from __future__ import annotations
 
 import argparse
-import shlex
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomli_w
 
-from dipcontrol.cli.common import command_line, dumps, params_from_args
+from dipcontrol.cli.common import command_line, dumps, params_from_args, plant_flags
 from dipcontrol.errors import ConfigError
-from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
-from dipcontrol.tuning.pareto import (
-    FRONT_OBJECTIVES,
-    FrontProgress,
-    ParetoResult,
-    check_pick,
-    pareto_front,
-    parse_objectives,
-)
-
-DEFAULT_OBJECTIVES = "settling,peak_force"
+from dipcontrol.io.results import default_out_dir
+from dipcontrol.tuning.pareto import FRONT_OBJECTIVES, FrontProgress, ParetoResult
+from dipcontrol.workflows.front import DEFAULT_OBJECTIVES, run_front
 
 
-def run_front(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None) -> int:
+def run(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None) -> int:
     """The handler of ``tune --method nsga2``; ``progress`` is called with FrontProgress."""
     if args.objective is not None:
         raise ConfigError("--objective goes with --method pso|ga; nsga2 takes --objectives A,B")
@@ -41,100 +28,36 @@ def run_front(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None)
         raise ConfigError("--requirements and --tol go with --method pso|ga, not nsga2")
     if args.plant not in (None, "nonlinear"):
         raise ConfigError("nsga2 scores on the nonlinear plant; drop --plant or give nonlinear")
-    objectives = parse_objectives(args.objectives or DEFAULT_OBJECTIVES)
-    pick = check_pick(args.pick, objectives)
-    out = check_out_dir(args.out or default_out_dir("tune-nsga2"), args.force)
-    params = params_from_args(args)
     try:
-        result = pareto_front(
-            objectives,
-            args.population,
-            args.generations,
-            args.seed,
-            args.space,
-            args.scaling,
+        front = run_front(
+            args.out or default_out_dir("tune-nsga2"),
+            objectives=args.objectives or DEFAULT_OBJECTIVES,
+            pick=args.pick,
+            params=params_from_args(args),
+            plant_flags=plant_flags(args),
+            force=args.force,
+            command=command_line(args),
+            progress=progress,
+            population=args.population,
+            generations=args.generations,
+            seed=args.seed,
+            space=args.space,
+            scaling=args.scaling,
             lower=args.lb,
             upper=args.ub,
             u_max=args.u_max,
-            params=params,
             t_final=args.t_final,
             tilts=tilts,
             max_points=args.max_points,
             time_limit=args.time_limit,
-            progress=progress,
         )
     finally:
         progress.close()
-    row = result.pick(pick)
-    spec = result.controller_spec(row, pick)
-    reproduce = _reproduce(args, out / "tuned.toml", result.u_max, result.t_final)
-    command = command_line(args)
-    document = {
-        **result.to_dict(),
-        "pick": {
-            "spec": pick,
-            "point": row + 1,
-            "controller": spec,
-            "values": result.point(row),
-            "reproduce": reproduce,
-        },
-        "command": command,
-    }
-    from dipcontrol.viz.plots import plot_pareto, save_figure
-
-    labels = [FRONT_OBJECTIVES[n].label for n in objectives]
-    designs = {
-        name: [d["values"].get(FRONT_OBJECTIVES[n].column, np.nan) for n in objectives]
-        for name, d in result.designs.items()
-    }
-    fig = plot_pareto(
-        result.values,
-        labels,
-        designs,
-        picked=row,
-        title=f"NSGA-II front ({result.space} space"
-        + (f", |u| <= {result.u_max:g} N)" if result.u_max else ")"),
-    )
-    header = "".join(
-        f"# {line}\n"
-        for line in (
-            command or "dipcontrol tune --method nsga2",
-            f"{spec['name']}: "
-            + ", ".join(f"{c} = {document['pick']['values'][c]:.6g}" for c in result.columns),
-            f"reproduce: {reproduce}",
-        )
-    )
-    with staged_folder(out) as tmp:
-        (tmp / "tuned.toml").write_text(header + tomli_w.dumps({"controller": spec}), encoding="utf-8")
-        (tmp / "pareto.csv").write_text(result.csv_text(), encoding="utf-8")
-        (tmp / "result.json").write_text(dumps(document), encoding="utf-8")
-        (tmp / "history.csv").write_text(
-            "generation,evaluations,front_size\n"
-            + "".join(f"{int(g)},{int(e)},{int(m)}\n" for g, e, m in result.history),
-            encoding="utf-8",
-        )
-        save_figure(fig, tmp / "pareto")
     if args.json:
-        print(dumps({**document, "out_dir": str(out)}))
+        print(dumps({**front.document, "out_dir": str(front.out_dir)}))
     else:
-        print(summary(result, row, pick, out, reproduce))
+        print(summary(front.result, front.row, front.pick, front.out_dir, front.reproduce))
     return 0
-
-
-def _reproduce(args: argparse.Namespace, tuned: Path, u_max: float | None, t_final: float) -> str:
-    """The ``dipcontrol run`` command that runs the picked point on the front's scenario."""
-    words = ["dipcontrol", "run", "--controller-file", str(tuned)]
-    if args.preset:
-        words += ["--preset", args.preset]
-    if args.params:
-        words += ["--params", args.params]
-    if args.mjcf:
-        words += ["--mjcf", args.mjcf]
-    if u_max is not None:
-        words += ["--u-max", f"{u_max:g}"]
-    if t_final != 10.0:
-        words += ["--t-final", f"{t_final:g}"]
-    return shlex.join(words)
 
 
 def _values(result: ParetoResult, values: dict[str, float] | list[float]) -> str:
@@ -185,10 +108,10 @@ def summary(result: ParetoResult, row: int, pick: str, out: Path | None, reprodu
         lines.append(f"(seeded into the first population: {', '.join(r.seeded)})")
     if out is not None:
         lines += [
-            f"wrote pareto.csv, pareto.png, result.json, history.csv, tuned.toml to {out}",
+            f"wrote pareto.csv, pareto.png, result.json, history.csv, tuned.toml, report.html to {out}",
             f"run the picked point: {reproduce}",
         ]
     return "\n".join(lines)
 
 
-__all__ = ["DEFAULT_OBJECTIVES", "FrontProgress", "run_front", "summary"]
+__all__ = ["DEFAULT_OBJECTIVES", "FrontProgress", "run", "summary"]

@@ -5,10 +5,9 @@ prints the best weights, gain, objective terms, the metrics of the winner's nonl
 simulation and whether the paper's own GA and PSO weights stabilise the nonlinear plant
 (with ``--objective roa`` also the exact check of the winner's equal-tilt region of
 attraction and settling time, :func:`~dipcontrol.tuning.search.roa_check`);
-writes ``tuned.toml`` (a ``[controller]`` table for ``dipcontrol run --controller-file``),
-``history.csv`` and ``result.json`` into ``--out``.
-The files are written into a temporary folder beside ``--out`` and moved into place at the
-end, so an error leaves nothing half-written.
+:func:`dipcontrol.workflows.tune.run_tune` writes ``tuned.toml`` (a ``[controller]`` table for
+``dipcontrol run --controller-file``), ``history.csv``, ``convergence.png``, ``result.json``,
+``inputs.toml`` and ``report.html`` into ``--out``, all or nothing.
 """
 
 from __future__ import annotations
@@ -19,10 +18,9 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-import numpy as np
-import tomli_w
-
 from dipcontrol.cli.common import (
+    add_limit_arguments,
+    add_output_arguments,
     add_plant_arguments,
     command_line,
     dumps,
@@ -32,17 +30,11 @@ from dipcontrol.cli.common import (
     signal_table,
 )
 from dipcontrol.errors import ConfigError
-from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
-from dipcontrol.tuning.objectives import OBJECTIVES, PLANTS, ROA_TILTS
+from dipcontrol.io.results import default_out_dir
+from dipcontrol.tuning.objectives import OBJECTIVES, PLANTS
 from dipcontrol.tuning.pareto import FRONT_METHODS, FRONT_OBJECTIVES, FrontProgress
-from dipcontrol.tuning.search import (
-    METHODS,
-    SPACES,
-    Progress,
-    TuneResult,
-    paper_weights_status,
-    tune,
-)
+from dipcontrol.tuning.search import METHODS, SPACES, Progress, TuneResult
+from dipcontrol.workflows.tune import roa_tilts, run_tune
 
 #: Keys of the object ``--json`` prints first.
 JSON_KEYS = ("method", "seed", "Q", "R", "K", "objective", "evaluations", "seconds", "nonlinear_status")
@@ -100,12 +92,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "maximise the equal tilt theta1_0 = theta2_0 recovered under --u-max, "
         "subject to settling < 3 s from the paper's initial state",
     )
-    p.add_argument(
-        "--u-max",
-        type=float,
-        metavar="N",
-        help="force limit in N (linear plant: constraint; nonlinear: saturation); "
-        "--objective roa requires it (there is no default, e.g. --u-max 20)",
+    add_limit_arguments(
+        p,
+        x_max=False,
+        u_help="; linear plant: a constraint, nonlinear: saturation; --objective roa requires it "
+        "(there is no default, e.g. --u-max 20)",
     )
     p.add_argument(
         "--tilt-max", type=float, metavar="DEG", help="roa: largest equal tilt tried, deg (default 40)"
@@ -150,9 +141,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="stop when the best value improves by less than TOL (relative) over 10 generations",
     )
     add_plant_arguments(p)
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    p.add_argument("--out", metavar="DIR", help="results folder (default runs/<time>-tune-<method>)")
-    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    add_output_arguments(p, "tune-<method>", "print the result as one JSON object")
     p.set_defaults(handler=run)
 
 
@@ -227,97 +216,56 @@ class _ProgressLog:
 
 
 def run(args: argparse.Namespace) -> int:
+    roa = args.method in FRONT_METHODS or args.objective == "roa"
+    tilts = roa_tilts(args.tilt_max, args.tilt_step, roa)
     if args.method in FRONT_METHODS:
-        from dipcontrol.cli.front import run_front
+        from dipcontrol.cli import front
 
-        return run_front(args, _ProgressLog(), tilts_from_args(args))
+        return front.run(args, _ProgressLog(), tilts)
     for flag in ("objectives", "max_points"):
         if getattr(args, flag) is not None:
             raise ConfigError(f"--{flag.replace('_', '-')} goes with --method nsga2")
-    args.objective = args.objective or "j_optim"
-    out = check_out_dir(args.out or default_out_dir(f"tune-{args.method}"), args.force)
     params = params_from_args(args)
-    tilts = tilts_from_args(args)
     bar = _ProgressLog()
     try:
-        result = tune(
-            args.method,
+        done = run_tune(
+            args.out or default_out_dir(f"tune-{args.method}"),
+            method=args.method,
+            params=params,
+            force=args.force,
+            command=command_line(args),
+            progress=bar,
             population=args.population,
             generations=args.generations,
             seed=args.seed,
             plant=args.plant,
-            objective=args.objective,
+            objective=args.objective or "j_optim",
             u_max=args.u_max,
             space=args.space,
             time_limit=args.time_limit,
             tol=args.tol,
-            progress=bar,
             scaling=args.scaling,
             lower=args.lb,
             upper=args.ub,
             requirements=args.requirements,
-            params=params,
             t_final=args.t_final,
             tilts=tilts,
         )
     finally:
         bar.close()
-    start = time.perf_counter()
-    paper = paper_weights_status(u_max=args.u_max, params=params, t_final=args.t_final)
-    command = command_line(args)
-    document = {**result.to_dict(), "paper_weights_nonlinear_status": paper, "command": command}
-    # the checks of the paper's weights are checks too: seconds stays the search alone
-    document["check_seconds"] = result.check_seconds + time.perf_counter() - start
-    header = f"# {command}\n" if command else ""
-    from dipcontrol.viz.plots import plot_convergence, save_figure
-
-    with staged_folder(out) as tmp:
-        (tmp / "tuned.toml").write_text(
-            header + tomli_w.dumps({"controller": result.controller_spec()}), encoding="utf-8"
-        )
-        (tmp / "history.csv").write_text(_history_csv(result), encoding="utf-8")
-        (tmp / "result.json").write_text(dumps(document), encoding="utf-8")
-        fig = plot_convergence({f"{result.method} ({result.objective})": result.history[:, 1]})
-        save_figure(fig, tmp / "convergence")
     if args.json:
+        document = done.document
         short = {k: document[k] for k in JSON_KEYS}
         rest = {k: v for k, v in document.items() if k not in short and k != "history"}
-        print(dumps({**short, **rest, "out_dir": str(out)}))
+        print(dumps({**short, **rest, "out_dir": str(done.out_dir)}))
     else:
-        print(summary(result, paper, out))
+        print(summary(done.result, done.paper, done.out_dir))
     return 0
 
 
 def _state(p: Progress | FrontProgress) -> str:
     """What a generation reached: the best value, or the size of the front so far."""
     return f"front {p.front_size}" if isinstance(p, FrontProgress) else f"best {p.best:.6g}"
-
-
-def tilts_from_args(args: argparse.Namespace) -> np.ndarray | None:
-    """The roa tilts (rad) from --tilt-max/--tilt-step, or None for the default."""
-    return _tilts(args, args.method in FRONT_METHODS or args.objective == "roa")
-
-
-def _tilts(args: argparse.Namespace, roa: bool) -> np.ndarray | None:
-    if args.tilt_max is None and args.tilt_step is None:
-        return None
-    if not roa:
-        raise ConfigError("--tilt-max and --tilt-step go with --objective roa or --objectives ...,roa")
-    top = ROA_TILTS[-1] if args.tilt_max is None else np.deg2rad(args.tilt_max)
-    step = ROA_TILTS[0] if args.tilt_step is None else np.deg2rad(args.tilt_step)
-    if not (np.isfinite(step) and step > 0 and np.isfinite(top) and top >= step):
-        raise ConfigError(
-            f"--tilt-step must be > 0 deg and --tilt-max at least one step, got "
-            f"{np.rad2deg(step):g} and {np.rad2deg(top):g} deg"
-        )
-    if top / step > 10_000:
-        raise ConfigError("--tilt-max / --tilt-step gives more than 10000 tilts; use a larger step")
-    return step * np.arange(1, int(np.floor(top / step + 1e-9)) + 1)
-
-
-def _history_csv(result: TuneResult) -> str:
-    rows = "".join(f"{int(g)},{best:.17g}\n" for g, best in result.history)
-    return "generation,best\n" + rows
 
 
 def summary(result: TuneResult, paper: dict[str, str], out: Path | None = None) -> str:
@@ -356,5 +304,5 @@ def summary(result: TuneResult, paper: dict[str, str], out: Path | None = None) 
             + ("within 3 s" if roa["settles"] else "NOT within 3 s"),
         ]
     if out is not None:
-        lines.append(f"wrote tuned.toml, history.csv, result.json, convergence.png to {out}")
+        lines.append(f"wrote tuned.toml, history.csv, result.json, convergence.png, report.html to {out}")
     return "\n".join(lines)

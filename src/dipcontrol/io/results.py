@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from dipcontrol.errors import ConfigError
-from dipcontrol.formats import dumps
+from dipcontrol.formats import dumps, jsonable
 
 __all__ = [
     "DOCUMENTS",
@@ -30,6 +30,7 @@ __all__ = [
     "SCHEMA",
     "check_out_dir",
     "default_out_dir",
+    "inputs_toml",
     "staged_folder",
     "versions",
     "write_results",
@@ -149,6 +150,17 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def inputs_toml(table: str, options: Mapping[str, Any], params: Any = None, comment: str = "") -> str:
+    """Resolved inputs as TOML: ``[table]`` with ``options`` (None dropped, arrays as lists) and
+    ``[params]`` from ``params.to_dict()`` when given; ``comment`` lines first (``# ...``)."""
+    import tomli_w
+
+    values = {k: v for k, v in jsonable(dict(options)).items() if v is not None}
+    tree = {table: values, **({"params": params.to_dict()} if params is not None else {})}
+    head = "".join(f"# {line}\n" for line in comment.splitlines())
+    return head + tomli_w.dumps(tree)
 
 
 @contextmanager
