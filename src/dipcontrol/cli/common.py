@@ -130,6 +130,7 @@ def add_rig_arguments(
         if default is not None:
             options["help"] += f" (default {default:g})"
         group.add_argument("--" + name.replace("_", "-"), default=default, **options)
+    return group
 
 
 def add_limit_arguments(

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from dipcontrol.analysis.paper import METRICS, compare_with_paper, paper_trajectories
-from dipcontrol.cli.common import add_format_argument, dumps
-from dipcontrol.errors import ConfigError
-from dipcontrol.io.results import check_out_dir, default_out_dir, staged_folder
+from dipcontrol.analysis.paper import METRICS
+from dipcontrol.cli.common import add_format_argument, add_output_arguments, dumps
+from dipcontrol.io.results import default_out_dir
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
+from dipcontrol.workflows.compare import compare_paper
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,29 +28,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="simulated time in s (default 10); yfinal = y(t_final)",
     )
-    p.add_argument("--json", action="store_true", help="print a JSON list of rows")
     p.add_argument(
         "--plot",
         action="store_true",
-        help="also write one overlay figure per signal (cart, theta1, theta2, u)",
+        help="also write one overlay figure per signal (cart, theta1, theta2, u) into --out",
     )
-    p.add_argument("--out", metavar="DIR", help="folder for --plot (default runs/<time>-compare)")
+    add_output_arguments(p, "compare", "print a JSON list of rows")
     add_format_argument(p)
-    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.set_defaults(handler=run)
-
-
-def write_overlays(out_dir: Path, runs: dict, formats: tuple[str, ...]) -> list[str]:
-    """One figure per signal with every paper controller, for each plant (file names)."""
-    from dipcontrol.viz.plots import overlay, save_figure
-
-    written = []
-    for plant, trajs in runs.items():
-        for signal in ("cart", "theta1", "theta2", "u"):
-            fig = overlay(trajs, signal)
-            fig.suptitle(f"paper controllers, {plant} plant")
-            written += [p.name for p in save_figure(fig, out_dir / f"{plant}-{signal}", formats=formats)]
-    return written
 
 
 def _cell(ours: float | None, paper: float) -> str:
@@ -62,15 +46,11 @@ def _cell(ours: float | None, paper: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.t_final > 0:
-        raise ConfigError(f"--t-final must be > 0, got {args.t_final}")
-    out = check_out_dir(args.out or default_out_dir("compare"), args.force) if args.plot else None
-    runs = {plant: paper_trajectories(args.t_final, plant) for plant in ("linear", "nonlinear")}
-    rows = compare_with_paper(t_final=args.t_final, runs=runs)
-    if out is not None:
-        with staged_folder(out) as tmp:
-            files = write_overlays(tmp, runs, args.format)
-        print(f"wrote {len(files)} figures to {out}", file=sys.stderr)
+    out = (args.out or default_out_dir("compare")) if args.plot else None
+    done = compare_paper(args.t_final, out, force=args.force, formats=args.format)
+    rows = done.rows
+    if done.out_dir is not None:
+        print(f"wrote {len(done.files)} figures to {done.out_dir}", file=sys.stderr)
     if args.json:
         print(dumps([{k: v for k, v in r.items() if k != "relative_difference"} for r in rows]))
         return 0

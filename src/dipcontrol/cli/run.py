@@ -7,9 +7,13 @@ import dataclasses
 from typing import Any
 
 from dipcontrol.cli.common import (
+    RIG_FLAGS,
     add_controller_arguments,
     add_format_argument,
+    add_limit_arguments,
+    add_output_arguments,
     add_plant_arguments,
+    add_rig_arguments,
     command_line,
     controller_from_args,
     dumps,
@@ -44,8 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--setpoint", type=float, metavar="M", help="cart set-point in m (default 0.1)")
     p.add_argument("--t-final", type=float, metavar="S", help="simulated time in s (default 10)")
-    p.add_argument("--u-max", type=float, metavar="N", help="force limit |u| <= N")
-    p.add_argument("--x-max", type=float, metavar="M", help="track half-length |x| <= M")
+    add_limit_arguments(p)
     p.add_argument("--plant", choices=("nonlinear", "linear"), help="plant to simulate")
     p.add_argument(
         "--engine",
@@ -53,24 +56,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="simulator: dipcontrol (default) or mujoco (MuJoCo's RK4 on to_mjcf of "
         "the parameters; needs the mujoco extra)",
     )
-    r = p.add_argument_group("rig effects (a real rig's loop; all off by default)")
-    r.add_argument("--sample-time", type=float, metavar="S", help="controller period (ZOH), s")
-    r.add_argument(
-        "--noise-std",
-        type=float,
-        nargs=3,
-        metavar=("X", "T1", "T2"),
-        help="sensor noise std on x (m), theta1, theta2 (rad)",
-    )
-    r.add_argument("--counts-per-rev", type=int, metavar="N", help="angle encoder counts per rev")
-    r.add_argument("--cart-resolution", type=float, metavar="M", help="cart encoder m per count")
-    r.add_argument("--delay", type=float, metavar="S", help="computation delay, s")
-    r.add_argument("--actuator-tau", type=float, metavar="S", help="actuator lag time constant, s")
+    r = add_rig_arguments(p, tuple(RIG_FLAGS), "rig effects (a real rig's loop; all off by default)")
     r.add_argument("--seed", type=int, help="noise seed (default 0)")
     p.add_argument("--name", help="scenario name (default: the controller's)")
-    p.add_argument("--out", metavar="DIR", help="results folder (default runs/<time>-<name>)")
-    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    p.add_argument("--json", action="store_true", help="print metrics.json instead of the table")
+    add_output_arguments(p, "<name>", "print metrics.json instead of the table")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG/SVG plots")
     p.add_argument("--no-animation", action="store_true", help="skip animation.gif")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
@@ -107,19 +96,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         value = getattr(args, flag)
         if value is not None:
             changes[key] = tuple(value) if flag == "x0" else value
-    rig = {
-        k: getattr(args, k)
-        for k in (
-            "sample_time",
-            "noise_std",
-            "counts_per_rev",
-            "cart_resolution",
-            "delay",
-            "actuator_tau",
-            "seed",
-        )
-        if getattr(args, k) is not None
-    }
+    rig = {k: getattr(args, k) for k in (*RIG_FLAGS, "seed") if getattr(args, k) is not None}
     if rig:
         merged = {**(base.rig.to_dict() if base.rig else {}), **rig}
         changes["rig"] = rig_from_dict({k: tuple(v) if k == "noise_std" else v for k, v in merged.items()})

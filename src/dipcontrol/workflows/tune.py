@@ -94,7 +94,12 @@ def run_tune(
     # the checks of the paper's weights are checks too: seconds stays the search alone
     document["check_seconds"] = result.check_seconds + time.perf_counter() - start
     tilts = options.pop("tilts", None)
-    resolved = {"method": method, **options, "plant": result.plant, "tilts_deg": None if tilts is None else np.rad2deg(tilts)}
+    resolved = {
+        "method": method,
+        **options,
+        "plant": result.plant,
+        "tilts_deg": None if tilts is None else np.rad2deg(tilts),
+    }
     inputs = inputs_toml("tune", resolved, params, comment=command or "")
     from dipcontrol.viz.plots import plot_convergence, save_figure
 
