@@ -1,8 +1,9 @@
-"""Tests of dipcontrol.viz.report: a self-contained, escaped HTML page built from a run folder.
+"""Tests of dipcontrol.viz.report: a self-contained, escaped HTML page built from a results folder.
 
-The run folder is written here (simulation, plots, GIF, and a metrics.json in the schema of
-``dipcontrol run``); the page is parsed with html.parser and, when Chromium is installed,
-rendered headless with a network log.
+A run folder is written here (simulation, plots, GIF, and the metrics of
+:func:`dipcontrol.workflows.run.execute`, checked against :data:`dipcontrol.io.results.SCHEMA`)
+and one folder of every other kind by the commands; the pages are parsed with html.parser and,
+when Chromium is installed, rendered headless with a network log.
 """
 
 from __future__ import annotations
@@ -19,24 +20,30 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dipcontrol.analysis.metrics import step_info
-from dipcontrol.control.state_feedback import LQR
-from dipcontrol.sim import simulate
+from dipcontrol.cli import main
+from dipcontrol.formats import dumps
+from dipcontrol.io.results import DOCUMENTS, SCHEMA
+from dipcontrol.io.scenario import Scenario
 from dipcontrol.viz import plots as viz
 from dipcontrol.viz.animation import Animator
 from dipcontrol.viz.report import build_report
+from dipcontrol.workflows.run import execute
 
 EVIL = "<script>alert(1)</script>"
 COMMAND = "dipcontrol run scenarios/paper.toml --out runs/paper"
 
 
-def _clean(obj):
-    return json.loads(json.dumps(obj).replace("NaN", "null"))
-
-
-def _write_run(run: Path, plant, linear) -> dict:
-    ctrl = LQR(linear, [10, 1, 100, 50, 1000, 1000], 0.01)
-    traj = simulate(plant, ctrl, [0, 0, 0.0873, 0, 0.0873, 0], 3.0, x_ref=[0.1, 0, 0, 0, 0, 0])
+def _write_run(run: Path, plant) -> dict:
+    """A run folder written here, with the metrics of :func:`execute` (the code's own schema)
+    and hostile text in the name, the message and the scenario file."""
+    scenario = Scenario(
+        name="paper",
+        controller={"type": "lqr", "Q": [10, 1, 100, 50, 1000, 1000], "R": 0.01},
+        x0=(0, 0, 0.0873, 0, 0.0873, 0),
+        t_final=3.0,
+    )
+    result = execute(scenario)
+    traj = result.trajectory
     run.mkdir()
     (run / "scenario.toml").write_text(
         f'name = "{EVIL}"\nt_final = 3.0\n\n[params]\npreset = "habib-ayankoso"\nM = 0.7\n', encoding="utf-8"
@@ -45,50 +52,20 @@ def _write_run(run: Path, plant, linear) -> dict:
     viz.write_plots(traj, run, formats=("png", "svg"), dpi=40)
     viz.save_figure(viz.plot_control(traj), run / "extra", formats=("png",), dpi=30)
     Animator(traj, plant, fps=5, dpi=30).save_gif(run / "animation.gif")
-    signals = {}
-    for name, col in (("cart", 0), ("theta1", 2), ("theta2", 4)):
-        info = step_info(traj.t, traj.x[:, col], yfinal=traj.x_ref[col])
-        signals[name] = {
-            "rise_time": info.rise_time,
-            "settling_time": info.settling_time,
-            "peak": info.peak,
-            "overshoot": info.overshoot,
-            "steady_state_error": abs(traj.x[-1, col] - traj.x_ref[col]),
-            "paper": (
-                {"rise_time": 0.0791, "settling_time": 1.6029, "peak": 0.2249, "steady_state_error": 0.0}
-                if name == "cart"
-                else None
-            ),
-            "requirements": {"settling_time < 3 s": bool(info.settling_time < 3), "rise_time <= 0.5 s": True},
-        }
-    metrics = _clean(
-        {
-            "scenario": EVIL,
-            "command": COMMAND,
-            "status": traj.status,
-            "message": 'cart "within" 1 cm & <b>bold</b>',
-            "t_event": None,
-            "controller": {
-                "type": "lqr",
-                "name": "report",
-                "K": ctrl.K[0].tolist(),
-                "Q": ctrl.Q.tolist(),
-                "R": ctrl.R.tolist(),
-            },
-            "closed_loop_poles": [[p.real, p.imag] for p in ctrl.poles],
-            "linear_model": {
-                "A": linear.A.tolist(),
-                "B": linear.B.tolist(),
-                "poles": [[p.real, p.imag] for p in np.linalg.eigvals(linear.A)],
-            },
-            "signals": signals,
-            "max_abs_u": float(np.abs(traj.u).max()),
-            "j_optim": {"effort": 0.06, "itse": 0.9, "total": 0.96},
-            "quadratic": 24.6,
-            "requirements_pass": False,
-            "versions": {"dipcontrol": "0.1.0", "numpy": "1.0-run"},
-        }
+    metrics = json.loads(dumps(result.metrics))
+    assert set(metrics) >= SCHEMA["run"] - {"command"}  # run_scenario adds the command
+    metrics.update(
+        scenario=EVIL,
+        command=COMMAND,
+        message='cart "within" 1 cm & <b>bold</b>',
+        versions={"dipcontrol": "0.1.0", "numpy": "1.0-run"},
     )
+    metrics["signals"]["cart"]["paper"] = {
+        "rise_time": 0.0791,
+        "settling_time": 1.6029,
+        "peak": 0.2249,
+        "steady_state_error": 0.0,
+    }
     (run / "metrics.json").write_text(json.dumps(metrics), encoding="utf-8")
     return metrics
 
@@ -120,9 +97,9 @@ class _Page(HTMLParser):
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory, paper_plant, paper_linear):
+def run(tmp_path_factory, paper_plant):
     folder = tmp_path_factory.mktemp("runs") / "paper"
-    metrics = _write_run(folder, paper_plant, paper_linear)
+    metrics = _write_run(folder, paper_plant)
     path = build_report(folder)
     page = _Page()
     page.feed(path.read_text(encoding="utf-8"))
@@ -151,8 +128,8 @@ def test_images_are_inline_copies_of_the_run_files(run):
     assert srcs[0].startswith("data:image/gif;base64,")
 
 
-def test_no_external_resource_and_no_script(run):
-    _, path, page, _ = run
+def _check_self_contained(path: Path, page: _Page) -> None:
+    """No http(s), no script or frame, every src/href a data: URI, inline style, the CSP."""
     raw = path.read_text(encoding="utf-8")
     assert "http://" not in raw and "https://" not in raw
     for tag, attrs in page.tags:
@@ -165,6 +142,11 @@ def test_no_external_resource_and_no_script(run):
     assert styles and "url(" not in styles and "@import" not in styles
     csp = [a["content"] for t, a in page.tags if t == "meta" and a.get("http-equiv")]
     assert csp == ["default-src 'none'; img-src data:; style-src 'unsafe-inline'"]
+
+
+def test_no_external_resource_and_no_script(run):
+    _, path, page, _ = run
+    _check_self_contained(path, page)
 
 
 def test_input_text_is_escaped(run):
@@ -198,8 +180,8 @@ def test_content_sections(run):
         assert f"{k:.4g}" in cells
     assert f"{metrics['linear_model']['A'][3][2]:.4g}" in cells  # the unstable coupling term
     cart = metrics["signals"]["cart"]
-    assert cart["settling_time"] is None and "—" in cells  # not settled within 3 s
-    for key in ("rise_time", "peak", "overshoot"):
+    assert cart["band_settling_time"] is None and "—" in cells  # not in the band within 3 s
+    for key in ("rise_time", "settling_time", "peak", "overshoot"):
         assert f"{cart[key]:.4g}" in cells
     for value in cart["paper"].values():
         assert f"{value:.4g}" in cells
@@ -276,6 +258,91 @@ def test_minimal_and_bad_run_folders(tmp_path):
         build_report(tmp_path / "nowhere")
 
 
+# --- every kind of results folder, written by its command ------------------------------------
+
+#: The command of each kind (small, fast inputs); the folder is named after the kind.
+KIND_COMMANDS = {
+    "run": ["run", "--t-final", "1", "--fps", "5", "--dpi", "40", "--name", "run-kind"],
+    "swingup": ["swingup", "--preset", "uniform-rods", "--T", "1.8", "--N", "40", "--starts", "1"],
+    "tune": ["tune", "--population", "4", "--generations", "2"],
+    "front": ["tune", "--method", "nsga2", "--population", "4", "--generations", "1"],
+    "analysis": ["analyze", "roa", "--controller", "paper-poles", "--grid", "5", "--u-max", "20"],
+}
+
+
+@pytest.fixture(scope="module")
+def kinds(tmp_path_factory):
+    """kind -> (folder, its document, its parsed report), each written by ``dipcontrol``."""
+    base = tmp_path_factory.mktemp("kinds")
+    out = {}
+    for kind, command in KIND_COMMANDS.items():
+        folder = base / f"{kind}-kind"
+        assert main([*command, "--out", str(folder)]) == 0, kind
+        doc = json.loads((folder / DOCUMENTS[kind]).read_text(encoding="utf-8"))
+        page = _Page()
+        page.feed((folder / "report.html").read_text(encoding="utf-8"))
+        out[kind] = (folder, doc, page)
+    return out
+
+
+@pytest.mark.slow
+def test_every_folder_carries_its_kind_schema_and_inputs(kinds):
+    from dipcontrol.io.results import INPUTS
+
+    assert set(kinds) == set(SCHEMA)
+    for kind, (folder, doc, _) in kinds.items():
+        assert doc["kind"] == kind and set(doc) >= SCHEMA[kind], kind
+        assert isinstance(doc["status"], str) and doc["status"], kind
+        assert (folder / INPUTS[kind]).is_file() and (folder / "report.html").is_file(), kind
+        assert not list(folder.parent.glob(".dipcontrol-*"))
+
+
+@pytest.mark.slow
+def test_every_report_is_self_contained_and_titled_with_its_folder(kinds):
+    for kind, (folder, doc, page) in kinds.items():
+        _check_self_contained(folder / "report.html", page)
+        titles = [d for tag, d in page.text if tag in ("title", "h1")]
+        assert titles == [f"{folder.name} — dipcontrol report", folder.name], kind
+        subtitle = next(d for tag, d in page.text if tag == "p")
+        assert subtitle.startswith("dipcontrol ") and "?" not in subtitle, (kind, subtitle)
+        assert next(d for tag, d in page.text if tag == "span") == doc["status"], kind
+        assert "No signal metrics" not in page.all_text(), kind
+
+
+@pytest.mark.slow
+def test_swingup_report_shows_the_plan_the_catch_and_the_states(kinds):
+    folder, doc, page = kinds["swingup"]
+    text = page.all_text()
+    plan = doc["plan"]
+    assert f"{plan['T']:.4g} s" in text and str(tuple(plan["windings"])) in text
+    assert f"{plan['solve_seconds']:.4g} s" in text and f"{plan['max_abs_u']:.4g} N" in text
+    assert f"{doc['t_caught']:.4g} s" in text and f"{doc['max_abs_x']:.4g} m" in text
+    alts = [a.get("alt") for t, a in page.tags if t == "img"]
+    assert alts[:2] == ["animation of the run", "states plot"] and (folder / "states.png").is_file()
+    assert "plan and tracking plot" in alts
+    assert "No signal metrics" not in text and "tracker tvlqr, from down-down" in text
+
+
+@pytest.mark.slow
+def test_tune_front_and_analysis_reports_show_their_results(kinds):
+    _, tune, page = kinds["tune"]
+    text = page.all_text()
+    assert f"{tune['objective']['value']:.4g}" in text and "Q = diag(" in text
+    assert "convergence plot" in [a.get("alt") for t, a in page.tags if t == "img"]
+    assert "max |u|" in text and "this run" in text  # the tuned controller's metrics table
+    _, front, page = kinds["front"]
+    text = page.all_text()
+    assert f"{front['pick']['point']} ({front['pick']['spec']})" in text
+    assert "Pareto front plot" in [a.get("alt") for t, a in page.tags if t == "img"]
+    rows = [d for tag, d in page.text if tag == "td"]
+    for point in front["front"]:  # the table of points
+        assert f"{point['settling_s']:.4g}" in rows and f"{point['peak_force_N']:.4g}" in rows
+    _, analysis, page = kinds["analysis"]
+    (result,) = analysis["results"]
+    assert f"{result['max_equal_tilt_deg']:.4g} deg" in page.all_text()
+    assert "roa-paper-poles plot" in [a.get("alt") for t, a in page.tags if t == "img"]
+
+
 def _chromium() -> str | None:
     return (
         shutil.which("chromium")
@@ -305,7 +372,18 @@ def _render(
     page: Path, tmp: Path, size: tuple[int, int] = (1200, 2000), mode: str = "L"
 ) -> tuple[np.ndarray, list[str]]:
     shot, netlog = tmp / f"{page.stem}-{size[1]}.png", tmp / f"{page.stem}-{size[1]}.netlog.json"
-    cmd = [
+    cmd = _chromium_command(
+        page, tmp, f"--log-net-log={netlog}", f"--screenshot={shot}", f"--window-size={size[0]},{size[1]}"
+    )
+    subprocess.run(cmd, check=True, capture_output=True, timeout=60)
+    with Image.open(shot) as im:
+        pixels = np.asarray(im.convert(mode), dtype=float)
+    return pixels, _page_requests(netlog)
+
+
+def _chromium_command(page: Path, tmp: Path, *options: str) -> list[str]:
+    """Headless Chromium opening ``page`` with ``options``, its own profile, no background traffic."""
+    return [
         _chromium(),
         "--headless",
         "--no-sandbox",
@@ -316,15 +394,9 @@ def _render(
         "--disable-component-update",
         "--disable-sync",
         f"--user-data-dir={tmp / ('profile-' + page.stem)}",
-        f"--log-net-log={netlog}",
-        f"--screenshot={shot}",
-        f"--window-size={size[0]},{size[1]}",
+        *options,
         page.resolve().as_uri(),
     ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=60)
-    with Image.open(shot) as im:
-        pixels = np.asarray(im.convert(mode), dtype=float)
-    return pixels, _page_requests(netlog)
 
 
 @pytest.mark.browser
@@ -367,3 +439,36 @@ def test_first_screen_shows_the_run(run, tmp_path):
     left, right = slice(0, 600), slice(600, 1200)
     assert blue[:, left].sum() > 40 and orange[:, left].sum() > 40  # the animation's two links
     assert blue[:, right].sum() > 300 and orange[:, right].sum() == 0  # the states plot's curves
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", list(KIND_COMMANDS))
+def test_first_screen_of_every_kind(kinds, kind, tmp_path):
+    """In Chromium: the title is the folder's name, the subtitle has no "?", the status word
+    leads, and the first figure is drawn on the first screen (1200 x 800): blanking that one
+    image changes the screenshot."""
+    if _chromium() is None:
+        pytest.skip("headless Chromium not found (install chromium to run the browser test)")
+    folder, doc, _ = kinds[kind]
+    dom = subprocess.run(
+        _chromium_command(folder / "report.html", tmp_path, "--dump-dom"),
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stdout
+    page = _Page()
+    page.feed(dom)
+    assert [d for tag, d in page.text if tag == "h1"] == [folder.name]
+    assert "?" not in next(d for tag, d in page.text if tag == "p")
+    assert next(d for tag, d in page.text if tag == "span") == doc["status"]
+    pixels, requests = _render(folder / "report.html", tmp_path, size=(1200, 800), mode="RGB")
+    assert requests == [] and pixels.shape == (800, 1200, 3)
+    raw = (folder / "report.html").read_text(encoding="utf-8")
+    start = raw.index('<img src="') + len('<img src="')
+    blank = tmp_path / "blank.html"
+    blank.write_text(raw[:start] + raw[raw.index('"', start) :], encoding="utf-8")
+    without, _ = _render(blank, tmp_path, size=(1200, 800), mode="RGB")
+    # the figure's axes, curves and text; an image that did not load draws the same as none
+    assert np.mean(np.abs(pixels - without).sum(axis=-1) > 40) > 0.005
