@@ -113,7 +113,11 @@ def test_run_writes_reproducible_results(capsys, tmp_path):
     # refuses a non-empty folder, then --force
     code, _, err = run_cli(capsys, "run", *NO_MEDIA, "--out", str(out))
     assert code == 2 and "--force" in err
+    (out / "notes.txt").write_text("an old file")
     assert run_cli(capsys, "run", *NO_MEDIA, "--out", str(out), "--force")[0] == 0
+    # a forced write replaces the folder whole: the old file is gone, nothing staged is left
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "scenario.toml", "trajectory.csv"]
+    assert not list(tmp_path.glob(".dipcontrol-*"))
 
 
 def test_run_json_and_flags(capsys, tmp_path):
@@ -516,3 +520,33 @@ def test_swingup_refuses_bad_plant_and_rig_flags_before_planning(tmp_path, capsy
     err = capsys.readouterr().err
     assert err.startswith("error: ") and needle in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_shared_option_groups_are_declared_once_and_every_writer_has_them():
+    """--out/--force/--json, the rig effects and the limits live in cli/common.py only."""
+    from dipcontrol.cli import build_parser
+
+    folder = Path(__file__).parents[1] / "src" / "dipcontrol" / "cli"
+    for flag in ('"--out"', '"--force"', '"--u-max"', '"--x-max"'):
+        holders = [p.name for p in folder.glob("*.py") if flag in p.read_text(encoding="utf-8")]
+        assert holders == ["common.py"], (flag, holders)
+    sub = build_parser()._subparsers._group_actions[0].choices
+    for command in ("run", "swingup", "tune", "analyze", "compare"):
+        dests = {a.dest for a in sub[command]._actions}
+        assert {"out", "force", "json"} <= dests, command
+    assert {"sample_time", "noise_std", "delay"} <= {a.dest for a in sub["swingup"]._actions}
+    assert {"sample_time", "noise_std", "delay"} <= {a.dest for a in sub["analyze"]._actions}
+    assert sub["analyze"].parse_args(["roa"]).delay == 0.0  # analyze's default, kept
+
+
+@pytest.mark.slow
+def test_swingup_report_is_titled_with_its_folder(capsys, tmp_path):
+    """The swing-up report: the folder's name, the resolved options, the plan and the catch."""
+    out = tmp_path / "swing-report"
+    args = ["swingup", "--preset", "uniform-rods", "--T", "1.8", "--N", "40", "--starts", "1"]
+    code, _text, _ = run_cli(capsys, *args, "--no-animation", "--out", str(out))
+    html = (out / "report.html").read_text()
+    assert code == 0 and "<h1>swing-report</h1>" in html and ".dipcontrol-" not in html
+    assert "nonlinear plant, tracker tvlqr, from down-down" in html and "?" not in html.split("</p>")[0]
+    assert "No signal metrics" not in html and "plan T" in html and "caught at" in html
+    assert json.loads((out / "metrics.json").read_text())["kind"] == "swingup"

@@ -324,6 +324,8 @@ def test_cli_json_files_and_round_trip(tune_cli, capsys, tmp_path, paper_linear)
     assert sorted(p.name for p in out_dir.iterdir()) == [
         "convergence.png",
         "history.csv",
+        "inputs.toml",
+        "report.html",
         "result.json",
         "tuned.toml",
     ]
