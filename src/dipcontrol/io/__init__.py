@@ -2,5 +2,5 @@
 
 - :mod:`.scenario` -- :class:`Scenario`, one run in TOML;
 - :mod:`.controller_spec` -- the ``[controller]`` table, read and written;
-- :mod:`.results` -- the results folder: staged, then moved in place whole.
+- :mod:`.results` -- :func:`write_results`, the one writer of every results folder (all or nothing).
 """

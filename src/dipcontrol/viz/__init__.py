@@ -2,7 +2,8 @@
 
 - :mod:`.plots` -- states, control, energy, overlays, convergence, ROA, Monte Carlo, fronts;
 - :mod:`.animation` -- :class:`Animator` (GIF, MP4, inline HTML) and :func:`animate`;
-- :mod:`.report` -- :func:`build_report`, one HTML page per results folder.
+- :mod:`.report` -- :func:`build_report`, one HTML page per results folder of any kind
+  (:mod:`.report_kinds` the pages but the run's, :mod:`.sections` and :mod:`.html` their parts).
 """
 
 from dipcontrol.lazy import lazy_exports
