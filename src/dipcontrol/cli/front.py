@@ -13,15 +13,16 @@ from typing import Any
 
 import numpy as np
 
-from dipcontrol.cli.common import command_line, dumps, params_from_args, plant_flags
+from dipcontrol.cli.common import dumps, plant_flags
 from dipcontrol.errors import ConfigError
 from dipcontrol.io.results import default_out_dir
 from dipcontrol.tuning.pareto import FRONT_OBJECTIVES, FrontProgress, ParetoResult
 from dipcontrol.workflows.front import DEFAULT_OBJECTIVES, run_front
 
 
-def run(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None) -> int:
-    """The handler of ``tune --method nsga2``; ``progress`` is called with FrontProgress."""
+def run(args: argparse.Namespace, progress: Any, search: dict[str, Any]) -> int:
+    """The handler of ``tune --method nsga2``; ``progress`` is called with FrontProgress and
+    ``search`` holds the options it shares with GA/PSO (the plant, the output, the search box)."""
     if args.objective is not None:
         raise ConfigError("--objective goes with --method pso|ga; nsga2 takes --objectives A,B")
     if args.requirements or args.tol is not None:
@@ -33,23 +34,10 @@ def run(args: argparse.Namespace, progress: Any, tilts: np.ndarray | None) -> in
             args.out or default_out_dir("tune-nsga2"),
             objectives=args.objectives or DEFAULT_OBJECTIVES,
             pick=args.pick,
-            params=params_from_args(args),
             plant_flags=plant_flags(args),
-            force=args.force,
-            command=command_line(args),
             progress=progress,
-            population=args.population,
-            generations=args.generations,
-            seed=args.seed,
-            space=args.space,
-            scaling=args.scaling,
-            lower=args.lb,
-            upper=args.ub,
-            u_max=args.u_max,
-            t_final=args.t_final,
-            tilts=tilts,
             max_points=args.max_points,
-            time_limit=args.time_limit,
+            **search,
         )
     finally:
         progress.close()

@@ -217,39 +217,40 @@ class _ProgressLog:
 
 def run(args: argparse.Namespace) -> int:
     roa = args.method in FRONT_METHODS or args.objective == "roa"
-    tilts = roa_tilts(args.tilt_max, args.tilt_step, roa)
+    search = {
+        "params": params_from_args(args),
+        "force": args.force,
+        "command": command_line(args),
+        "population": args.population,
+        "generations": args.generations,
+        "seed": args.seed,
+        "space": args.space,
+        "scaling": args.scaling,
+        "lower": args.lb,
+        "upper": args.ub,
+        "u_max": args.u_max,
+        "t_final": args.t_final,
+        "time_limit": args.time_limit,
+        "tilts": roa_tilts(args.tilt_max, args.tilt_step, roa),
+    }
     if args.method in FRONT_METHODS:
         from dipcontrol.cli import front
 
-        return front.run(args, _ProgressLog(), tilts)
+        return front.run(args, _ProgressLog(), search)
     for flag in ("objectives", "max_points"):
         if getattr(args, flag) is not None:
             raise ConfigError(f"--{flag.replace('_', '-')} goes with --method nsga2")
-    params = params_from_args(args)
     bar = _ProgressLog()
     try:
         done = run_tune(
             args.out or default_out_dir(f"tune-{args.method}"),
             method=args.method,
-            params=params,
-            force=args.force,
-            command=command_line(args),
             progress=bar,
-            population=args.population,
-            generations=args.generations,
-            seed=args.seed,
             plant=args.plant,
             objective=args.objective or "j_optim",
-            u_max=args.u_max,
-            space=args.space,
-            time_limit=args.time_limit,
             tol=args.tol,
-            scaling=args.scaling,
-            lower=args.lb,
-            upper=args.ub,
             requirements=args.requirements,
-            t_final=args.t_final,
-            tilts=tilts,
+            **search,
         )
     finally:
         bar.close()
