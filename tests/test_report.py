@@ -310,6 +310,14 @@ def test_every_report_is_self_contained_and_titled_with_its_folder(kinds):
 
 
 @pytest.mark.slow
+def test_dipcontrol_report_rebuilds_every_kind_the_same(kinds):
+    """The report built in the staging folder is the one ``dipcontrol report`` builds later."""
+    for kind, (folder, _, _) in kinds.items():
+        first = (folder / "report.html").read_text(encoding="utf-8")
+        assert build_report(folder).read_text(encoding="utf-8") == first, kind
+
+
+@pytest.mark.slow
 def test_swingup_report_shows_the_plan_the_catch_and_the_states(kinds):
     folder, doc, page = kinds["swingup"]
     text = page.all_text()

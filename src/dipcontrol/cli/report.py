@@ -1,4 +1,4 @@
-"""``dipcontrol report RUN_DIR``: rebuild report.html from a run folder's files (no simulation)."""
+"""``dipcontrol report RUN_DIR``: rebuild report.html from a results folder's files (no simulation)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,14 @@ import argparse
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "report",
-        help="rebuild report.html of a run folder",
-        description="Write RUN_DIR/report.html from the files of a run folder "
-        "(metrics.json, scenario.toml, trajectory.csv, plots, "
-        "animation.gif) without simulating again.",
+        help="rebuild report.html of a results folder",
+        description="Write RUN_DIR/report.html from the files of a results folder of any kind "
+        "(run, swingup, tune, front, analysis: its metrics.json or result.json, the resolved "
+        "inputs, trajectory.csv, plots, animation.gif) without simulating again.",
     )
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by dipcontrol run")
+    p.add_argument(
+        "run_dir", metavar="RUN_DIR", help="a folder written by dipcontrol run, swingup, tune or analyze"
+    )
     p.set_defaults(handler=run)
 
 

@@ -178,7 +178,11 @@ def staged_folder(out_dir: str | Path) -> Iterator[Path]:
         yield tmp
         if out_dir.exists():
             old = Path(tempfile.mkdtemp(prefix=".dipcontrol-old-", dir=out_dir.parent))
-            os.replace(out_dir, old)  # an empty directory is replaced by a rename
+            try:
+                os.replace(out_dir, old)  # an empty directory is replaced by a rename
+            except BaseException:
+                old.rmdir()
+                raise
             try:
                 os.rename(tmp, out_dir)
             except BaseException:

@@ -60,7 +60,9 @@ def read_document(folder: Path) -> dict[str, Any]:
     if not path.is_file() and (folder / "result.json").is_file():
         path = folder / "result.json"
     if not path.is_file():
-        raise DipcontrolError(f"{folder} has no metrics.json; give the folder a `dipcontrol run` wrote")
+        raise DipcontrolError(
+            f"{folder} has no metrics.json or result.json; give a folder that a dipcontrol command wrote"
+        )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
