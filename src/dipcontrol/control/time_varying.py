@@ -21,26 +21,55 @@ from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 @dataclass(frozen=True, eq=False, init=False)
 class TimeVaryingFeedback:
-    """``u = u_ff(t) - K(t) (x - x_ref(t))``: an affine feedback given as tables on a time grid.
+    """An affine feedback ``u = u_ff(t) - K(t) (x - x_ref(t))`` given as tables on a time grid.
 
     The form of a tracked plan (a swing-up and its TVLQR); a constant ``StateFeedback`` is the
-    one-knot case (``from_state_feedback``). Between knots every table is interpolated
-    linearly, ``v(t) = (1 - w) v[i] + w v[i + 1]`` with ``w = (t - t[i]) / (t[i + 1] - t[i])``
-    for ``t[i] <= t < t[i + 1]``; before ``t[0]`` and from ``t[-1]`` on the end values hold,
-    so after the plan the law is the constant feedback of its last knot (the hand-off).
-    The batch kernel (:mod:`dipcontrol.sim.batch`) evaluates the same formula.
+    one-knot case (``from_state_feedback``). The batch kernel (:mod:`dipcontrol.sim.batch`)
+    evaluates the same formula.
 
     Parameters
     ----------
-    t : (m,) strictly increasing knot times, s (m >= 1)
-    K : (m, 1, 6) or (m, 6) gains, N per state unit
-    u_ff : (m,) feed-forward forces, N
-    x_ref : (m, 6) reference states
-    sample_time : controller period, s (zero-order hold), None for continuous
-    name : label
+    t : array_like, shape (m,)
+        Strictly increasing, finite knot times (s), m >= 1.
+    K : array_like, shape (m, 1, 6) or (m, 6)
+        Gains, one per knot (N per state unit).
+    u_ff : array_like, shape (m,), or float
+        Feed-forward forces, one per knot (N); a scalar is shared.
+    x_ref : array_like, shape (m, 6) or (6,)
+        Reference states, one per knot; a single state is shared.
+    sample_time : float, optional
+        Controller period (s), applied with a zero-order hold; None (default) for a
+        continuous-time law.
+    name : str, optional
+        A label, default ``"time-varying"``.
 
-    Attributes ``t``, ``K`` (m, 1, 6), ``u_ff`` (m,), ``x_plan`` (m, 6) are read-only arrays;
-    ``x_ref`` (6,) and ``u_eq`` are the end values (the contract's set-point).
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        The knot times (s), read-only.
+    K : ndarray, shape (m, 1, 6)
+        The gains, read-only.
+    u_ff : ndarray, shape (m,)
+        The feed-forward forces (N), read-only.
+    x_plan : ndarray, shape (m, 6)
+        The reference states, read-only.
+    sample_time : float or None
+        The controller period (s).
+    name : str
+        The label.
+
+    Raises
+    ------
+    DesignError
+        When a table is not finite, has the wrong shape, or ``t`` is not strictly increasing.
+
+    Notes
+    -----
+    Between knots every table is interpolated linearly,
+    ``v(t) = (1 - w) v[i] + w v[i + 1]`` with ``w = (t - t[i]) / (t[i + 1] - t[i])`` for
+    ``t[i] <= t < t[i + 1]``; before ``t[0]`` and from ``t[-1]`` on the end values hold, so after
+    the plan the law is the constant feedback of its last knot (the hand-off). ``x_ref`` (6,) and
+    ``u_eq`` are the end values (the contract's set-point).
     """
 
     t: np.ndarray
@@ -101,10 +130,12 @@ class TimeVaryingFeedback:
 
     @property
     def u_eq(self) -> float:
+        """The feed-forward force (N) of the last knot."""
         return float(self.u_ff[-1])
 
     @property
     def weights(self) -> None:
+        """None: a table of gains has no design weights."""
         return None
 
     def knot(self, t: float) -> tuple[int, float]:
@@ -136,10 +167,24 @@ class TimeVaryingFeedback:
         return float(u) if np.ndim(u) == 0 else u
 
     def with_setpoint(self, x_ref: Any) -> TimeVaryingFeedback:
-        """The same law with the whole reference shifted to end at ``x_ref`` (6,).
+        """The same law with the whole reference shifted to end at ``x_ref``.
 
-        Only shifts the plant allows are accepted: the cart position, and whole turns of either
-        angle; any other change would ask the plan to track states it was not made for.
+        Parameters
+        ----------
+        x_ref : array_like, shape (6,)
+            The new end set-point.
+
+        Returns
+        -------
+        TimeVaryingFeedback
+            The shifted law; gains and feed-forward unchanged.
+
+        Raises
+        ------
+        DesignError
+            When the shift is not one the plant allows: only the cart position and whole turns of
+            either angle may change; any other change would ask the plan to track states it was not
+            made for.
         """
         target = np.array(x_ref, dtype=float)
         if target.shape != (6,) or not np.all(np.isfinite(target)):
@@ -180,8 +225,18 @@ class TimeVaryingFeedback:
 class OpenLoop:
     """A force that ignores the state: ``u = force`` (N), or ``u = force(t)`` for a schedule.
 
-    The controller of passive runs (``OpenLoop()`` applies 0 N) and of replayed open-loop
-    plans; ``x_ref`` (6,) only names the set-point the run's metrics measure against.
+    The controller of passive runs (``OpenLoop()`` applies 0 N) and of replayed open-loop plans.
+
+    Parameters
+    ----------
+    force : float or callable, optional
+        The constant force (N), default 0, or a schedule ``force(t)`` of time ``t`` (s) in N.
+    x_ref : ndarray, shape (6,), optional
+        The set-point the run's metrics measure against (default zeros); the force ignores it.
+    name : str, optional
+        A label, default ``"open-loop"``.
+    sample_time : float, optional
+        Period (s) at which the force is sampled and held; None (default): continuous.
     """
 
     force: float | Callable[[float], float] = 0.0
@@ -193,17 +248,21 @@ class OpenLoop:
 
     @property
     def u_eq(self) -> float:
+        """0.0: an open loop has no feed-forward at the set-point."""
         return 0.0
 
     @property
     def weights(self) -> None:
+        """None: an open loop has no design weights."""
         return None
 
     def __call__(self, t: float, x: np.ndarray) -> float | np.ndarray:
+        """Force (N) at time ``t`` (s): a float for a state (6,), an array (N,) for states (N, 6)."""
         u = float(self.force(t)) if callable(self.force) else float(self.force)
         return u if np.ndim(x) == 1 else np.full(len(x), u)
 
     def with_setpoint(self, x_ref: Any) -> OpenLoop:
+        """The same force with another set-point ``x_ref`` (6,) for the metrics."""
         return OpenLoop(self.force, np.array(x_ref, dtype=float), self.name, self.sample_time)
 
     def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
@@ -215,5 +274,6 @@ class OpenLoop:
         return None
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: type, name, force (N, or ``"schedule"``) and sample time."""
         force = "schedule" if callable(self.force) else float(self.force)
         return {"type": "open-loop", "name": self.name, "force": force, "sample_time": self.sample_time}

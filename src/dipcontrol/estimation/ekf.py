@@ -64,15 +64,33 @@ class ExtendedKalmanFilter:
 
     Parameters
     ----------
-    params : the plant the filter models
-    V : (3, 3) or (3,) covariance of one measurement of [x, theta1, theta2] (m^2, rad^2, rad^2)
-    dt : sample period, s
-    W : (6, 6) or (6,) process-noise intensity, state^2 / s (default :data:`DEFAULT_W`)
-    P0 : (6, 6) or (6,) covariance of the initial estimate (default ``V`` on the positions,
-        1e-4 on the velocities)
+    params : Params
+        The plant the filter models.
+    V : array_like, shape (3, 3) or (3,)
+        Covariance of one measurement of ``[x, theta1, theta2]`` (m^2, rad^2, rad^2); a vector is
+        the diagonal.
+    dt : float
+        Sample period (s), > 0.
+    W : array_like, shape (6, 6) or (6,), optional
+        Process-noise intensity (state^2 / s); default :data:`DEFAULT_W`.
+    P0 : array_like, shape (6, 6) or (6,), optional
+        Covariance of the initial estimate; default ``V`` on the positions, 1e-4 on the
+        velocities.
 
-    Attributes ``params``, ``W``, ``V``, ``P0``, ``sample_time``; ``P`` (6, 6) is the current
-    covariance of a started copy (``P0`` for the designed object).
+    Attributes
+    ----------
+    params : Params
+        The modelled plant.
+    W : ndarray, shape (6, 6)
+        Process-noise intensity (state^2 / s).
+    V : ndarray, shape (3, 3)
+        Measurement covariance (m^2, rad^2, rad^2).
+    P0 : ndarray, shape (6, 6)
+        Covariance of the initial estimate.
+    sample_time : float
+        The period ``dt`` (s).
+    P : ndarray, shape (6, 6)
+        The current covariance of a started copy (``P0`` for the designed object).
     """
 
     KIND = "extended-kalman"

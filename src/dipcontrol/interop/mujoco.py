@@ -367,17 +367,29 @@ def params_from_model(
 
     Parameters
     ----------
-    model : a compiled ``mujoco.MjModel``
-    cart : name of the cart body; default the body of the model's one slide joint
-    links : names of the bodies of links 1 and 2 (e.g. Gymnasium's ``("pole", "pole2")``);
-        default the hinge body on the cart and the hinge body on that one
-    tip : name of the site at the tip of link 2 (gives L2); default ``"tip"`` or link 2's only site
+    model : mujoco.MjModel
+        A compiled model.
+    cart : str, optional
+        Name of the cart body; default the body of the model's one slide joint.
+    links : tuple of (str, str), optional
+        Names of the bodies of links 1 and 2 (e.g. Gymnasium's ``("pole", "pole2")``); default
+        the hinge body on the cart and the hinge body on that one.
+    tip : str, optional
+        Name of the site at the tip of link 2 (gives ``L2``); default ``"tip"`` or link 2's only
+        site.
 
-    Masses are the bodies' masses (kg), ``l1, l2`` the heights of the centres of mass above their
-    hinges and ``L1`` of hinge 2 above hinge 1 at ``qpos = 0`` (m), ``J1, J2`` the inertias about
-    the pitch axis through each centre of mass (kg m^2), ``g = -gravity_z`` (m/s^2), and
-    ``b0, b1, b2`` the joint damping (N s/m, N m s/rad). A failed assumption is a one-line
-    ConfigError that names it.
+    Returns
+    -------
+    Params
+        The masses are the bodies' masses (kg), ``l1, l2`` the heights of the centres of mass
+        above their hinges and ``L1`` that of hinge 2 above hinge 1 at ``qpos = 0`` (m),
+        ``J1, J2`` the inertias about the pitch axis through each centre of mass (kg m^2),
+        ``g = -gravity_z`` (m/s^2), and ``b0, b1, b2`` the joint damping (N s/m, N m s/rad).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the assumption about the model that fails.
     """
     return _inspect(model, cart, links, tip)[0]
 
@@ -483,19 +495,41 @@ def simulate(
 
     Parameters
     ----------
-    plant : Params (simulated as :func:`to_mjcf` of them) or a compiled MjModel that passes
-        :func:`params_from_model` (its own options and limits kept, its integrator set to RK4)
-    controller, x0, t_final, options, keywords : as :func:`dipcontrol.simulate`; of the
-        :class:`~dipcontrol.sim.options.SimOptions`, the integrator's (``method``, ``dt``,
-        ``rtol``, ``atol``) do not apply, and ``effects`` must be inactive
-    timestep : MuJoCo's step (s); a sampled controller's period is split into whole steps
+    plant : Params or mujoco.MjModel
+        Params (simulated as :func:`to_mjcf` of them), or a compiled model that passes
+        :func:`params_from_model` (its own options and limits kept, its integrator set to RK4).
+    controller : Controller
+        A state-feedback controller (``estimator is None``), as for :func:`dipcontrol.simulate`.
+    x0 : array_like, shape (6,)
+        Initial state, as for :func:`dipcontrol.simulate`.
+    t_final : float
+        End time (s).
+    options : SimOptions, optional
+        As for :func:`dipcontrol.simulate`; the integrator's options (``method``, ``dt``,
+        ``rtol``, ``atol``) do not apply, and ``effects`` must be inactive.
+    timestep : float, optional
+        MuJoCo's step (s); a sampled controller's period is split into whole steps.
+    **keywords
+        :class:`~dipcontrol.sim.options.SimOptions` fields, each replacing that field of
+        ``options``.
 
+    Returns
+    -------
+    Trajectory
+        The run; its terminal events and status are those of :func:`dipcontrol.simulate`.
+
+    Raises
+    ------
+    ConfigError
+        When ``effects`` are active, or the controller has an estimator (an output-feedback
+        controller such as LQG needs the fixed-step loop of :func:`dipcontrol.simulate`).
+
+    Notes
+    -----
     The force, saturated, is applied to the slide joint as ``qfrc_applied``: a sampled law's is
     computed from MuJoCo's state at each sample and held (zero-order hold); a continuous law is
     evaluated at every stage of MuJoCo's RK4 step (through ``mjcb_control``, set for the run and
-    cleared after it). The cost integrals use the trapezoid rule on the steps. The terminal events
-    and the status are those of :func:`dipcontrol.simulate`. An output-feedback controller (LQG)
-    needs the fixed-step loop of :func:`dipcontrol.simulate`.
+    cleared after it). The cost integrals use the trapezoid rule on the steps.
     """
     mujoco = _mujoco()
     require_controller(controller)

@@ -307,21 +307,54 @@ def plan_swingup(
 
     Parameters
     ----------
-    params : the plant (default the habib-ayankoso preset)
-    x0 : start state (6,) or equilibrium name (default "down-down")
-    x_goal : end state at rest (6,) or name (default "upright"); velocities must be 0
-    u_max : force limit, N;  x_max : track half-length, m (None: no track limit)
-    T : plan duration, s; None: the shortest feasible (continuation, then bisection to ``t_tol``)
-    T_bounds : (shortest T considered, the easy horizon every start is first solved at), s
-    t_step : step of the continuation in T from the easy horizon down, s
-    N : collocation intervals;  starts : initial guesses per winding;  seed : their seed
-    windings : (k1, k2) to use only these whole turns (default: all candidates)
-    u_margin : force kept for feedback, N (default 10 % of u_max)
-    x_margin : track kept for feedback, m (default 0.05 m, at most a fifth of x_max)
-    xdot_max : optional cart speed limit, m/s
-    tol, max_iter : IPOPT tolerance (on the scaled constraints) and iteration limit
+    params : Params, optional
+        The plant; default ``Params()`` (the habib-ayankoso preset).
+    x0 : array_like, shape (6,), or str, optional
+        Start state, or an equilibrium name; default ``"down-down"``.
+    x_goal : array_like, shape (6,), or str, optional
+        End state at rest (its velocities must be 0), or a name; default ``"upright"``.
+    u_max : float, optional
+        Force limit (N), default 20.
+    x_max : float or None, optional
+        Track half-length (m), default 0.5; None: no track limit.
+    T : float or None, optional
+        Plan duration (s); None (default): the shortest feasible, found by continuation, then
+        bisection to ``t_tol``.
+    N : int, optional
+        Collocation intervals, default 60.
+    starts : int, optional
+        Initial guesses per winding, default 3.
+    seed : int, optional
+        Seed of the initial guesses, default 0.
+    windings : tuple of (int, int), optional
+        ``(k1, k2)``: use only these whole turns of the links; default all candidates.
+    u_margin : float, optional
+        Force kept for feedback (N); default 10 % of ``u_max``.
+    x_margin : float, optional
+        Track kept for feedback (m); default 0.05 m, at most a fifth of ``x_max``.
+    xdot_max : float, optional
+        Cart speed limit (m/s); default none.
+    T_bounds : tuple of (float, float), optional
+        The shortest ``T`` considered and the easy horizon every start is first solved at (s);
+        default (0.8, 3.0).
+    t_step : float, optional
+        Step of the continuation in ``T`` from the easy horizon down (s), default 0.2.
+    t_tol : float, optional
+        Tolerance of the bisection on ``T`` (s), default 0.01.
+    tol : float, optional
+        IPOPT tolerance on the scaled constraints, default 1e-8.
+    max_iter : int, optional
+        IPOPT iteration limit, default 300.
 
-    Raises PlanningError (one line naming the limit) when no start converges.
+    Returns
+    -------
+    Plan
+        The converged plan.
+
+    Raises
+    ------
+    PlanningError
+        One line naming the limit, when an input is out of range or no start converges.
     """
     params = params if params is not None else Params()
     x0v, xgv = named_state(x0, "start state x0"), named_state(x_goal, "goal state x_goal")

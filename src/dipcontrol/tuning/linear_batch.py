@@ -57,11 +57,15 @@ class CareBatch:
 
     Attributes
     ----------
-    S : (n, nx, nx) solution of ``A^T S + S A - S B R^-1 B^T S + Q = 0``
-    K : (n, nu, nx) optimal gain ``R^-1 B^T S`` (u = -K x, u in N for the DIP)
-    poles : (n, nx) complex closed-loop poles of ``A - B K`` (1/s), sorted by real part: the
-        stable eigenvalues of the Hamiltonian
-    ok : (n,) True where the candidate is well posed and solved; other rows are NaN
+    S : ndarray, shape (n, nx, nx)
+        Solution of ``A^T S + S A - S B R^-1 B^T S + Q = 0``.
+    K : ndarray, shape (n, nu, nx)
+        Optimal gain ``R^-1 B^T S`` (``u = -K x``; u in N for the DIP).
+    poles : ndarray of complex, shape (n, nx)
+        Closed-loop poles of ``A - B K`` (1/s), sorted by real part: the stable eigenvalues of
+        the Hamiltonian.
+    ok : ndarray of bool, shape (n,)
+        True where the candidate is well posed and solved; other rows are NaN.
     """
 
     S: NDArray[np.float64]
@@ -137,16 +141,32 @@ def care_batch(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> CareBa
 
     Parameters
     ----------
-    A : (nx, nx) state matrix (1/s), shared by the batch
-    B : (nx, nu) input matrix, shared by the batch
-    Q : (n, nx, nx) state weights, or (n, nx) meaning diagonal ones. A single full matrix
-        must be passed as ``Q[None]`` (an (nx, nx) array is read as nx diagonals).
-    R : (n, nu, nu) input weights, (n, nu) diagonal ones, or (n,) when nu = 1
+    A : array_like, shape (nx, nx)
+        State matrix (1/s), shared by the batch.
+    B : array_like, shape (nx, nu)
+        Input matrix, shared by the batch.
+    Q : array_like, shape (n, nx, nx) or (n, nx)
+        State weights, or their diagonals. A single full matrix must be passed as ``Q[None]``
+        (an (nx, nx) array is read as nx diagonals).
+    R : array_like, shape (n, nu, nu), (n, nu) or (n,)
+        Input weights, their diagonals, or (when nu = 1) scalars.
 
+    Returns
+    -------
+    CareBatch
+        The solutions, gains and poles, with ``ok`` per candidate.
+
+    Raises
+    ------
+    DipcontrolError
+        On malformed shapes.
+
+    Notes
+    -----
     Only the symmetric parts of Q and R enter the cost, so they are symmetrised. Candidates
     with non-finite weights, R not positive definite, or no stabilising solution (Hamiltonian
-    eigenvalues on the imaginary axis, singular U1, residual or closed loop not certified)
-    get ``ok=False`` and NaN rows; they never raise. Malformed shapes raise.
+    eigenvalues on the imaginary axis, singular U1, residual or closed loop not certified) get
+    ``ok=False`` and NaN rows; they never raise.
     """
     A, B = _plant(A, B)
     nx, nu = B.shape
@@ -204,16 +224,18 @@ def lyapunov_batch(Acl: ArrayLike, P: ArrayLike) -> NDArray[np.float64]:
 
     Parameters
     ----------
-    Acl : (n, nx, nx) matrices (1/s)
-    P : (nx, nx) shared or (n, nx, nx) right-hand sides
-
-    P is symmetrised (X is then symmetric); the integrals only see the symmetric part.
+    Acl : array_like, shape (n, nx, nx)
+        Matrices (1/s).
+    P : array_like, shape (nx, nx) or (n, nx, nx)
+        Right-hand sides, shared or one per row; symmetrised (X is then symmetric; the
+        integrals only see the symmetric part).
 
     Returns
     -------
-    X : (n, nx, nx). NaN rows where the inputs are not finite or LAPACK finds the equation
-    singular (``λi + λj = 0`` for two poles); near-singular rows are as accurate as their
-    conditioning allows.
+    X : ndarray, shape (n, nx, nx)
+        The solutions. NaN rows where the inputs are not finite or LAPACK finds the equation
+        singular (``λi + λj = 0`` for two poles); near-singular rows are as accurate as their
+        conditioning allows.
     """
     Acl = _matrix_batch(Acl)
     n, nx = Acl.shape[:2]
@@ -225,19 +247,25 @@ def lyapunov_batch(Acl: ArrayLike, P: ArrayLike) -> NDArray[np.float64]:
 def quadratic_integrals(Acl: ArrayLike, z0: ArrayLike, P: ArrayLike) -> QuadraticIntegrals:
     """Closed-form ``∫ z'Pz dt`` and ``∫ t z'Pz dt`` over [0, inf) for ``z' = Acl z``.
 
-    ``I0 = z0'X z0`` and ``I1 = z0'Y z0`` with ``Acl^T X + X Acl + P = 0`` and
-    ``Acl^T Y + Y Acl + X = 0``.
-
     Parameters
     ----------
-    Acl : (n, nx, nx) closed-loop matrices (1/s)
-    z0 : (nx,) shared or (n, nx) initial states
-    P : (nx, nx) shared or (n, nx, nx) weights (symmetrised)
+    Acl : array_like, shape (n, nx, nx)
+        Closed-loop matrices (1/s).
+    z0 : array_like, shape (nx,) or (n, nx)
+        Initial states, shared or one per row.
+    P : array_like, shape (nx, nx) or (n, nx, nx)
+        Weights, shared or one per row (symmetrised).
 
     Returns
     -------
-    QuadraticIntegrals with i0, i1 : (n,). +inf where Acl is not Hurwitz (divergence,
-    whatever z0), NaN where Acl is not finite.
+    QuadraticIntegrals
+        ``i0``, ``i1``, each of shape (n,): +inf where Acl is not Hurwitz (divergence, whatever
+        z0), NaN where Acl is not finite.
+
+    Notes
+    -----
+    ``I0 = z0'X z0`` and ``I1 = z0'Y z0`` with ``Acl^T X + X Acl + P = 0`` and
+    ``Acl^T Y + Y Acl + X = 0``.
     """
     Acl = _matrix_batch(Acl)
     n, nx = Acl.shape[:2]
@@ -265,18 +293,28 @@ def j_optim_terms(
 
     Parameters
     ----------
-    A : (nx, nx), B : (nx, nu) plant, shared by the batch
-    K : (n, nu, nx) gains (``CareBatch.K``)
-    R : (n, nu, nu), (n, nu) diagonal or (n,) for nu = 1 input weights
-    z0 : (nx,) or (n, nx) initial error state (SI units, rad)
-    error_weight : (nx, nx) or (n, nx, nx) E with ``e^2 = z'Ez``; the paper's is
-        ``diag(1, 0, 1, 0, 1, 0)`` (cart error, theta1, theta2)
-    poles : (n, nx) poles of ``A - B K`` when known (``CareBatch.poles``), else computed
-        here; they decide only which rows converge (+inf otherwise)
+    A : array_like, shape (nx, nx)
+        State matrix (1/s), shared by the batch.
+    B : array_like, shape (nx, nu)
+        Input matrix, shared by the batch.
+    K : array_like, shape (n, nu, nx)
+        Gains (``CareBatch.K``).
+    R : array_like, shape (n, nu, nu), (n, nu) or (n,)
+        Input weights, their diagonals, or (when nu = 1) scalars.
+    z0 : array_like, shape (nx,) or (n, nx)
+        Initial error state (SI units, rad).
+    error_weight : array_like, shape (nx, nx) or (n, nx, nx)
+        ``E`` with ``e^2 = z'Ez``; the paper's is ``diag(1, 0, 1, 0, 1, 0)`` (cart error, theta1,
+        theta2).
+    poles : array_like, shape (n, nx), optional
+        Poles of ``A - B K`` when known (``CareBatch.poles``), else computed here; they decide
+        only which rows converge (+inf otherwise).
+
     Returns
     -------
-    JOptimTerms with effort ``1/2 ∫ u'Ru dt`` and itse ``∫ t e^2 dt``, each (n,);
-    +inf where the closed loop is not Hurwitz, NaN where K is not finite.
+    JOptimTerms
+        ``effort = 1/2 ∫ u'Ru dt`` and ``itse = ∫ t e^2 dt``, each of shape (n,): +inf where the
+        closed loop is not Hurwitz, NaN where K is not finite.
     """
     Acl, K, R = _closed_loop(A, B, K, R)
     n, nx = Acl.shape[:2]

@@ -2,35 +2,10 @@
 
 The one objective layer of :mod:`dipcontrol.tuning`: the single-objective search
 (:mod:`.search`) minimises one :class:`Objective`, and the Pareto front (:mod:`.pareto`)
-picks several named terms of the same evaluation (:meth:`Objective.run_gains`).
-
-A candidate is a diagonal ``Q`` (6 entries) and a scalar ``R``; its gain ``K`` comes from
-:func:`~dipcontrol.tuning.linear_batch.care_batch` on the upright linearisation. The run it
-is scored on starts from the paper's ``PAPER_X0`` with the cart set-point
-``x_ref = [0.1, 0, 0, 0, 0, 0]``, error ``z = x - x_ref``. Objectives (``OBJECTIVES``):
-
-``j_optim``   paper eq. (30): ``1/2 int R u^2 dt + int t e^2 dt``,
-              ``e^2 = z[0]^2 + z[2]^2 + z[4]^2`` (cart error, theta1, theta2)
-``itse``      the second term of eq. (30) alone
-``quadratic`` ``int (z'Qz + R u^2) dt``, which for the candidate's own LQR gain is
-              ``z(0)' S z(0)`` (twice the paper's ``J_lqr``, eq. (28))
-``settling``  the settling time: the last time any of cart error, theta1, theta2 is outside
-              its band (:func:`dipcontrol.sim.outcome.settling_bands`), s
-``roa``       nonlinear plant, ``u_max`` required: minus the largest equal tilt
-              ``theta1_0 = theta2_0`` (deg) recovered under the force limit
-              (:func:`max_recovered_tilt`), subject to settling within
-              ``3 s - ROA_SETTLING_MARGIN`` from the paper's initial state
-
-Plants (``PLANTS``): ``linear``, exact and infinite-horizon (closed forms; the settling time
-and peaks from the exact sampled response, :func:`linear_response`); ``nonlinear``,
-:func:`dipcontrol.sim.batch.simulate_batch` (RK4, ``dt`` = 1 ms, force saturated at ``u_max``).
-
-Constraints and failures become one finite number any optimiser can rank
-(``Scores.value``): the objective if feasible, ``INFEASIBLE + violation`` (the sum of
-relative excesses over Table II's settling < 3 s and ``|theta_i| <= 20 deg`` with
-``requirements``, and over ``u_max`` on the linear plant) if not, ``FAILED`` for a candidate
-without a design or whose run fell or diverged. Measurements and the reasons behind these
-choices: ``docs/design/tuning.md``.
+picks several named terms of the same evaluation (:meth:`Objective.run_gains`). The
+objectives, plants and the ranking of infeasible candidates are defined in the Notes of
+:class:`Objective`; measurements and the reasons behind these choices are in
+``docs/design/tuning.md``.
 """
 
 from __future__ import annotations
@@ -159,19 +134,65 @@ class Objective:
 
     Parameters
     ----------
-    name : one of OBJECTIVES;  plant : "linear" | "nonlinear"; None (default): "nonlinear"
-        for ``roa`` (which needs it), "linear" otherwise
-    params : physical parameters (default: the paper's)
-    u_max : force limit, N (linear: constraint; nonlinear: saturation); None for none
-        (``roa`` requires one)
-    requirements : add Table II (settling < 3 s, |angle| <= 20 deg) as constraints
-    x0 : (6,) initial state, x_ref : (6,) set-point (default: the paper's)
-    t_final : horizon of every time-domain evaluation, s;  dt : RK4 step of the nonlinear
-        plant and sample step of the linear response, s
-    tilts : (m,) increasing equal tilts > 0 that ``roa`` tries, rad (None: ``ROA_TILTS``)
-    bisections : batched bisections of ``roa``'s bracket on ``tilts`` (0 .. 50)
+    name : str, optional
+        One of ``OBJECTIVES``; default ``"j_optim"``.
+    plant : {"linear", "nonlinear"} or None, optional
+        The plant the candidates are scored on. None (default): ``"nonlinear"`` for ``roa``
+        (which needs it), ``"linear"`` otherwise.
+    params : Params, optional
+        The plant's physical parameters; default ``Params()`` (the paper's).
+    u_max : float, optional
+        Force limit (N): a constraint on the linear plant, a saturation on the nonlinear one;
+        None: none (``roa`` requires one).
+    requirements : bool, optional
+        Add Table II (settling < 3 s, ``|angle| <= 20 deg``) as constraints.
+    x0 : ndarray, shape (6,), optional
+        Initial state; default the paper's.
+    x_ref : ndarray, shape (6,), optional
+        Set-point; default the paper's.
+    t_final : float, optional
+        Horizon of every time-domain evaluation (s); default 10.
+    dt : float, optional
+        RK4 step of the nonlinear plant and sample step of the linear response (s); default 1e-3.
+    tilts : ndarray, shape (m,), optional
+        Increasing equal tilts > 0 that ``roa`` tries (rad); None: ``ROA_TILTS``.
+    bisections : int, optional
+        Batched bisections of ``roa``'s bracket on ``tilts``, 0 to 50.
 
-    Attribute ``linear`` is the upright linearisation on which every gain is designed.
+    Attributes
+    ----------
+    linear : LinearModel
+        The upright linearisation on which every gain is designed.
+
+    Notes
+    -----
+    A candidate is a diagonal ``Q`` (6 entries) and a scalar ``R``; its gain ``K`` comes from
+    :func:`~dipcontrol.tuning.linear_batch.care_batch` on the upright linearisation. The run it
+    is scored on starts from the paper's ``PAPER_X0`` with the cart set-point
+    ``x_ref = [0.1, 0, 0, 0, 0, 0]``, error ``z = x - x_ref``. The objectives (``OBJECTIVES``):
+
+    - ``j_optim``: paper eq. (30), ``1/2 int R u^2 dt + int t e^2 dt`` with
+      ``e^2 = z[0]^2 + z[2]^2 + z[4]^2`` (cart error, theta1, theta2).
+    - ``itse``: the second term of eq. (30) alone.
+    - ``quadratic``: ``int (z'Qz + R u^2) dt``, which for the candidate's own LQR gain is
+      ``z(0)' S z(0)`` (twice the paper's ``J_lqr``, eq. (28)).
+    - ``settling``: the settling time (s), the last time any of cart error, theta1, theta2 is
+      outside its band (:func:`dipcontrol.sim.outcome.settling_bands`).
+    - ``roa``: on the nonlinear plant, ``u_max`` required: minus the largest equal tilt
+      ``theta1_0 = theta2_0`` (deg) recovered under the force limit
+      (:func:`max_recovered_tilt`), subject to settling within ``3 s - ROA_SETTLING_MARGIN``
+      from the paper's initial state.
+
+    The plants (``PLANTS``): ``linear``, exact and infinite-horizon (closed forms; the settling
+    time and peaks from the exact sampled response, :func:`linear_response`); ``nonlinear``,
+    :func:`dipcontrol.sim.batch.simulate_batch` (RK4 at step ``dt``, force saturated at
+    ``u_max``).
+
+    Constraints and failures become one finite number any optimiser can rank
+    (``Scores.value``): the objective if feasible; ``INFEASIBLE + violation`` if not (the sum
+    of relative excesses over Table II's settling < 3 s and ``|theta_i| <= 20 deg`` with
+    ``requirements``, and over ``u_max`` on the linear plant); ``FAILED`` for a candidate
+    without a design or whose run fell or diverged.
     """
 
     name: str = "j_optim"
@@ -433,14 +454,32 @@ def equal_tilt_recovery(
     u_max: float | None,
     settle_tol: float | None = None,
 ) -> NDArray[np.bool_]:
-    """Which equal tilts each gain recovers to ``x = 0``: (n, m) bool.
+    """Which equal tilts each gain recovers to ``x = 0``.
 
     Parameters
     ----------
-    params : plant;  K : (n, 6) or (n, 1, 6) gains;  tilts : (m,) ``theta1_0 = theta2_0``, rad
-    t_final : horizon, s;  dt : RK4 step, s;  u_max : saturation, N (None: none)
-    settle_tol : passed to :func:`~dipcontrol.sim.batch.simulate_batch` (stop settled rows early)
+    params : Params
+        The plant.
+    K : array_like, shape (n, 6) or (n, 1, 6)
+        Gains.
+    tilts : array_like, shape (m,)
+        Equal initial tilts ``theta1_0 = theta2_0`` (rad).
+    t_final : float
+        Horizon (s).
+    dt : float
+        RK4 step (s).
+    u_max : float or None
+        Saturation (N); None: none.
+    settle_tol : float, optional
+        Passed to :func:`~dipcontrol.sim.batch.simulate_batch` (stop settled rows early).
 
+    Returns
+    -------
+    ndarray of bool, shape (n, m)
+        True where gain i recovers tilt j.
+
+    Notes
+    -----
     One ``simulate_batch`` call of ``n * m`` rows from rest at ``[0, 0, a, 0, a, 0]``; success
     by :func:`dipcontrol.sim.outcome.recovered` at ``t_final``.
     """

@@ -109,15 +109,19 @@ def parse_objectives(objectives: str | Sequence[str]) -> tuple[str, ...]:
 
 @dataclass(frozen=True, eq=False)
 class FrontScores:
-    """Scores of n candidates for the objectives of a :class:`FrontObjectives`.
+    """Scores of n candidates for the k objectives of a :class:`FrontObjectives`.
 
     Attributes
     ----------
-    values : (n, k) objectives in their units (NaN where infeasible)
-    F : (n, k) what is minimised: ``sense * values`` (``UNSCORED`` where infeasible)
-    violation : (n,) constraint value G, 0 when feasible (see the module docstring)
-    K : (n, 1, 6) gains (NaN rows where the CARE failed)
-    status : (n,) "ok", "no_design" or the batch status of the failed run ("fell", ...)
+    values, F : ndarray, shape (n, k)
+        The objectives in their units (NaN where infeasible), and what is minimised,
+        ``sense * values`` (``UNSCORED`` where infeasible).
+    violation : ndarray, shape (n,)
+        The constraint value G, 0 when feasible (see :class:`FrontObjectives`).
+    K : ndarray, shape (n, 1, 6)
+        The gains (NaN rows where the CARE failed).
+    status : ndarray of str, shape (n,)
+        ``"ok"``, ``"no_design"`` or the batch status of the failed run (``"fell"``, ...).
     """
 
     values: NDArray[np.float64]
@@ -128,6 +132,7 @@ class FrontScores:
 
     @property
     def feasible(self) -> NDArray[np.bool_]:
+        """(n,) bool: True where the candidate is feasible (``violation == 0``)."""
         return self.violation == 0
 
 
@@ -135,18 +140,21 @@ class FrontScores:
 class FrontObjectives:
     """The batched multi-objective score: ``FrontObjectives(names, evaluation)(Q, R) -> FrontScores``.
 
+    A candidate without a stabilising CARE solution, or whose run falls (``|theta| > 90 deg``),
+    leaves the track or diverges, is infeasible: its constraint value ``G > 0`` (3 for no design,
+    ``1 + (1 - t_end / t_final)`` for a run that failed at ``t_end``) ranks it, and its objective
+    entries are the placeholder ``UNSCORED``.
+
     Parameters
     ----------
-    objectives : names of FRONT_OBJECTIVES (at least two)
-    evaluation : the run whose terms the objectives are: an :class:`~.objectives.Objective`
+    objectives : tuple of str
+        Names of ``FRONT_OBJECTIVES``, at least two.
+    evaluation : Objective, optional
+        The run whose terms the objectives are: an :class:`~dipcontrol.tuning.objectives.Objective`
         on the nonlinear plant with a settling band (name ``settling`` or ``roa``) and without
-        ``requirements``; its ``u_max`` saturates the force (``roa`` needs one), its ``tilts``
-        and ``bisections`` measure ``roa``. Default: the paper's plant, no force limit.
-
-    A candidate without a stabilising CARE solution, or whose run falls (``|theta| > 90 deg``),
-    leaves the track or diverges, is infeasible: its constraint value ``G > 0`` (3 for no
-    design, ``1 + (1 - t_end / t_final)`` for a run that failed at ``t_end``) ranks it, and its
-    objective entries are the placeholder ``UNSCORED``.
+        ``requirements`` (else ConfigError); its ``u_max`` saturates the force (``roa`` needs
+        one), its ``tilts`` and ``bisections`` measure ``roa``. Default: the paper's plant, no
+        force limit.
     """
 
     objectives: tuple[str, ...]
@@ -165,6 +173,7 @@ class FrontObjectives:
 
     @property
     def specs(self) -> list[FrontObjective]:
+        """The :class:`FrontObjective` of each name in ``objectives``, in order."""
         return [FRONT_OBJECTIVES[n] for n in self.objectives]
 
     def __call__(self, Q: ArrayLike, R: ArrayLike) -> FrontScores:
@@ -234,20 +243,30 @@ class FrontProgress:
 
 @dataclass(frozen=True, eq=False)
 class ParetoResult(SearchRun):
-    """The front found by :func:`pareto_front` (SI units, angles in deg).
+    """The front found by :func:`pareto_front` (SI units, angles in deg); also a :class:`SearchRun`.
 
     Attributes
     ----------
-    objectives : names;  method, seed, space, scaling, u_max, params : what was run
-    Q : (m, 6) diagonals, R : (m,), K : (m, 1, 6) of the m front points, sorted by the first
-        objective;  values : (m, k) their objectives in the units of FRONT_OBJECTIVES
-    roa_search : (m,) the search's batch ROA (deg) of each point when ``roa`` was re-measured
-        exactly (``values`` holds the exact one), else None
-    designs : preset name -> its scores on the same definitions and how it compares (see
-        :meth:`to_dict`)
-    evaluations, generations, seconds (the search alone), check_seconds (designs, exact ROA),
-    stop_reason ("generations" | "time_limit");  history : (g, 3) generation, evaluations,
-    front size;  seeded : names of the designs put into the initial population
+    objectives, method, seed, space, scaling, u_max, t_final
+        What was run (the arguments of :func:`pareto_front`).
+    Q, R, K : ndarray
+        The m front points, sorted by the first objective: Q diagonals (m, 6), input weights
+        (m,) and LQR gains (m, 1, 6).
+    values : ndarray, shape (m, k)
+        Their objectives in the units of ``FRONT_OBJECTIVES``.
+    roa_search : ndarray, shape (m,), or None
+        The search's batch ROA (deg) of each point when ``roa`` was re-measured exactly
+        (``values`` holds the exact one), else None.
+    designs : dict
+        Preset name to its scores on the same definitions and how it compares (:meth:`to_dict`).
+    seeded, dropped
+        The names of the designs put into the initial population; the number of points dropped
+        from the front after the exact ROA re-measurement.
+
+    Notes
+    -----
+    ``stop_reason`` is ``"generations"`` or ``"time_limit"``; ``history`` (g, 3) holds the
+    generation, the evaluations and the front size.
     """
 
     objectives: tuple[str, ...]
@@ -268,10 +287,12 @@ class ParetoResult(SearchRun):
 
     @property
     def size(self) -> int:
+        """The number m of front points."""
         return len(self.R)
 
     @property
     def columns(self) -> list[str]:
+        """The CSV column of each objective, in order."""
         return [FRONT_OBJECTIVES[n].column for n in self.objectives]
 
     def pick(self, spec: str) -> int:
@@ -427,22 +448,39 @@ def pareto_front(
 ) -> ParetoResult:
     """NSGA-II search of the Pareto front of LQR weights on the nonlinear plant.
 
+    The arguments from ``lower`` on are keyword only; bad input raises ConfigError.
+
     Parameters
     ----------
-    objectives : two or more of FRONT_OBJECTIVES, "settling,peak_force" or a sequence
-    population : candidates per generation (>= 4);  generations : at most this many (>= 1)
-    seed : seed of pymoo's generator and of the initial population
-    space, scaling, lower, upper : the search space, as :class:`~.search.SearchSpace`
-    u_max : force limit, N (saturation; ``roa`` requires it);  params : plant (default the
-        paper's);  t_final : horizon, s;  dt : RK4 step, s
-    tilts : (m,) equal tilts of ``roa``, rad;  bisections : its batched bisections
-    seed_designs : put the paper's LQR designs that lie in the space into the first population
-    max_points : the front is thinned to about this many points by crowding distance (None:
-        ``population``), keeping for every placed design a point at least as good as it
-    time_limit : stop after this many s of search;  progress : called after every generation
+    objectives : str or sequence of str, optional
+        Two or more of ``FRONT_OBJECTIVES``, as a sequence or comma-separated; default
+        ``("settling", "peak_force")``.
+    population, generations, seed : int, optional
+        Candidates per generation (>= 4, default 100); at most this many generations (>= 1,
+        default 50); the seed of pymoo's generator and of the initial population (default 0).
+    space, scaling, lower, upper : optional
+        The search space, as :class:`~dipcontrol.tuning.search.SearchSpace`.
+    u_max : float, optional
+        Force limit (N), a saturation; ``roa`` requires it.
+    params : Params, optional
+        The plant; default ``Params()`` (the paper's).
+    t_final, dt : float, optional
+        Horizon and RK4 step (s); default 10 and 1e-3.
+    tilts, bisections : optional
+        The equal tilts (m,) of ``roa`` (rad) and its batched bisections.
+    seed_designs : bool, optional
+        Put the paper's LQR designs that lie in the space into the first population (default).
+    max_points : int, optional
+        Thin the front to about this many points by crowding distance (None: ``population``),
+        keeping for every placed design a point at least as good as it.
+    time_limit, progress : optional
+        Stop after this many seconds of search; a callable called with a :class:`FrontProgress`
+        after every generation.
 
-    Returns the :class:`ParetoResult`; its designs entry places every controller preset (the
-    paper's and the course report's) on the same definitions. Raises ConfigError on bad input.
+    Returns
+    -------
+    ParetoResult
+        The front; ``designs`` places every preset (the paper's, the course report's) on it.
     """
     from pymoo.algorithms.moo.nsga2 import NSGA2
 

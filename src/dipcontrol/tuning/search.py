@@ -142,15 +142,23 @@ class Progress:
 
 @dataclass(frozen=True, eq=False)
 class SearchRun:
-    """How a search ran, as :func:`tune` and :func:`~.pareto.pareto_front` report it.
+    """How a search ran, as :func:`tune` and :func:`~dipcontrol.tuning.pareto.pareto_front` report it.
 
     Attributes
     ----------
-    evaluations : candidates scored;  generations : generations run
-    seconds : wall time of the search alone, s;  check_seconds : wall time of the checks of
-        its result that follow it, s
-    stop_reason : the stopping rule that ended it ("generations", "tolerance", "time_limit")
-    history : (generations, c) one row per generation, the search's own columns
+    evaluations : int
+        Candidates scored.
+    generations : int
+        Generations run.
+    seconds : float
+        Wall time of the search alone (s).
+    check_seconds : float
+        Wall time of the checks of its result that follow it (s).
+    stop_reason : str
+        The stopping rule that ended it: ``"generations"``, ``"tolerance"`` or
+        ``"time_limit"``.
+    history : ndarray, shape (generations, c)
+        One row per generation, the search's own columns.
     """
 
     evaluations: int
@@ -178,23 +186,39 @@ class TuneResult(SearchRun):
 
     Attributes
     ----------
-    method, seed, plant, objective, space, scaling : what was run
-    Q : (6,) diagonal of the best Q;  R : best input weight;  K : (1, 6) its LQR gain
-    value : its objective value;  terms : the objective's terms and the measured quantities
-        (``effort``, ``itse``, ``settling_time`` ...) of the best candidate
-    feasible : whether it meets the constraints (Table II / force limit, if requested)
-    evaluations : candidates scored;  generations : generations run
-    seconds : wall time of the search alone, s;  check_seconds : wall time of the checks of
-        the winner that follow it (its re-scoring, :func:`nonlinear_check`, :func:`roa_check`)
-    stop_reason : "generations", "tolerance" or "time_limit"
-    history : (generations, 2) [generation, best score so far] (the objective, or
-        ``INFEASIBLE + violation`` / ``FAILED`` while nothing better was found)
-    nonlinear_status : status of the full nonlinear ``simulate`` (DOP853) of the winner from
-        the paper's initial state;  metrics : ``performance.evaluate`` of that run
-    u_max : force limit used (N) or None
-    roa : objective ``roa`` only (else None): :func:`roa_check` of the winner, the exact
+    method, seed, plant, objective, space, scaling
+        What was run (the arguments of :func:`tune`).
+    Q : ndarray, shape (6,)
+        Diagonal of the best Q.
+    R : float
+        The best input weight.
+    K : ndarray, shape (1, 6)
+        Its LQR gain.
+    value : float
+        Its objective value.
+    terms : dict of str to float
+        The objective's terms and the measured quantities (``effort``, ``itse``,
+        ``settling_time`` ...) of the best candidate.
+    feasible : bool
+        Whether it meets the constraints (Table II / force limit, if requested).
+    nonlinear_status : str
+        Status of the full nonlinear :func:`dipcontrol.simulate` (DOP853) of the winner from the
+        paper's initial state.
+    metrics : dict
+        :func:`dipcontrol.analysis.evaluation.evaluate` of that run.
+    u_max : float or None
+        The force limit used (N).
+    roa : dict or None
+        With objective ``roa`` only: :func:`roa_check` of the winner, the exact
         ``max_equal_tilt_deg`` and settling times, beside ``search_tilt_deg`` (the search's
-        batch RK4 score)
+        batch RK4 score).
+
+    Notes
+    -----
+    ``check_seconds`` covers the winner's re-scoring, :func:`nonlinear_check` and
+    :func:`roa_check`; ``history`` has shape (generations, 2): the generation and the best score
+    so far (the objective, or ``INFEASIBLE + violation`` / ``FAILED`` while nothing better was
+    found).
     """
 
     method: str
@@ -388,29 +412,57 @@ def tune(
     tilts: ArrayLike | None = None,
     bisections: int = ROA_BISECTIONS,
 ) -> TuneResult:
-    """Search the LQR weights that minimise ``objective``, then check the winner on the
-    nonlinear plant.
+    """Search the LQR weights that minimise ``objective``, then check the winner on the nonlinear plant.
+
+    The arguments from ``scaling`` on are keyword only.
 
     Parameters
     ----------
-    method : "pso" | "ga";  population : candidates per generation (>= 2)
-    generations : at most this many (>= 1);  seed : seed of the optimiser's generator
-    plant : "linear" (exact) | "nonlinear" (batch RK4, step ``dt``, over ``t_final`` s);
-        None: "nonlinear" for ``roa``, else "linear"
-    objective : "j_optim" | "itse" | "quadratic" | "settling" | "roa" (see :mod:`.objectives`)
-    u_max : force limit, N (linear plant: constraint; nonlinear: saturation); None: none
-        (``roa`` requires it)
-    space : "paper" | "diagonal";  scaling : "log" (default) | "linear";
-    lower, upper : gene bounds (default Q in [1, 1e4], R in [0.001, 10])
-    time_limit : s of search;  tol : relative improvement over STALL_GENERATIONS to stop
-    progress : called with a :class:`Progress` after every generation
-    requirements : add Table II (settling < 3 s, |angle| <= 20 deg) as constraints
-    params : physical parameters (default the paper's)
-    tilts : (m,) equal tilts of ``roa``, rad (None: ``ROA_TILTS``);  bisections : its
-        batched bisections of the grid bracket (see :class:`~.objectives.Objective`)
+    method : {"pso", "ga"}, optional
+        The optimiser: particle swarm (default) or genetic algorithm.
+    population, generations : int, optional
+        Candidates per generation (>= 2, default 100); at most this many generations (>= 1,
+        default 50).
+    seed : int, optional
+        Seed of the optimiser's generator; default 0.
+    plant : {"linear", "nonlinear"} or None, optional
+        ``"linear"``: exact; ``"nonlinear"``: the batch RK4 at step ``dt`` over ``t_final`` s.
+        None (default): ``"nonlinear"`` for ``roa``, else ``"linear"``.
+    objective : {"j_optim", "itse", "quadratic", "settling", "roa"}, optional
+        What to minimise (see :mod:`dipcontrol.tuning.objectives`); default ``"j_optim"``.
+    u_max : float, optional
+        Force limit (N): a constraint on the linear plant, a saturation on the nonlinear one;
+        None: none (``roa`` requires it).
+    space, scaling : str, optional
+        The Q entries searched, ``"paper"`` (default) or ``"diagonal"``; the scaling of the
+        genes, ``"log"`` (default) or ``"linear"``.
+    time_limit, tol : float, optional
+        Seconds of search at most (None: no limit); stop when the relative improvement over
+        ``STALL_GENERATIONS`` generations is below ``tol``.
+    progress : callable, optional
+        Called with a :class:`Progress` after every generation.
+    lower, upper : array_like, optional
+        Gene bounds; default Q in [1, 1e4], R in [0.001, 10].
+    requirements : bool, optional
+        Add Table II (settling < 3 s, ``|angle| <= 20 deg``) as constraints.
+    params : Params, optional
+        The plant; default ``Params()`` (the paper's).
+    t_final, dt : float, optional
+        Simulated time and step of the nonlinear plant (s); default 10 and 1e-3.
+    tilts : array_like, shape (m,), optional
+        The equal tilts of ``roa`` (rad), None: ``ROA_TILTS``; ``bisections``: its batched
+        bisections of the grid bracket (see :class:`~dipcontrol.tuning.objectives.Objective`).
 
-    With ``roa`` the winner is also checked exactly (:func:`roa_check`, ``TuneResult.roa``).
-    Raises ConfigError (one line) on bad input; candidates that fail never raise.
+    Returns
+    -------
+    TuneResult
+        The winner and its checks; with ``roa`` the winner is also checked exactly
+        (:func:`roa_check`, ``TuneResult.roa``).
+
+    Raises
+    ------
+    ConfigError
+        One line, on bad input; candidates that fail never raise.
     """
     if method not in METHODS:
         raise ConfigError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")

@@ -122,13 +122,15 @@ def plot_states(traj: Trajectory) -> Figure:
 
     Parameters
     ----------
-    traj : the run (samples after a first non-finite state are dropped)
+    traj : Trajectory
+        The run; samples after a first non-finite state are dropped.
 
     Returns
     -------
-    Figure with three axes (cart, theta1, theta2); the settling time is the vertical line with
-    gid ``"settling-time"`` (at ``signal_metrics(traj)[name]["settling_time"]``), its band the
-    span with gid ``"settling-band"``.
+    Figure
+        Three axes (cart, theta1, theta2); the settling time is the vertical line with gid
+        ``"settling-time"`` (at ``signal_metrics(traj)[name]["settling_time"]``), its band the
+        span with gid ``"settling-band"``.
     """
     table = finite_table(traj)
     fig = new_figure(7.0, 7.0)
@@ -235,8 +237,20 @@ def overlay(trajs: Mapping[str, Trajectory], signal: str = "cart") -> Figure:
 
     Parameters
     ----------
-    trajs : label -> Trajectory, at least one
-    signal : "cart" (m), "theta1", "theta2" (deg) or "u" (N)
+    trajs : mapping of str to Trajectory
+        Label to run, at least one.
+    signal : {"cart", "theta1", "theta2", "u"}, optional
+        The signal: cart position (m), an angle (deg) or the force (N); default ``"cart"``.
+
+    Returns
+    -------
+    Figure
+        One axis, one line per label.
+
+    Raises
+    ------
+    DipcontrolError
+        On an unknown signal or an empty mapping.
     """
     allowed = ("cart", "theta1", "theta2", "u")
     if signal not in allowed:
@@ -272,12 +286,18 @@ def _curves(history: Mapping[str, Any] | Any) -> dict[str, np.ndarray]:
 def plot_convergence(history: Mapping[str, Any] | Any) -> Figure:
     """Best objective per generation (generation 1 first) of one or several optimisers.
 
-    Parameters
-    ----------
-    history : name -> (n_gen,) array, a (n_gen,) array, or a (n_runs, n_gen) array
-
     The objective axis is logarithmic when every value is positive and they span more than two
     decades.
+
+    Parameters
+    ----------
+    history : mapping of str to ndarray, or ndarray
+        Name to a (n_gen,) array, a (n_gen,) array, or a (n_runs, n_gen) array.
+
+    Returns
+    -------
+    Figure
+        One axis, one curve per optimiser.
     """
     curves = _curves(history)
     fig = new_figure(7.0, 3.6)
@@ -341,17 +361,28 @@ def write_plots(
     dpi: int = 100,
     plant: DoublePendulumCart | None = None,
 ) -> list[Path]:
-    """Write ``states``, ``velocities``, ``control`` and, for a passive run, ``energy`` plots
-    (and ``solve_time`` for a controller that records its solve times, the NMPC).
+    """Write the ``states``, ``velocities``, ``control`` plots of a run, and more where they apply.
+
+    The energy plot is written when :func:`is_passive` holds and a plant is known; the
+    ``solve_time`` plot for a controller that records its solve times (the NMPC).
 
     Parameters
     ----------
-    traj : the run
-    out_dir : folder for the files (created)
-    formats : "png" and/or "svg";  dpi : raster resolution (dots per inch)
-    plant : geometry and masses for the energy plot; default rebuilt from ``traj.inputs["params"]``
+    traj : Trajectory
+        The run.
+    out_dir : str or Path
+        Folder for the files (created).
+    formats : sequence of {"png", "svg"}, optional
+        File formats; default ``("png",)``.
+    dpi : int, optional
+        Raster resolution (dots per inch); default 100.
+    plant : DoublePendulumCart, optional
+        Geometry and masses for the energy plot; default rebuilt from ``traj.inputs["params"]``.
 
-    The energy plot is written when :func:`is_passive` holds and a plant is known.
+    Returns
+    -------
+    list of Path
+        The files written.
     """
     out = Path(out_dir)
     figures = {
@@ -464,15 +495,31 @@ def plot_pareto(
 ) -> Figure:
     """Pairwise scatter of a Pareto front, with named designs placed on the same axes.
 
+    One panel per pair of objectives (k (k - 1) / 2 panels).
+
     Parameters
     ----------
-    front : (m, k) objective values of the front points, k >= 2, in the units of ``labels``
-    labels : (k,) axis labels with units
-    designs : name -> (k,) values of other designs (e.g. the paper's), drawn as labelled
-        crosses; a design with a non-finite value (it fell) is listed in the title instead
-    picked : row of ``front`` to mark (the point written to tuned.toml), or None
+    front : array_like, shape (m, k)
+        Objective values of the front points, k >= 2, in the units of ``labels``.
+    labels : sequence of str, length k
+        Axis labels with units.
+    designs : mapping of str to array_like, shape (k,), optional
+        Values of other designs (e.g. the paper's), drawn as labelled crosses; a design with a
+        non-finite value (it fell) is listed in the title instead.
+    picked : int, optional
+        Row of ``front`` to mark (the point written to tuned.toml).
+    title : str, optional
+        Figure title; default ``"Pareto front"``.
 
-    One panel per pair of objectives (k (k - 1) / 2 panels).
+    Returns
+    -------
+    Figure
+        The panels.
+
+    Raises
+    ------
+    DipcontrolError
+        When ``front`` is not (m, k) with k = ``len(labels)`` >= 2 and m >= 1.
     """
     F = np.asarray(front, dtype=float)
     if F.ndim != 2 or F.shape[1] < 2 or F.shape[1] != len(labels) or len(F) == 0:

@@ -80,46 +80,83 @@ def simulate_batch(
 
     Parameters
     ----------
-    params : one :class:`Params`, or (n, 13) rows of ``Params.as_tuple()`` values
-    K : (6,) shared gain or (n, 6) per row (also (n, 1, 6), as from a batched CARE); None
-        with ``feedback``
-    x0 : (6,) or (n, 6) initial states
-    t_final : end time, s, > 0
-    dt : RK4 step and zero-order-hold period, s, > 0 (the largest step with ``sample_time``)
-    x_ref : (6,) or (n, 6) set-point, default zeros
-    u_max : saturation ``|u| <= u_max``, N (None: none)
-    x_max : track limit ``|x| <= x_max``, m (None: none)
-    fall_angle : a row falls when ``|theta1|`` or ``|theta2|`` exceeds it, rad (inf: never)
-    error_weight : (6,) diagonal of ``W`` >= 0 in ``itse``
-    q_diag, r : (6,) or (n, 6), and scalar or (n,): weights >= 0 of ``quadratic``
-    band : (6,) bands >= 0 on ``|e_i|`` for ``last_outside`` (inf: component not tracked)
-    settle_tol : stop a row once ``max |e_i|`` and ``max |velocity|`` are below it (None: never)
+    params : Params or ndarray, shape (n, 13)
+        One plant, or rows of ``Params.as_tuple()`` values, one plant per row.
+    K : ndarray, shape (6,), (n, 6) or (n, 1, 6), or None
+        A shared gain or one per row (the (n, 1, 6) form is that of a batched CARE); None with
+        ``feedback``.
+    x0 : ndarray, shape (6,) or (n, 6)
+        Initial states.
+    t_final : float
+        End time (s), > 0.
+    dt : float, optional
+        RK4 step and zero-order-hold period (s), > 0, default 1e-3; with ``sample_time``, the
+        largest step.
+    x_ref : ndarray, shape (6,) or (n, 6), optional
+        Set-point; default zeros.
+    u_max : float, optional
+        Saturation ``|u| <= u_max`` (N); None: none.
+    x_max : float, optional
+        Track limit ``|x| <= x_max`` (m); None: none.
+    fall_angle : float, optional
+        A row falls when ``|theta1|`` or ``|theta2|`` exceeds it (rad); default pi/2, inf: never.
+    error_weight : array_like, shape (6,), optional
+        Diagonal of ``W`` >= 0 in ``itse``; default ``(1, 0, 1, 0, 1, 0)``.
+    q_diag : ndarray, shape (6,) or (n, 6), optional
+        State weights >= 0 of ``quadratic``.
+    r : float or ndarray, shape (n,), optional
+        Force weight >= 0 of ``quadratic``. With neither ``q_diag`` nor ``r``, ``quadratic`` is
+        NaN.
+    band : ndarray, shape (6,), optional
+        Bands >= 0 on ``|e_i|`` for ``last_outside`` (inf: component not tracked); without it
+        ``last_outside`` is NaN.
+    settle_tol : float, optional
+        Stop a row once ``max |e_i|`` and ``max |velocity|`` are below it; None: never.
+    u_eq : float or ndarray, shape (n,), optional
+        Keyword only. Feed-forward force of the constant law (N); default 0.
+    feedback : TimeVaryingFeedback, optional
+        Keyword only. A law shared by every row, ``u = u_ff(t) - K(t) (x - x_ref(t))``, evaluated
+        at each controller sample as its ``__call__`` does, instead of ``K``, ``x_ref`` and
+        ``u_eq`` (which must then be None). The errors of ``itse``, ``quadratic``, ``band`` and
+        ``settle_tol`` are measured from its end set-point ``feedback.x_ref``; its
+        ``sample_time`` is the default period.
+    sample_time : float, optional
+        Keyword only, a rig effect. Controller period ``Ts`` (s), > 0; None: ``dt``.
+    delay : float or ndarray, shape (n,), optional
+        Keyword only, a rig effect. Computation delay (s), >= 0 and < ``t_final``; default 0.
+    actuator_tau : float or ndarray, shape (n,), optional
+        Keyword only, a rig effect. Time constant of the actuator lag (s), >= 0; 0 (default):
+        none.
+    noise : ndarray, shape (n, n_samples, 3), optional
+        Keyword only, a rig effect. Pre-drawn noise on ``[x, theta1, theta2]`` (m, rad, rad),
+        one row per controller sample, ``n_samples = ceil(n_steps / n_sub)``.
+    noise_std : ndarray, shape (3,) or (n, 3), optional
+        Keyword only, a rig effect. Standard deviations (m, rad, rad) to draw the noise from,
+        instead of ``noise``, as :class:`dipcontrol.sim.rig.RigEffects` does.
+    seeds : int or ndarray, shape (n,), optional
+        Keyword only. Whole-number seeds of the noise drawn from ``noise_std``.
+    counts_per_rev : int or ndarray, shape (n,), optional
+        Keyword only, a rig effect. Angle encoder counts per revolution; 0 or None: exact.
+    cart_resolution : float or ndarray, shape (n,), optional
+        Keyword only, a rig effect. Cart encoder resolution (m); 0 or None: exact.
 
-    The law (keyword only):
+    Returns
+    -------
+    BatchResult
+        One row per closed loop.
 
-    u_eq : scalar or (n,) feed-forward force of the constant law, N (default 0)
-    feedback : a :class:`~dipcontrol.control.time_varying.TimeVaryingFeedback` shared by every row,
-        ``u = u_ff(t) - K(t) (x - x_ref(t))`` evaluated at each controller sample as its
-        ``__call__`` does, instead of ``K``, ``x_ref`` and ``u_eq`` (which must then be None).
-        The errors of ``itse``, ``quadratic``, ``band`` and ``settle_tol`` are measured from
-        its end set-point ``feedback.x_ref``; its ``sample_time`` is the default period.
+    Raises
+    ------
+    ConfigError
+        When an input is malformed, or the batch is beyond the bounds on memory and work, before
+        anything large is allocated.
 
-    Rig effects (keyword only; ``docs/design/batch-kernel.md``, "Rig effects", gives the conventions):
-
-    sample_time : controller period ``Ts``, s, > 0 (None: ``dt``)
-    delay : scalar or (n,) computation delay, s, >= 0 and < ``t_final``
-    actuator_tau : scalar or (n,) time constant of the actuator lag, s, >= 0 (0: none)
-    noise : (n, n_samples, 3) pre-drawn noise on [x, theta1, theta2] (m, rad, rad), one row per
-        controller sample, ``n_samples = ceil(n_steps / n_sub)``; or
-    noise_std, seeds : (3,) or (n, 3) standard deviations (m, rad, rad) and a scalar or (n,)
-        whole-number seeds to draw it from, as :class:`dipcontrol.sim.rig.RigEffects` does
-    counts_per_rev : scalar or (n,) angle encoder counts per revolution (0 or None: exact)
-    cart_resolution : scalar or (n,) cart encoder resolution, m (0 or None: exact)
-
-    The batch size n is the common row count of params, K, x0, x_ref, u_eq, q_diag, r and the
-    rig effects (an input with one row is shared). ``docs/design/batch-kernel.md`` gives the
-    integration and stopping rules and the bounds on memory and work; inputs beyond them raise
-    :class:`~dipcontrol.errors.ConfigError` before anything large is allocated.
+    Notes
+    -----
+    The batch size n is the common row count of ``params``, ``K``, ``x0``, ``x_ref``, ``u_eq``,
+    ``q_diag``, ``r`` and the rig effects (an input with one row is shared).
+    ``docs/design/batch-kernel.md`` gives the conventions of the rig effects ("Rig effects"), the
+    integration and stopping rules, and the bounds on memory and work.
     """
     law = law_inputs(K, x_ref, u_eq, feedback, sample_time)
     per_row = row_inputs(params, x0, law, q_diag, r, delay, actuator_tau, counts_per_rev, cart_resolution)
