@@ -1,60 +1,9 @@
 """Step-response metrics of sampled signals: MATLAB's ``stepinfo`` (both definitions) and more.
 
-``step_info`` is MATLAB's ``stepinfo`` for a sampled response ``y(t)``, in both of MATLAB's
-definitions. It is hand-written because python-control's ``step_info`` (``control/timeresp.py``)
-reads every time off a sample index (no interpolation), measures everything from ``y = 0``
-and has one settling definition (error band ``ST * |yfinal|``). On a pendulum angle decaying
-from 5 deg to 0 it returns nonsense (``yfinal=0`` is falsy, so it silently uses ``y[-1]``;
-rise time 0, overshoot in the thousands of percent), and on a response that never reaches the
-upper rise level it raises IndexError instead of returning NaN.
-
-Definitions, side by side (``b`` is the baseline, ``d = yfinal - b``, ``s = sign(d)``,
-``e(t) = |y(t) - yfinal|``, ``ST`` = ``settling_threshold``, ``lo, hi`` = ``rise_limits``)::
-
-                   classic (yinit=None)               r2021b (yinit given)
-                   MATLAB R2010 - R2021a              MATLAB R2021b and later
-    baseline b     y[0]                               yinit
-    yfinal         y[-1] unless given                 y[-1] unless given
-    RiseTime       t(first y reaches b + hi d)        same, with b = yinit
-                   - t(first y reaches b + lo d)
-    SettlingTime   first time after which             first time after which
-                   e <= ST * max(e)                   e <= ST * |yfinal - yinit|
-    TransientTime  = SettlingTime                     the classic band: e <= ST * max(e)
-    SettlingMin/   min / max of y from the first      same
-      SettlingMax  sample at or past b + hi d
-    Overshoot      100 max(0, max s (y - yfinal)) / |d|      same, with b = yinit
-    Undershoot     100 max(0, max s (b - y)) / |d|           same, with b = yinit
-    Peak/PeakTime  max |y| and the time of its first sample  same
-
-Sources: MathWorks' ``stepinfo`` pages (R2021a: settling is "the error |y(t) - yfinal| falls
-below 2 % of the peak value of e(t)", rise is "10 % to 90 % of the steady-state response",
-SettlingMin/Max are taken "once the response has risen", i.e. past the upper rise limit;
-R2021b+: characteristics "relative to yinit and yfinal", settling "stays below 2 % of
-|yinit - yfinal|", TransientTime the former settling time, Peak "peak absolute value of y(t)").
-
-Choices made where MATLAB's text leaves room:
-
-- Classic baseline ``y[0]``. MATLAB R2021a words rise time and overshoot relative to 0 and
-  ``yfinal`` (responses of models start at 0); ``y[0]`` coincides with that for such
-  responses and makes a signal decaying from a non-zero start meaningful: its rise time is
-  the time to go from 10 % to 90 % of the way from ``y[0]`` towards ``yfinal``.
-  Overshoot and undershoot are percentages of ``|yfinal - b|`` (MATLAB R2021a: "relative to
-  yfinal", the same number when ``b = 0``).
-- Crossing times (rise levels, band exit) are interpolated linearly between samples;
-  ``Peak``, ``PeakTime``, ``SettlingMin`` and ``SettlingMax`` are sample values.
-- The band is closed: ``e == tol`` counts as inside. A signal that never leaves the band is
-  settled at ``t[0]``.
-
-What is NaN, and why:
-
-- ``rise_time`` (and ``settling_min``, ``settling_max``): the response never reaches
-  ``b + hi d`` (it has not risen), or ``d == 0`` (no step to rise through).
-- ``settling_time`` / ``transient_time``: the last sample is outside the band, i.e. the
-  record ends unsettled (diverging, offset, or a sustained oscillation caught away from the
-  target). On finite data an undamped oscillation that happens to end while passing through
-  the band cannot be told from a response that settles just before the record ends; give
-  ``yfinal`` (the known target) rather than relying on ``y[-1]`` for such records.
-- ``overshoot``, ``undershoot``: ``d == 0`` (a percentage of a zero step).
+:func:`step_info` (its result, :class:`StepInfo`) gives the step-response characteristics of a
+sampled response in MATLAB's classic and R2021b definitions; :func:`steady_state_error` and
+:func:`max_abs` measure the end and the peak of a record. Why ``step_info`` is hand-written,
+MATLAB's sources and the choices made where they leave room: ``docs/design/metrics.md``.
 """
 
 from __future__ import annotations
@@ -81,18 +30,24 @@ _MATLAB_NAMES: dict[str, str] = {
 
 @dataclass(frozen=True)
 class StepInfo:
-    """Step-response characteristics of one sampled response (see the module docstring).
+    """Step-response characteristics of one sampled response, as :func:`step_info` returns them.
 
     Attributes
     ----------
-    rise_time, transient_time, settling_time, peak_time : seconds (NaN when undefined)
-    settling_min, settling_max, peak : signal units
-    overshoot, undershoot : percent of ``|yfinal - yinit|``
-    yinit : baseline used (``y[0]`` for the classic definition), signal units
-    yfinal : steady-state value used, signal units
-    definition : ``"classic"`` (MATLAB R2010-R2021a) or ``"r2021b"`` (R2021b and later)
-    settling_band : half-width of the band about ``yfinal`` that ``settling_time`` enters,
-        signal units
+    rise_time, transient_time, settling_time, peak_time : float
+        Times (s); NaN when undefined (see :func:`step_info`).
+    settling_min, settling_max, peak : float
+        Levels, in signal units.
+    overshoot, undershoot : float
+        Percent of ``|yfinal - yinit|``.
+    yinit : float
+        The baseline used (``y[0]`` for the classic definition), signal units.
+    yfinal : float
+        The steady-state value used, signal units.
+    definition : {"classic", "r2021b"}
+        MATLAB R2010-R2021a, or R2021b and later.
+    settling_band : float
+        Half-width of the band about ``yfinal`` that ``settling_time`` enters, signal units.
     """
 
     rise_time: float
@@ -182,25 +137,69 @@ def step_info(
 
     Parameters
     ----------
-    t : (n,) array_like
+    t : array_like, shape (n,)
         Sample times (s), strictly increasing, n >= 2.
-    y : (n,) array_like
+    y : array_like, shape (n,)
         Response samples (signal units), finite.
     yfinal : float, optional
         Steady-state value; default ``y[-1]``.
     yinit : float, optional
-        Value before the step. None selects the classic definition (baseline ``y[0]``);
-        a number selects the R2021b definition relative to ``yinit``.
-    settling_threshold : float
-        Band half-width as a fraction (0 < ST < 1), default 0.02 (2 %).
-    rise_limits : (float, float)
-        Fractions ``lo < hi`` of the way from baseline to ``yfinal``, in [0, 1].
+        Value before the step. None selects the classic definition (baseline ``y[0]``); a
+        number selects the R2021b definition relative to ``yinit``.
+    settling_threshold : float, optional
+        Band half-width as a fraction (0 < ST < 1); default 0.02 (2 %).
+    rise_limits : tuple of (float, float), optional
+        Fractions ``lo < hi`` of the way from baseline to ``yfinal``, in [0, 1]; default
+        (0.1, 0.9).
 
     Returns
     -------
     StepInfo
-        Times in s, levels in signal units, overshoot/undershoot in percent; NaN where the
-        characteristic is undefined (see the module docstring).
+        Times in s, levels in signal units, overshoot and undershoot in percent; NaN where the
+        characteristic is undefined (see Notes).
+
+    Raises
+    ------
+    ValueError
+        When ``t`` or ``y`` is not finite, their lengths differ, there are fewer than 2
+        samples, ``t`` is not strictly increasing, or ``settling_threshold`` or ``rise_limits``
+        is out of range.
+
+    Notes
+    -----
+    The definitions, side by side: ``b`` is the baseline, ``d = yfinal - b``, ``s = sign(d)``,
+    ``e(t) = |y(t) - yfinal|``, ``ST`` = ``settling_threshold``, ``lo, hi`` = ``rise_limits``.
+
+    The columns: classic (``yinit=None``, MATLAB R2010 - R2021a) and r2021b (``yinit`` given,
+    MATLAB R2021b and later).
+
+    | | classic | r2021b |
+    | --- | --- | --- |
+    | baseline ``b`` | ``y[0]`` | ``yinit`` |
+    | ``yfinal`` | ``y[-1]`` unless given | ``y[-1]`` unless given |
+    | RiseTime | t(``y`` first at ``b + hi d``) - t(``y`` first at ``b + lo d``) | same, ``b = yinit`` |
+    | SettlingTime | first time after which ``e <= ST * max(e)`` | same, ``e <= ST * abs(d)`` |
+    | TransientTime | = SettlingTime | the classic band: ``e <= ST * max(e)`` |
+    | SettlingMin, SettlingMax | min, max of ``y`` from the first sample at or past ``b + hi d`` | same |
+    | Overshoot | ``100 max(0, max s (y - yfinal)) / abs(d)`` | same, ``b = yinit`` |
+    | Undershoot | ``100 max(0, max s (b - y)) / abs(d)`` | same, ``b = yinit`` |
+    | Peak, PeakTime | ``max abs(y)`` and the time of its first sample | same |
+
+    Crossing times (rise levels, band exit) are interpolated linearly between samples;
+    ``peak``, ``peak_time``, ``settling_min`` and ``settling_max`` are sample values. The band is
+    closed: ``e == tol`` counts as inside. A signal that never leaves the band is settled at
+    ``t[0]``.
+
+    What is NaN, and why:
+
+    - ``rise_time`` (and ``settling_min``, ``settling_max``): the response never reaches
+      ``b + hi d`` (it has not risen), or ``d == 0`` (no step to rise through).
+    - ``settling_time`` / ``transient_time``: the last sample is outside the band, i.e. the
+      record ends unsettled (diverging, offset, or a sustained oscillation caught away from the
+      target). On finite data an undamped oscillation that happens to end while passing through
+      the band cannot be told from a response that settles just before the record ends; give
+      ``yfinal`` (the known target) rather than relying on ``y[-1]`` for such records.
+    - ``overshoot``, ``undershoot``: ``d == 0`` (a percentage of a zero step).
     """
     t_arr = _as_series("t", t)
     y_arr = _as_series("y", y)
