@@ -1,7 +1,19 @@
 """dipcontrol: model, simulate and balance a double inverted pendulum on a cart.
 
+The short public surface: the model (:class:`DoublePendulumCart`, :class:`Params`,
+:class:`LinearModel`), the controllers (:class:`LQR`, :class:`DLQR`, :class:`PolePlacement`,
+:class:`StateFeedback`, :class:`TimeVaryingFeedback`, the :class:`Controller` contract), the
+simulation (:func:`simulate`, :class:`Trajectory`, :class:`RigEffects`), the step metrics
+(:func:`step_info`, :class:`StepInfo`), the scenario files (:class:`Scenario`) and the errors.
+
 The model layer is imported eagerly (NumPy only); controllers, simulation and metrics are loaded
 on first use, so that ``import dipcontrol`` stays fast.
+
+The subpackages form layers, bottom first: the base modules (``errors``, ``validation``,
+``formats``, ``lazy``, ``blas``); ``model``; ``control`` and ``estimation``; ``sim``;
+``planning``, ``analysis`` and ``tuning``; ``interop``, ``viz`` and ``io``; ``workflows``;
+``cli``. A module imports its own layer and the layers below it, never a layer above
+(``tests/test_architecture.py`` checks it).
 """
 
 from __future__ import annotations

@@ -1,9 +1,18 @@
-"""Command-line interface: ``dipcontrol [--debug] <command> ...`` (thin: parse, call the library, print).
+"""Command-line interface: ``dipcontrol [--debug] <command> ...``.
 
 Each command lives in its own module exposing ``add_parser(subparsers)`` and ``run(args)``;
 :func:`main` parses, stores the argument list it was given on ``args.argv`` (the command that
 ``run`` and ``tune`` record in their files, see :func:`~dipcontrol.cli.common.command_line`)
 and turns every exception into an exit code and at most one line on stderr.
+
+What the command modules do: ``run``, ``compare``, ``tune``, ``analyze`` and ``swingup`` parse
+their flags, call one function of :mod:`dipcontrol.workflows` (which simulates and writes the
+results folder) and print a summary; ``tune`` also draws the search's progress on stderr.
+``linearize`` calls the model (:meth:`~dipcontrol.model.plant.DoublePendulumCart.linearize`,
+or :mod:`dipcontrol.model.symbolic` for the symbolic form) and ``report`` calls
+:func:`dipcontrol.viz.report.build_report` directly: neither has a workflow.
+:mod:`dipcontrol.cli.common` turns the shared option groups into ``Params``, controllers and
+rig effects.
 
 Exit codes
 ----------
@@ -58,6 +67,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``dipcontrol`` argument parser, with one subparser per command of ``COMMANDS``."""
     parser = _Parser(
         prog="dipcontrol",
         description="Model, simulate and balance a double inverted pendulum on a cart.",

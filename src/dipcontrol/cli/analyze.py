@@ -26,6 +26,7 @@ from dipcontrol.workflows.analysis import ANALYSES, NMPC_TILT_TOL_DEG, analysis_
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``analyze`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "analyze",
         help="region of attraction or Monte Carlo robustness",
@@ -73,6 +74,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol analyze`` with the parsed arguments ``args``; return the exit code (0)."""
     params = params_from_args(args)
     compare = None if args.compare is None else [n.strip() for n in args.compare.split(",") if n.strip()]
     limits = (args.u_max, args.x_max)

@@ -15,6 +15,7 @@ from dipcontrol.workflows.compare import compare_paper
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``compare`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "compare",
         help="the paper's Tables III-V side by side with ours",
@@ -46,6 +47,7 @@ def _cell(ours: float | None, paper: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol compare`` with the parsed arguments ``args``; return the exit code (0)."""
     out = (args.out or default_out_dir("compare")) if args.plot else None
     done = compare_paper(args.t_final, out, force=args.force, formats=args.format)
     rows = done.rows

@@ -9,6 +9,7 @@ from dipcontrol.model.plant import EQUILIBRIA, DoublePendulumCart
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``linearize`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "linearize",
         help="linear model at an equilibrium",
@@ -30,6 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol linearize`` with the parsed arguments ``args``; return the exit code (0)."""
     params = params_from_args(args)
     lin = DoublePendulumCart(params).linearize(args.at)
     latex = None

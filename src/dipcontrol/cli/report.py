@@ -6,6 +6,7 @@ import argparse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``report`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "report",
         help="rebuild report.html of a results folder",
@@ -20,6 +21,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol report`` with the parsed arguments ``args``; return the exit code (0)."""
     from dipcontrol.viz.report import build_report
 
     print(f"wrote {build_report(args.run_dir)}")

@@ -29,6 +29,7 @@ from dipcontrol.workflows.run import RunResult, run_scenario
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``run`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "run",
         help="simulate one scenario and write its results",
@@ -113,6 +114,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol run`` with the parsed arguments ``args``; return the exit code (0)."""
     if args.fps <= 0 or args.speed <= 0 or args.dpi <= 0:
         raise ConfigError("--fps, --speed and --dpi must be > 0")
     if args.mp4 and args.no_animation:

@@ -22,6 +22,7 @@ from dipcontrol.workflows.swingup import SwingUpRun, run_swingup, swingup_option
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``swingup`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "swingup",
         help="swing the pendulum up from a start state and catch it",
@@ -86,6 +87,7 @@ def _start(words: list[str] | None) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol swingup`` with the parsed arguments ``args``; return the exit code (0)."""
     keys = ("u_max", "x_max", "T", "starts", "seed", "N", "t_final", "sample_time", "delay", "tracker")
     overrides = {key: getattr(args, key) for key in keys}
     overrides["from"] = _start(args.start)

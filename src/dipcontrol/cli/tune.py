@@ -41,6 +41,7 @@ JSON_KEYS = ("method", "seed", "Q", "R", "K", "objective", "evaluations", "secon
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``tune`` command and its flags to the subparsers ``sub`` of the ``dipcontrol`` parser."""
     p = sub.add_parser(
         "tune",
         help="GA/PSO tuning of the LQR weights Q, R",
@@ -216,6 +217,7 @@ class _ProgressLog:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``dipcontrol tune`` with the parsed arguments ``args``; return the exit code (0)."""
     roa = args.method in FRONT_METHODS or args.objective == "roa"
     search = {
         "params": params_from_args(args),

@@ -4,31 +4,9 @@
 (:class:`DoublePendulumCartEnv`, 1000 steps per episode); without the import,
 ``gymnasium.make("dipcontrol.interop.gym:dipcontrol/DoublePendulumCart-v0")`` imports it for you.
 
-The environment is dipcontrol's nonlinear plant for any :class:`~dipcontrol.model.params.Params` or
-preset:
-
-- **observation**: the state ``[x, xdot, theta1, theta1dot, theta2, theta2dot]`` (m, m/s, rad,
-  rad/s; angles absolute from upright), or with ``observation="output"`` the measurement
-  ``y = [x, theta1, theta2]`` through :meth:`RigEffects.measure <dipcontrol.sim.RigEffects.measure>`
-  (noise and encoder quantisation, drawn from the env's seeded ``np_random``);
-- **action**: the force on the cart in N, a ``Box(-u_max, u_max, (1,))``;
-- **step**: the force is held for ``dt`` (the control period, s) while the plant is integrated by
-  :func:`~dipcontrol.sim.closed_loop.rk4_step` in steps of at most ``integration_step``;
-- **termination**: a link beyond ``fall_angle`` from upright, the cart beyond ``|x| > x_max``, or a
-  non-finite state (the statuses "fell", "left_track", "diverged" of :func:`dipcontrol.simulate`);
-- **reward** (as Gymnasium's MuJoCo envs: an alive bonus minus a quadratic cost)
-  ``r = healthy_reward * (not terminated) - dt * ((s - s_ref)' Q (s - s_ref) + R u^2)``, with the
-  terms in ``info`` (``reward_survive``, ``state_cost``, ``control_cost``);
-- **reset**: upright plus uniform noise of ``+-reset_noise_scale`` on the positions and Gaussian
-  noise of that standard deviation on the velocities, or ``options={"x0": [...]}``;
-- ``render_mode="rgb_array"``: the frame dipcontrol's :class:`~dipcontrol.viz.animation.Animator`
-  draws (cart, links, tip trail, force arrow) on a fixed view of the track.
-
 :class:`ControllerPolicy` lets a dipcontrol controller drive a Gymnasium env through an adapter
 (observation -> state, force -> action): :class:`StateObservation` for this env and
-:class:`InvertedDoublePendulumAdapter` for Gymnasium's MuJoCo ``InvertedDoublePendulum`` (whose
-hinge 2 is relative, whose observation holds sines and cosines of MuJoCo's angles and whose
-action is the motor's ``ctrl`` = force / gear).
+:class:`InvertedDoublePendulumAdapter` for Gymnasium's MuJoCo ``InvertedDoublePendulum``.
 
 ``gymnasium`` is an optional dependency (``pip install 'dipcontrol[gym]'``).
 """
@@ -75,21 +53,72 @@ DEFAULT_R = 1e-3
 
 
 class DoublePendulumCartEnv(gymnasium.Env):
-    """dipcontrol's cart-double-pendulum as a Gymnasium environment (see the module docstring).
+    """dipcontrol's nonlinear cart-double-pendulum as a Gymnasium environment.
 
     Parameters
     ----------
-    params : the plant (default the ``habib-ayankoso`` preset);  preset : or a preset's name
-    dt : control period, s (default 0.02);  integration_step : largest RK4 step, s
-    u_max : force limit, N (the action space);  x_max : track half-length, m
-    fall_angle : |theta_i| beyond which a link has fallen, rad (default pi/2, as ``simulate``)
-    setpoint : cart set-point, m
-    Q : (6,) diagonal or (6, 6) state weight;  R : force weight (1/N^2);  healthy_reward : per step
-    reset_noise_scale : spread of the initial state about upright (rad, m; rad/s, m/s)
-    observation : "state" (6,) or "output" (3,) ``y`` through ``rig``'s sensor effects
-    rig : RigEffects with sensor effects only (noise, quantisation); its seed is not used, the
-        env's ``np_random`` draws the noise
-    render_mode : None or "rgb_array";  render_dpi : resolution of the frames (dpi 80: 512 x 288)
+    params : Params, optional
+        The plant; default ``Params()`` (the ``habib-ayankoso`` preset).
+    preset : str, optional
+        Or a preset's name (not both).
+    dt : float, optional
+        Control period (s); default 0.02.
+    u_max : float, optional
+        Force limit (N), the action space; default 20.
+    x_max : float, optional
+        Track half-length (m); default 1.
+    fall_angle : float, optional
+        ``|theta_i|`` beyond which a link has fallen (rad); default pi/2, as ``simulate``.
+    setpoint : float, optional
+        Cart set-point (m); default 0.
+    Q : array_like, shape (6,) or (6, 6), optional
+        State weight of the reward's cost (a diagonal, or the matrix); default ``DEFAULT_Q``.
+    R : float, optional
+        Force weight of the reward's cost (1/N^2); default ``DEFAULT_R``.
+    healthy_reward : float, optional
+        Reward per step while not terminated; default 1.
+    reset_noise_scale : float, optional
+        Spread of the initial state about upright (m, rad; m/s, rad/s); default 0.05.
+    observation : {"state", "output"}, optional
+        The state (6,), or the measurement ``y`` (3,) through ``rig``'s sensor effects.
+    rig : RigEffects, optional
+        Sensor effects only (noise, quantisation); its seed is not used: the env's
+        ``np_random`` draws the noise.
+    render_mode : {None, "rgb_array"}, optional
+        Rendering mode.
+    render_dpi : float, optional
+        Resolution of the frames; dpi 80 (default) gives 512 x 288.
+    integration_step : float, optional
+        Largest RK4 step (s); default 1e-3.
+
+    Raises
+    ------
+    ConfigError
+        On a bad argument, or a rig with delay or actuator lag (those need
+        :func:`dipcontrol.simulate`).
+
+    Notes
+    -----
+    - **observation**: the state ``[x, xdot, theta1, theta1dot, theta2, theta2dot]`` (m, m/s,
+      rad, rad/s; angles absolute from upright), or with ``observation="output"`` the measurement
+      ``y = [x, theta1, theta2]`` through :meth:`RigEffects.measure
+      <dipcontrol.sim.rig.RigEffects.measure>` (noise and encoder quantisation, drawn from the
+      env's seeded ``np_random``);
+    - **action**: the force on the cart in N, a ``Box(-u_max, u_max, (1,))``;
+    - **step**: the force is held for ``dt`` while the plant is integrated by
+      :func:`~dipcontrol.model.integration.rk4_step` in ``ceil(dt / integration_step)`` equal
+      steps;
+    - **termination**: a link beyond ``fall_angle`` from upright, the cart beyond
+      ``|x| > x_max``, or a non-finite state (the statuses "fell", "left_track", "diverged" of
+      :func:`dipcontrol.simulate`);
+    - **reward** (as Gymnasium's MuJoCo envs: an alive bonus minus a quadratic cost)
+      ``r = healthy_reward * (not terminated) - dt * ((s - s_ref)' Q (s - s_ref) + R u^2)``, with
+      the terms in ``info`` (``reward_survive``, ``state_cost``, ``control_cost``);
+    - **reset**: upright plus uniform noise of ``+-reset_noise_scale`` on the positions and
+      Gaussian noise of that standard deviation on the velocities, or ``options={"x0": [...]}``;
+    - ``render_mode="rgb_array"``: the frame dipcontrol's
+      :class:`~dipcontrol.viz.animation.Animator` draws (cart, links, tip trail, force arrow) on a
+      fixed view of the track.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -164,6 +193,22 @@ class DoublePendulumCartEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: seed the env's generator, draw (or take) the initial state.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Seed of ``np_random``.
+        options : dict, optional
+            ``{"x0": [6 numbers]}`` to start from that state instead of a random one.
+
+        Returns
+        -------
+        observation : ndarray, shape (6,) or (3,)
+            The first observation.
+        info : dict
+            ``state`` (6,) and ``t`` (0 s).
+        """
         super().reset(seed=seed)
         options = options or {}
         if "x0" in options:
@@ -180,6 +225,21 @@ class DoublePendulumCartEnv(gymnasium.Env):
         return self._observe(), {"state": x0.copy(), "t": 0.0}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply the force ``action`` (N, clipped to ``+-u_max``) for ``dt`` seconds.
+
+        Returns
+        -------
+        observation : ndarray, shape (6,) or (3,)
+            The next observation (non-finite entries zeroed if the state diverged).
+        reward : float
+            As in the class Notes; -1e9 if it is not finite.
+        terminated : bool
+            The link fell, the cart left the track or the state diverged.
+        truncated : bool
+            Always False (the registered env's time limit truncates).
+        info : dict
+            ``state``, ``t``, ``force``, the reward's terms and, when terminated, ``status``.
+        """
         u = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], -self.u_max, self.u_max))
         h = self.dt / self.n_sub
         x = self.state
@@ -249,21 +309,33 @@ class DoublePendulumCartEnv(gymnasium.Env):
 class EnvAdapter(Protocol):
     """How a controller talks to an env: its observation -> dipcontrol state, a force -> action."""
 
-    def state(self, observation: np.ndarray) -> np.ndarray: ...
+    def state(self, observation: np.ndarray) -> np.ndarray:
+        """The dipcontrol state (6,) of an env's observation."""
+        ...
 
-    def action(self, force: float) -> np.ndarray: ...
+    def action(self, force: float) -> np.ndarray:
+        """The env's action for a force (N)."""
+        ...
 
 
 @dataclass(frozen=True)
 class StateObservation:
-    """The adapter of :class:`DoublePendulumCartEnv` with ``observation="state"``."""
+    """The adapter of :class:`DoublePendulumCartEnv` with ``observation="state"``.
+
+    Parameters
+    ----------
+    u_max : float, optional
+        Clip the force to ``+-u_max`` (N) in the action; None (default): no clipping.
+    """
 
     u_max: float | None = None
 
     def state(self, observation: np.ndarray) -> np.ndarray:
+        """The observation itself: it is the state (6,)."""
         return np.asarray(observation, dtype=float)
 
     def action(self, force: float) -> np.ndarray:
+        """The force (N), clipped to ``+-u_max`` when given, as a (1,) float32 action."""
         u = force if self.u_max is None else min(max(force, -self.u_max), self.u_max)
         return np.array([u], dtype=np.float32)
 
@@ -273,11 +345,18 @@ class InvertedDoublePendulumAdapter:
     """Gymnasium's ``InvertedDoublePendulum`` (v4, v5) seen in dipcontrol's terms.
 
     Its observation is ``[x, sin q1, sin q2, cos q1, cos q2, xdot, q1dot, q2dot, constraint]``
-    with MuJoCo's joint angles ``q`` (hinge 2 relative to link 1; signs from the model's axes) and
-    velocities clipped to +-10; its action is the motor's ``ctrl`` in [-1, 1] (force / gear).
+    with MuJoCo's joint angles ``q`` (hinge 2 relative to link 1; signs from the model's axes)
+    and velocities clipped to +-10; its action is the motor's ``ctrl`` in [-1, 1]
+    (force / gear).
 
-    Attributes: ``params`` (from :func:`dipcontrol.interop.mujoco.params_from_model`), ``layout``
-    (:class:`dipcontrol.interop.mujoco.ModelLayout`), ``dt`` (s, the env's step: timestep x frame_skip).
+    Attributes
+    ----------
+    params : Params
+        The plant, from :func:`dipcontrol.interop.mujoco.params_from_model`.
+    layout : ModelLayout
+        The model's layout (:class:`dipcontrol.interop.mujoco.ModelLayout`).
+    dt : float
+        The env's step (s): timestep x frame_skip.
     """
 
     params: Params
@@ -299,6 +378,7 @@ class InvertedDoublePendulumAdapter:
         return cls(params_from_model(model), layout, float(base.dt))
 
     def state(self, observation: np.ndarray) -> np.ndarray:
+        """The dipcontrol state (6,): absolute angles from upright, from the sines and cosines."""
         obs = np.asarray(observation, dtype=float)
         s0, s1, s2 = self.layout.signs
         th1 = s1 * math.atan2(obs[1], obs[3])
@@ -307,6 +387,7 @@ class InvertedDoublePendulumAdapter:
         return np.array([s0 * obs[0], s0 * obs[5], th1, w1, th1 + rel, w1 + s2 * obs[7]])
 
     def action(self, force: float) -> np.ndarray:
+        """The motor's ``ctrl`` (1,) for a force (N): force / gear, clipped to the control range."""
         ctrl = self.layout.signs[0] * force / self.layout.force_per_ctrl
         if self.layout.ctrl_range is not None:
             ctrl = min(max(ctrl, self.layout.ctrl_range[0]), self.layout.ctrl_range[1])
@@ -316,8 +397,22 @@ class InvertedDoublePendulumAdapter:
 class ControllerPolicy:
     """A dipcontrol state-feedback controller acting on a Gymnasium env through an adapter.
 
-    ``policy(observation)`` -> action. Time advances by ``dt`` (s) per call from the last
-    :meth:`reset` (a time-varying law needs it); the controller's ``sample_time`` should be ``dt``.
+    ``policy(observation)`` returns the action. Time advances by ``dt`` per call from the last
+    :meth:`reset` (a time-varying law needs it).
+
+    Parameters
+    ----------
+    controller : Controller
+        A state-feedback controller (no estimator); its ``sample_time``, if any, must be ``dt``.
+    adapter : EnvAdapter
+        Observation to state, force to action.
+    dt : float
+        The env's step (s).
+
+    Raises
+    ------
+    ConfigError
+        When the controller has an estimator or was designed for another period.
     """
 
     def __init__(self, controller: Controller, adapter: EnvAdapter, dt: float) -> None:
@@ -334,6 +429,7 @@ class ControllerPolicy:
         self.t = 0.0
 
     def reset(self) -> None:
+        """Set the policy's time back to 0 (at the start of an episode)."""
         self.t = 0.0
 
     def force(self, observation: np.ndarray) -> float:
@@ -341,6 +437,7 @@ class ControllerPolicy:
         return float(np.asarray(self.controller(self.t, self.adapter.state(observation))).reshape(-1)[0])
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The action for ``observation``; advances the policy's time by ``dt``."""
         action = self.adapter.action(self.force(observation))
         self.t += self.dt
         return action

@@ -1,39 +1,6 @@
 """Scenario files: everything one run needs, in TOML (unknown keys are errors).
 
-```toml
-name = "default"
-plant = "nonlinear"            # or "linear" (the upright linearisation)
-t_final = 10.0                 # s
-setpoint = 0.1                 # cart set-point, m
-x0 = [0, 0, 0.0872664626, 0, 0.0872664626, 0]
-u_max = 20.0                   # optional force limit, N
-x_max = 1.0                    # optional track half-length, m
-dt_out = 0.01                  # output sample period, s
-method = "dop853"              # or "rk4", "euler" (fixed step dt)
-engine = "dipcontrol"          # or "mujoco": MuJoCo simulates to_mjcf(params) (mujoco extra)
-
-[params]                       # Params fields; "preset" gives the base
-preset = "habib-ayankoso"
-
-[rig]                          # optional non-ideal effects (dipcontrol.sim.rig.RigEffects)
-sample_time = 0.002            # controller period, s (zero-order hold)
-noise_std = [1e-4, 1e-3, 1e-3] # sensor noise on x, theta1, theta2 (m, rad, rad)
-counts_per_rev = 4096          # angle encoder; cart_resolution = 1e-4 (m per count)
-delay = 0.002                  # computation delay, s
-actuator_tau = 0.01            # first-order actuator lag, s
-
-[design_params]                # optional: the model the controller is designed on, when it
-preset = "habib-ayankoso"      # differs from the simulated plant [params] (parameter mismatch)
-
-[controller]                   # a preset, or type = "lqr" | "poles" | "gain"
-preset = "report"
-# type = "lqr"; Q = [6 diagonal entries] or 6x6; R = 0.01; sample_time = 0.01 -> discrete LQR
-# type = "poles"; poles = [[-4, 4.08], [-4, -4.08], -8, -8, -8, -8]; method = "acker"
-# type = "gain"; K = [6 entries]
-# type = "lqg"; Q, R as lqr; W = [6] process noise, V = [3] sensor noise; sample_time -> discrete
-# type = "nmpc"; horizon = 50; sample_time = 0.02; Q, R (default dipcontrol.control.nmpc's); solver = "daqp";
-#   max_iter = 1 (real-time iteration); u_max, x_max default the scenario's limits (see NMPC)
-```
+:class:`Scenario` holds one run and reads and writes its file (the format is in its Notes);
 :meth:`Scenario.to_toml` writes the fully resolved scenario (all parameters, the controller's
 numbers), so that running the written file reproduces the run.
 """
@@ -81,7 +48,85 @@ def rig_from_dict(data: Any) -> RigEffects:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One run: plant, controller, initial state, set-point, horizon and limits (SI units)."""
+    """One run: plant, controller, initial state, set-point, horizon and limits (SI units).
+
+    Parameters
+    ----------
+    name : str, optional
+        The scenario's name; default ``"default"``.
+    params : Params, optional
+        The simulated plant; default ``Params()``.
+    controller : dict, optional
+        The ``[controller]`` table: a preset (default ``{"preset": "report"}``) or a design (see
+        Notes).
+    x0 : tuple of float, length 6, optional
+        Initial state (m, m/s, rad, rad/s, rad, rad/s); default the paper's ``PAPER_X0``.
+    setpoint : float, optional
+        Cart set-point (m); default the paper's ``PAPER_SETPOINT``.
+    t_final : float, optional
+        Simulated time (s), > 0; default 10.
+    plant : {"nonlinear", "linear"}, optional
+        The nonlinear plant (default) or its upright linearisation.
+    u_max, x_max : float, optional
+        Force limit (N) and track half-length (m), > 0; None (default): none.
+    dt_out : float, optional
+        Output sample period (s), > 0; default 0.01.
+    method : str, optional
+        The integrator: ``"dop853"`` (default), or ``"rk4"``, ``"euler"`` (fixed step).
+    engine : {"dipcontrol", "mujoco"}, optional
+        The simulator (``ENGINES``); ``"mujoco"`` simulates ``to_mjcf(params)`` (the mujoco
+        extra) on the nonlinear plant without rig effects.
+    rig : RigEffects, optional
+        Non-ideal effects of a real rig; None (default): none.
+    design_params : Params, optional
+        The model the controller is designed on, when it differs from ``params`` (parameter
+        mismatch); None (default): ``params``.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the bad field.
+
+    Notes
+    -----
+    A scenario file (every key optional):
+
+    ```toml
+    name = "default"
+    plant = "nonlinear"            # or "linear" (the upright linearisation)
+    t_final = 10.0                 # s
+    setpoint = 0.1                 # cart set-point, m
+    x0 = [0, 0, 0.0872664626, 0, 0.0872664626, 0]
+    u_max = 20.0                   # optional force limit, N
+    x_max = 1.0                    # optional track half-length, m
+    dt_out = 0.01                  # output sample period, s
+    method = "dop853"              # or "rk4", "euler" (fixed step dt)
+    engine = "dipcontrol"          # or "mujoco": MuJoCo simulates to_mjcf(params) (mujoco extra)
+
+    [params]                       # Params fields; "preset" gives the base
+    preset = "habib-ayankoso"
+
+    [rig]                          # optional non-ideal effects (dipcontrol.sim.rig.RigEffects)
+    sample_time = 0.002            # controller period, s (zero-order hold)
+    noise_std = [1e-4, 1e-3, 1e-3] # sensor noise on x, theta1, theta2 (m, rad, rad)
+    counts_per_rev = 4096          # angle encoder; cart_resolution = 1e-4 (m per count)
+    delay = 0.002                  # computation delay, s
+    actuator_tau = 0.01            # first-order actuator lag, s
+
+    [design_params]                # optional: the model the controller is designed on, when it
+    preset = "habib-ayankoso"      # differs from the simulated plant [params] (parameter mismatch)
+
+    [controller]                   # a preset, or type = "lqr" | "poles" | "gain" | "lqg" | "nmpc"
+    preset = "report"
+    # type = "lqr"; Q = [6 diagonal entries] or 6x6; R = 0.01; sample_time = 0.01 -> discrete LQR
+    # type = "poles"; poles = [[-4, 4.08], [-4, -4.08], -8, -8, -8, -8]; method = "acker"
+    # type = "gain"; K = [6 entries]
+    # type = "lqg"; Q, R as lqr; W = [6] process noise, V = [3] sensor noise; sample_time -> discrete
+    # type = "nmpc"; horizon = 50; sample_time = 0.02; Q, R (default dipcontrol.control.nmpc's);
+    #   solver = "daqp"; max_iter = 1 (real-time iteration); u_max, x_max default the
+    #   scenario's limits (see NMPC)
+    ```
+    """
 
     name: str = "default"
     params: Params = field(default_factory=Params)
@@ -134,6 +179,7 @@ class Scenario:
 
     @property
     def x_ref(self) -> np.ndarray:
+        """The set-point state (6,): the cart at ``setpoint``, at rest, upright."""
         return np.array([self.setpoint, 0, 0, 0, 0, 0], dtype=float)
 
     def sim_options(self) -> SimOptions:
@@ -144,6 +190,13 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
+        """The scenario of a parsed TOML table (``[params]``, ``[design_params]``, ``[rig]`` as tables).
+
+        Raises
+        ------
+        ConfigError
+            On an unknown key or a bad value.
+        """
         data = dict(data)
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
@@ -160,6 +213,7 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
+        """The scenario of a TOML file at ``path`` (see the class Notes for the format)."""
         return cls.from_dict(read_toml(path, "scenario file"))
 
     def resolved(self, ctrl: Controller) -> dict[str, Any]:
@@ -175,4 +229,5 @@ class Scenario:
         return {k: v for k, v in d.items() if v is not None}
 
     def to_toml(self, ctrl: Controller) -> str:
+        """The TOML text of :meth:`resolved`: running the written file reproduces the run."""
         return compact_toml_arrays(tomli_w.dumps(self.resolved(ctrl)))

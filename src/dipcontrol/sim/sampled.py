@@ -1,12 +1,14 @@
 """The fixed-step loop: RK4 or Euler, sampled control, a real rig's effects and output feedback.
 
-One loop serves every fixed-step run: plain RK4 or Euler with the controller updated every
-step, a sampled controller, the rig effects of :class:`~.effects.RigEffects` and LQG. It runs
-at the controller period ``Ts`` (the rig's ``sample_time``, else the controller's, else the
-step ``dt``); between samples the plant is integrated with ``n_sub = ceil(Ts / dt)`` steps of
-``h = Ts / n_sub`` by :func:`~dipcontrol.model.integration.rk4_step` (or Euler), the force held or, with an
-actuator lag, the applied force ``f`` following ``tau df/dt = u_cmd - f`` as an extra state.
-The last step is shortened to end at ``t_final`` exactly.
+One loop serves every fixed-step run of :func:`dipcontrol.simulate`: plain RK4 or Euler with
+the controller updated every step, a sampled controller, the rig effects of
+:class:`~dipcontrol.sim.rig.RigEffects` and LQG. (The batch kernel, the Gymnasium environment
+and the MuJoCo engine have loops of their own.) It runs at the controller period ``Ts`` (the
+rig's ``sample_time``, else the controller's, else the step ``dt``); between samples the plant
+is integrated with ``n_sub = ceil(Ts / dt)`` steps of ``h = Ts / n_sub`` by
+:func:`~dipcontrol.model.integration.rk4_step` (or Euler), the force held or, with an actuator
+lag, the applied force ``f`` following ``tau df/dt = u_cmd - f`` as an extra state. The last
+step is shortened to end at ``t_final`` exactly.
 
 What the controller sees at sample k (time ``k Ts``):
 
@@ -21,10 +23,8 @@ What the controller sees at sample k (time ``k Ts``):
   rig without an observer does);
 - its command is applied ``delay`` seconds later (rounded to a whole number of steps).
 
-Explicit Euler (the course report's scheme) is for comparison only. It pumps energy into the
-passive plant: hanging near down-down (theta = 3 rad) for 10 s, the total energy grows by 0.42 %
-at dt = 1 ms and by 50 % at dt = 10 ms (RK4: 1e-13 and 1e-8); in closed loop its error hides
-behind the force held over each step (``tests/test_simulation.py::test_euler_drifts``).
+Explicit Euler (the course report's scheme) is for comparison only: it pumps energy into the
+passive plant (measured in ``docs/design/simulation.md``).
 """
 
 from __future__ import annotations
@@ -45,7 +45,30 @@ METHODS = ("rk4", "euler")
 
 
 def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method: str = "rk4") -> Trajectory:
-    """Run ``loop`` with fixed steps of at most ``dt`` (s) under ``effects``; see module docstring."""
+    """Run ``loop`` with fixed steps of at most ``dt`` under ``effects`` (see the module docstring).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop to run (plant, controller, initial state, horizon, limits).
+    effects : RigEffects
+        The rig's effects (sample time, noise, quantisation, delay, actuator lag).
+    dt : float, optional
+        Largest integration step (s), > 0; default 1e-3.
+    method : {"rk4", "euler"}, optional
+        The fixed-step scheme; default ``"rk4"``.
+
+    Returns
+    -------
+    Trajectory
+        The run.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown method, a bad ``dt``, or a controller designed for another period than the
+        loop's.
+    """
     if method not in METHODS:
         raise ConfigError(f"unknown fixed-step method {method!r}; use {' or '.join(METHODS)}")
     dt = check.positive("dt", dt, unit="s")
