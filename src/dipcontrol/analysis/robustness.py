@@ -70,10 +70,12 @@ class RoaResult:
 
     @property
     def grid(self) -> int:
+        """The number of tilts per axis of the grid."""
         return len(self.theta1)
 
     @property
     def success_fraction(self) -> float:
+        """The fraction of the grid's initial tilts that recovered, in [0, 1]."""
         return float(self.success.mean())
 
     @property
@@ -84,6 +86,7 @@ class RoaResult:
         return float(self.success.sum() * d1 * d2)
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: controller, limits, largest equal tilt (deg), success fraction, grid, area."""
         return {
             "controller": self.controller,
             "u_max": self.u_max,
@@ -177,9 +180,11 @@ class MonteCarloResult:
 
     @property
     def success_rate(self) -> float:
+        """The fraction of the perturbed plants that recovered, in [0, 1]."""
         return float(self.success.mean())
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: the sampling, the success rate and percentiles of the settling times."""
         ts = self.settling_time[np.isfinite(self.settling_time)]
 
         def pct(a: np.ndarray, q: float) -> float | None:

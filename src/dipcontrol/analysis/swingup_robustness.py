@@ -186,9 +186,11 @@ class SwingUpMonteCarlo:
 
     @property
     def success_rate(self) -> float:
+        """The fraction of the perturbed swing-ups that succeeded, in [0, 1]."""
         return float(self.success.mean())
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: the sampling, the success rate, the count of each status, the worst cases."""
         counts = {name: self.status.count(name) for name in sorted(set(self.status))}
         return {
             "samples": self.samples,

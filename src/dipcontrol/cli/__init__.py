@@ -14,23 +14,7 @@ or :mod:`dipcontrol.model.symbolic` for the symbolic form) and ``report`` calls
 :mod:`dipcontrol.cli.common` turns the shared option groups into ``Params``, controllers and
 rig effects.
 
-Exit codes
-----------
-0
-    Success. A simulation that falls or a tuning whose winner misses the constraints is still
-    a success: the status is part of the output (``status: fell``), not an error.
-1
-    Internal error: an exception dipcontrol did not expect, i.e. a bug. One line
-    ``error: internal error: <Type>: <message>; ...`` asks to rerun with ``--debug`` (which
-    prints the traceback) and to report it.
-2
-    Bad input: a bad flag, value or file, an output folder that is not empty, an input that
-    would need more memory or time than the machine has, or a file that cannot be written.
-    One line ``error: <what to fix>``; nothing is written.
-130
-    Interrupted (Ctrl-C); nothing half-written is left behind.
-
-No traceback reaches the user unless ``--debug`` is given (``dipcontrol --debug run ...``).
+The exit codes and the one-line errors are those of :func:`main`.
 """
 
 from __future__ import annotations
@@ -47,7 +31,7 @@ from dipcontrol.errors import DipcontrolError
 #: Command modules, in the order ``--help`` lists them.
 COMMANDS = ("linearize", "run", "compare", "tune", "analyze", "swingup", "report")
 
-#: Exit codes (see the module docstring).
+#: Exit codes (see :func:`main`).
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 #: Where the one-line internal-error message sends the user.
@@ -90,8 +74,32 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``dipcontrol`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code
-    (0 success, 1 internal error, 2 bad input, 130 interrupted; see the module docstring)."""
+    """Run ``dipcontrol`` with ``argv`` and return its exit code.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit code:
+
+        - 0, success. A simulation that falls or a tuning whose winner misses the constraints is
+          still a success: the status is part of the output (``status: fell``), not an error.
+        - 1, internal error: an exception dipcontrol did not expect, i.e. a bug. One line
+          ``error: internal error: <Type>: <message>; ...`` asks to rerun with ``--debug`` (which
+          prints the traceback) and to report it.
+        - 2, bad input: a bad flag, value or file, an output folder that is not empty, an input
+          that would need more memory or time than the machine has, or a file that cannot be
+          written. One line ``error: <what to fix>``; nothing is written.
+        - 130, interrupted (Ctrl-C); nothing half-written is left behind.
+
+    Notes
+    -----
+    No traceback reaches the user unless ``--debug`` is given (``dipcontrol --debug run ...``).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv  # until parsed: an error while building the parser
     try:

@@ -105,6 +105,7 @@ class SolveStatistics:
     warm_up_ms: float
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as a JSON-ready dict."""
         return dict(self.__dict__)
 
 
@@ -210,14 +211,17 @@ class NMPC:
 
     @property
     def u_eq(self) -> float:
+        """0.0: the NMPC has no feed-forward force at the set-point."""
         return 0.0
 
     @property
     def estimator(self) -> None:
+        """None: the NMPC is state feedback."""
         return None
 
     @property
     def weights(self) -> tuple[np.ndarray, float]:
+        """``(Q (6, 6), R)`` of the stage cost (``config.Q``, ``config.R``)."""
         return self.config.Q, self.config.R
 
     @property

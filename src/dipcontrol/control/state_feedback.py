@@ -62,6 +62,7 @@ def check_stabilizable_detectable(
 
 
 def format_modes(values: list[complex]) -> str:
+    """Complex values as text, ``"re+imj"`` (4 significant digits), comma-separated."""
     return ", ".join(f"{v.real:.4g}{v.imag:+.4g}j" if abs(v.imag) > 0 else f"{v.real:.4g}" for v in values)
 
 
@@ -165,9 +166,11 @@ class LQR(StateFeedback):
 
     @property
     def weights(self) -> tuple[np.ndarray, float]:
+        """``(Q (6, 6), R)`` of the design, ``R`` as a float (1/N^2)."""
         return self.Q, float(self.R[0, 0])
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: the state-feedback entries, type ``"lqr"``, ``Q`` and ``R``."""
         return {**super().describe(), "type": "lqr", "Q": self.Q.tolist(), "R": self.R.tolist()}
 
 
@@ -201,9 +204,11 @@ class DLQR(StateFeedback):
 
     @property
     def weights(self) -> tuple[np.ndarray, float]:
+        """``(Q (6, 6), R)`` of the design, ``R`` as a float (1/N^2)."""
         return self.Q, float(self.R[0, 0])
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: the state-feedback entries, type ``"dlqr"``, ``Q`` and ``R``."""
         return {**super().describe(), "type": "dlqr", "Q": self.Q.tolist(), "R": self.R.tolist()}
 
 
@@ -271,6 +276,7 @@ class PolePlacement(StateFeedback):
         )
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: the state-feedback entries, type ``"poles"``, method and requested poles."""
         return {
             **super().describe(),
             "type": "poles",

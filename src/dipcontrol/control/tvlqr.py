@@ -136,4 +136,5 @@ class TVLQR(TimeVaryingFeedback):
         object.__setattr__(self, "S", S)
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: the time-varying feedback's entries, type ``"tvlqr"``."""
         return {**super().describe(), "type": "tvlqr"}

@@ -230,6 +230,7 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
         return self.model.x_eq + dx @ self.Ad.T + du[..., None] * self.Bd[:, 0]
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: the filter's entries and its innovation gain ``M`` (6, 3)."""
         return {**super().describe(), "M": self.M.tolist()}
 
 

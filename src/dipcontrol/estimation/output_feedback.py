@@ -97,6 +97,7 @@ class LQG:
 
     @property
     def u_eq(self) -> float:
+        """The feed-forward force (N) of the state-feedback law."""
         return self.controller.u_eq
 
     @property
@@ -189,24 +190,29 @@ class OutputFeedback:
 
     @property
     def sample_time(self) -> float:
+        """The estimator's period (s): the loop samples at it."""
         return float(self.estimator.sample_time)
 
     @property
     def x_ref(self) -> np.ndarray:
+        """The law's set-point (6,)."""
         return self.law.x_ref
 
     @property
     def u_eq(self) -> float:
+        """The law's feed-forward force (N)."""
         return self.law.u_eq
 
     @property
     def weights(self) -> tuple[np.ndarray, float] | None:
+        """The law's design weights, or None."""
         return self.law.weights
 
     def __call__(self, t: float, x: np.ndarray) -> float | np.ndarray:
         return self.law(t, x)
 
     def with_setpoint(self, x_ref: Any) -> OutputFeedback:
+        """The same law (shifted to ``x_ref`` (6,)) with the same estimator."""
         return OutputFeedback(self.law.with_setpoint(x_ref), self.estimator, self.name)
 
     def closed_loop_poles(self, model: LinearModel) -> np.ndarray:
@@ -218,5 +224,6 @@ class OutputFeedback:
         return None
 
     def describe(self) -> dict[str, Any]:
+        """JSON-ready summary: type ``"output-feedback"``, name, and the law's and estimator's summaries."""
         law, est = self.law.describe(), self.estimator.describe()
         return {"type": "output-feedback", "name": self.name, "law": law, "estimator": est}

@@ -53,6 +53,7 @@ class LinearModel:
 
     @property
     def n_states(self) -> int:
+        """The number of states (the rows of ``A``)."""
         return self.A.shape[0]
 
     def dynamics(self, x: np.ndarray, u: np.ndarray | float = 0.0) -> np.ndarray:
@@ -80,6 +81,7 @@ class LinearModel:
         return np.vstack(blocks)
 
     def controllability_rank(self) -> int:
+        """The numerical rank of the controllability matrix."""
         return int(np.linalg.matrix_rank(self.controllability_matrix()))
 
     def controllability_condition(self) -> float:
@@ -87,12 +89,15 @@ class LinearModel:
         return float(np.linalg.cond(self.controllability_matrix()))
 
     def is_controllable(self) -> bool:
+        """Whether the controllability matrix has full rank."""
         return self.controllability_rank() == self.n_states
 
     def observability_rank(self) -> int:
+        """The numerical rank of the observability matrix."""
         return int(np.linalg.matrix_rank(self.observability_matrix()))
 
     def is_observable(self) -> bool:
+        """Whether the observability matrix has full rank."""
         return self.observability_rank() == self.n_states
 
     def to_statespace(self) -> control.StateSpace:

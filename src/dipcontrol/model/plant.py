@@ -55,6 +55,7 @@ class Energy:
 
     @property
     def total(self) -> np.ndarray:
+        """Kinetic plus potential energy (J)."""
         return self.kinetic + self.potential
 
 

@@ -64,6 +64,7 @@ class SolverStats:
     bisection: tuple[tuple[float, bool], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as a JSON-ready dict."""
         return {
             "converged": self.converged,
             "iterations": self.iterations,
@@ -124,6 +125,7 @@ class Plan:
 
     @property
     def x0(self) -> np.ndarray:
+        """The plan's start state (6,)."""
         return self.x[0]
 
     @property
@@ -133,10 +135,12 @@ class Plan:
 
     @property
     def max_abs_u(self) -> float:
+        """The largest ``|u|`` (N) over the knots and the midpoints."""
         return float(max(np.abs(self.u).max(), np.abs(self.u_mid).max()))
 
     @property
     def max_abs_x(self) -> float:
+        """The largest ``|x|`` (m) of the cart over the knots and the midpoints."""
         return float(max(np.abs(self.x[:, 0]).max(), np.abs(self.x_mid[:, 0]).max()))
 
     def defects(self) -> np.ndarray:

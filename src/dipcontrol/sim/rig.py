@@ -63,6 +63,7 @@ class RigEffects:
 
     @property
     def sensor_effects(self) -> bool:
+        """Whether the measurement differs from the state: noise or quantisation."""
         return (
             bool(self.noise_std and any(self.noise_std))
             or self.counts_per_rev is not None
@@ -71,6 +72,7 @@ class RigEffects:
 
     @property
     def active(self) -> bool:
+        """Whether any effect is on: sensor effects, delay, actuator lag or a sample time."""
         return self.sensor_effects or self.delay > 0 or self.actuator_tau > 0 or self.sample_time is not None
 
     def measure(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -86,4 +88,5 @@ class RigEffects:
         return y
 
     def to_dict(self) -> dict[str, Any]:
+        """The fields that are set (not None), as a dict."""
         return {k: v for k, v in self.__dict__.items() if v is not None}

@@ -43,10 +43,12 @@ class Trajectory:
 
     @property
     def y(self) -> np.ndarray:
+        """The measured outputs ``[x, theta1, theta2]`` at each sample, shape (N, 3) (m, rad, rad)."""
         return self.x[:, [0, 2, 4]]
 
     @property
     def x_ref(self) -> np.ndarray:
+        """The run's set-point (6,), from ``inputs["x_ref"]`` (zeros when absent)."""
         return np.asarray(self.inputs.get("x_ref", np.zeros(6)), dtype=float)
 
     COLUMNS = ("t", "x", "xdot", "theta1", "theta1dot", "theta2", "theta2dot", "u")

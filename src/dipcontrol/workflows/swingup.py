@@ -45,6 +45,7 @@ class SwingUp:
 
     @property
     def status(self) -> str:
+        """The status of the tracked run (``trajectory.status``)."""
         return self.trajectory.status
 
     @property
