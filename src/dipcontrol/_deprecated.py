@@ -18,7 +18,6 @@ import types
 import warnings
 from typing import Any
 
-#: Old module path -> the modules that now hold its public names (first one first).
 MOVED: dict[str, tuple[str, ...]] = {
     "dipcontrol._validation": ("dipcontrol.validation",),
     "dipcontrol.serialization": ("dipcontrol.formats",),
@@ -48,6 +47,7 @@ MOVED: dict[str, tuple[str, ...]] = {
     "dipcontrol.staging": ("dipcontrol.io.results",),
     "dipcontrol.runner": ("dipcontrol.workflows.run",),
 }
+"""Old module path -> the modules that now hold its public names (first one first)."""
 
 
 class _AliasLoader(importlib.abc.Loader):

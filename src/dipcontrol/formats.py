@@ -45,9 +45,9 @@ def dumps(obj: Any, indent: int | None = 2) -> str:
     return json.dumps(jsonable(obj), indent=indent, allow_nan=False)
 
 
-#: Largest TOML file :func:`read_toml` reads, bytes: parameter, scenario and controller files
-#: are a few kB, so anything near this is a mistake (a log, an image), not a configuration.
 MAX_TOML_BYTES = 10 << 20
+"""Largest TOML file :func:`read_toml` reads, bytes: parameter, scenario and controller files
+are a few kB, so anything near this is a mistake (a log, an image), not a configuration."""
 
 
 def _file_kind(mode: int) -> str:

@@ -20,16 +20,16 @@ from dipcontrol.errors import ConfigError, DesignError, DipcontrolError
 
 STATE_NAMES = "[x, xdot, theta1, theta1dot, theta2, theta2dot]"
 
-#: Largest allocation one call may plan for, as a fraction of the machine's physical memory.
 MEMORY_FRACTION = 0.5
-#: Largest number of fixed steps one call may plan (rows x steps of the batch kernel).
+"""Largest allocation one call may plan for, as a fraction of the machine's physical memory."""
 MAX_WORK_STEPS = 5e11
-#: Bytes held per row of a batch of closed loops (inputs, outputs and their copies): an upper
-#: estimate used before a grid or a sample set is built.
+"""Largest number of fixed steps one call may plan (rows x steps of the batch kernel)."""
 BATCH_ROW_BYTES = 1024
-#: Bytes held per candidate while a population is scored on the linear plant (stacked
-#: Hamiltonians, their eigenvectors, sampled responses): an upper estimate.
+"""Bytes held per row of a batch of closed loops (inputs, outputs and their copies): an upper
+estimate used before a grid or a sample set is built."""
 CANDIDATE_BYTES = 64 * 1024
+"""Bytes held per candidate while a population is scored on the linear plant (stacked
+Hamiltonians, their eigenvectors, sampled responses): an upper estimate."""
 
 
 def is_number(value: Any) -> bool:

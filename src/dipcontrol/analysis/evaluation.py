@@ -25,9 +25,9 @@ if TYPE_CHECKING:
 
 SIGNALS = ("cart", "theta1", "theta2")
 
-#: The paper's Table II: settling < 3 s (all), pendulum overshoot <= 20 deg, cart rise <= 0.5 s,
-#: zero steady-state error (checked as <= 1 % of the cart step / 0.5 deg for the angles).
 SETTLING_LIMIT = 3.0
+"""The paper's Table II: settling < 3 s (all), pendulum overshoot <= 20 deg, cart rise <= 0.5 s,
+zero steady-state error (checked as <= 1 % of the cart step / 0.5 deg for the angles)."""
 RISE_LIMIT = 0.5
 OVERSHOOT_LIMIT = np.deg2rad(20.0)
 SSE_ANGLE_LIMIT = np.deg2rad(0.5)

@@ -77,8 +77,8 @@ def compare_with_paper(
     return rows
 
 
-#: Controllers of the paper's Tables III-V, in table order.
 PAPER_CONTROLLERS = ("paper-poles", "paper-q1", "paper-q2", "paper-q3", "paper-q4", "paper-ga", "paper-pso")
+"""Controllers of the paper's Tables III-V, in table order."""
 
 
 def _row(tr: float, ts: float, pa: float) -> dict[str, float]:
@@ -89,7 +89,6 @@ def _table(cart, theta1, theta2) -> dict[str, dict[str, float]]:
     return {"cart": _row(*cart), "theta1": _row(*theta1), "theta2": _row(*theta2)}
 
 
-#: Tables III-V as printed (s, m, rad). Table III's first row is labelled "Ts" twice: it is Tr.
 PAPER_RESULTS: dict[str, dict[str, dict[str, float]]] = {
     "paper-poles": _table((0.0791, 1.6029, 0.2249), (0.0487, 1.5413, 0.1756), (0.1389, 1.7047, 0.0893)),
     "paper-q1": _table((0.2854, 4.9040, 0.4748), (0.2345, 3.4513, 0.1053), (0.3532, 3.5552, 0.0875)),
@@ -99,3 +98,4 @@ PAPER_RESULTS: dict[str, dict[str, dict[str, float]]] = {
     "paper-ga": _table((0.1367, 2.332, 0.0901), (0.0728, 1.9197, 0.1869), (0.0440, 1.9109, 0.0901)),
     "paper-pso": _table((0.0564, 1.4130, 0.1515), (0.0275, 0.7512, 0.3094), (0.1077, 1.0245, 0.0969)),
 }
+"""Tables III-V as printed (s, m, rad). Table III's first row is labelled "Ts" twice: it is Tr."""

@@ -29,8 +29,8 @@ from dipcontrol.errors import ConfigError
 from dipcontrol.model.params import Params
 from dipcontrol.sim.outcome import recovered, settling_bands
 
-#: Parameters perturbed by the Monte Carlo analysis (relative errors, uniform in +-spread).
 PERTURBED = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "b0", "b1", "b2")
+"""Parameters perturbed by the Monte Carlo analysis (relative errors, uniform in +-spread)."""
 
 
 def batch_law(controller: Controller) -> dict[str, Any]:

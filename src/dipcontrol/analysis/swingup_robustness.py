@@ -23,8 +23,8 @@ from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.planning.plan import Plan
 from dipcontrol.sim import RigEffects, simulate
 
-#: Resolution of the worst track excursion of a batch (bisection on the kernel's band test), m.
 EXCURSION_TOL = 5e-4
+"""Resolution of the worst track excursion of a batch (bisection on the kernel's band test), m."""
 
 
 def _scaled(p: Params, **factors: float) -> Params:

@@ -28,17 +28,17 @@ from collections.abc import Sequence
 from dipcontrol import __version__
 from dipcontrol.errors import DipcontrolError
 
-#: Command modules, in the order ``--help`` lists them.
 COMMANDS = ("linearize", "run", "compare", "tune", "analyze", "swingup", "report")
+"""Command modules, in the order ``--help`` lists them."""
 
-#: Exit codes (see :func:`main`).
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+"""Exit codes (see :func:`main`)."""
 
-#: Where the one-line internal-error message sends the user.
 REPORT_HINT = (
     "rerun with --debug for the traceback and report it to the dipcontrol maintainers "
     "with the command and 'dipcontrol --version'"
 )
+"""Where the one-line internal-error message sends the user."""
 
 
 class UsageError(DipcontrolError):

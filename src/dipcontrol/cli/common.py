@@ -43,11 +43,11 @@ __all__ = [
     "signal_table",
 ]
 
-#: Image formats of ``--format``.
 FIGURE_FORMATS = ("png", "svg")
-#: ``--controller nmpc``: the nonlinear MPC with its defaults (:class:`dipcontrol.control.nmpc.NMPC`; its
-#: options through ``--controller-file`` with a ``type = "nmpc"`` table).
+"""Image formats of ``--format``."""
 NMPC_NAME = "nmpc"
+"""``--controller nmpc``: the nonlinear MPC with its defaults (:class:`dipcontrol.control.nmpc.NMPC`; its
+options through ``--controller-file`` with a ``type = "nmpc"`` table)."""
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
@@ -99,7 +99,6 @@ def add_output_arguments(
     parser.add_argument("--json", action="store_true", help=json_help)
 
 
-#: The rig-effect flags: dest -> (add_argument keywords). Commands take a subset.
 RIG_FLAGS: dict[str, dict[str, Any]] = {
     "sample_time": {"type": float, "metavar": "S", "help": "controller period (ZOH), s"},
     "noise_std": {
@@ -113,6 +112,7 @@ RIG_FLAGS: dict[str, dict[str, Any]] = {
     "delay": {"type": float, "metavar": "S", "help": "computation delay, s"},
     "actuator_tau": {"type": float, "metavar": "S", "help": "actuator lag time constant, s"},
 }
+"""The rig-effect flags: dest -> (add_argument keywords). Commands take a subset."""
 
 
 def add_rig_arguments(

@@ -36,8 +36,8 @@ from dipcontrol.tuning.pareto import FRONT_METHODS, FRONT_OBJECTIVES, FrontProgr
 from dipcontrol.tuning.search import METHODS, SPACES, Progress, TuneResult
 from dipcontrol.workflows.tune import roa_tilts, run_tune
 
-#: Keys of the object ``--json`` prints first.
 JSON_KEYS = ("method", "seed", "Q", "R", "K", "objective", "evaluations", "seconds", "nonlinear_status")
+"""Keys of the object ``--json`` prints first."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

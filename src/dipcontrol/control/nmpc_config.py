@@ -16,15 +16,15 @@ from dipcontrol import validation as check
 from dipcontrol.errors import ConfigError
 from dipcontrol.validation import check_weights
 
-#: QP solvers of the condensed Gauss-Newton SQP (CasADi conic plugins).
 QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp")
-#: NLP solvers (CasADi nlpsol plugins) on the multiple-shooting NLP.
+"""QP solvers of the condensed Gauss-Newton SQP (CasADi conic plugins)."""
 NLP_SOLVERS = ("sqpmethod", "ipopt")
+"""NLP solvers (CasADi nlpsol plugins) on the multiple-shooting NLP."""
 SOLVERS = QP_SOLVERS + NLP_SOLVERS
-#: Largest horizon (the condensed QP is dense: its construction grows as N^3).
 MAX_HORIZON = 200
-#: Default weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R.
+"""Largest horizon (the condensed QP is dense: its construction grows as N^3)."""
 DEFAULT_Q = (20.0, 1.0, 50.0, 1.0, 50.0, 1.0)
+"""Default weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R."""
 DEFAULT_R = 0.05
 
 

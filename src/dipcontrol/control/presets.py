@@ -14,8 +14,8 @@ from dipcontrol.control.state_feedback import LQR, PolePlacement, StateFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.linear import LinearModel
 
-#: The paper's initial state x0 = [0; 0; 5 pi/180; 0; 5 pi/180; 0] and cart set-point (m).
 PAPER_X0 = np.array([0.0, 0.0, np.deg2rad(5.0), 0.0, np.deg2rad(5.0), 0.0])
+"""The paper's initial state x0 = [0; 0; 5 pi/180; 0; 5 pi/180; 0] and cart set-point (m)."""
 PAPER_SETPOINT = 0.1
 
 
@@ -24,8 +24,8 @@ def paper_setpoint() -> np.ndarray:
     return np.array([PAPER_SETPOINT, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
-#: The paper's pole-placement design: 4.6 % overshoot and 1 s settling, separation factor 2.
 PAPER_POLES = [-4 + 4.08j, -4 - 4.08j, -8, -8, -8, -8]
+"""The paper's pole-placement design: 4.6 % overshoot and 1 s settling, separation factor 2."""
 
 _LQR_WEIGHTS: dict[str, tuple[list[float], float, str]] = {
     "report": (

@@ -33,14 +33,14 @@ from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.validation import check_weights
 
-#: Default tracking weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R,
-#: chosen by a search scored by the batch cases and Monte Carlo (benchmarks/bench_swingup.py): on
-#: the T = 2.0 s plan Q = diag(100, 1, 200, 1, 200, 1) passes 9 of 10 cases and 97 of 100 plants
-#: (+-5 %), where diag(20, 1, 50, 1, 50, 1) passed 8 of 10 and 93; R 0.05 gave 7 of 10.
 DEFAULT_Q = (100.0, 1.0, 200.0, 1.0, 200.0, 1.0)
+"""Default tracking weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R,
+chosen by a search scored by the batch cases and Monte Carlo (benchmarks/bench_swingup.py): on
+the T = 2.0 s plan Q = diag(100, 1, 200, 1, 200, 1) passes 9 of 10 cases and 97 of 100 plants
+(+-5 %), where diag(20, 1, 50, 1, 50, 1) passed 8 of 10 and 93; R 0.05 gave 7 of 10."""
 DEFAULT_R = 0.5
-#: Most knots a TVLQR table may have.
 MAX_KNOTS = 200_000
+"""Most knots a TVLQR table may have."""
 
 
 def riccati_rhs(S: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R_inv: np.ndarray) -> np.ndarray:

@@ -37,11 +37,11 @@ from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.validation import check_noise
 
-#: Largest RK4 step of the filter's prediction, s (the sample period is split into equal steps).
 PREDICTION_STEP = 1e-3
-#: Default process-noise intensity on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI^2 / s):
-#: small on the positions (the model's kinematics are exact), larger on the accelerations.
+"""Largest RK4 step of the filter's prediction, s (the sample period is split into equal steps)."""
 DEFAULT_W = (1e-8, 1e-3, 1e-8, 0.1, 1e-8, 0.1)
+"""Default process-noise intensity on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI^2 / s):
+small on the positions (the model's kinematics are exact), larger on the accelerations."""
 
 
 def transition_matrix(A: np.ndarray, dt: float, order: int = 6) -> np.ndarray:

@@ -33,8 +33,8 @@ from dipcontrol.control.state_feedback import (
 from dipcontrol.errors import DesignError
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
-#: Largest Riccati residual accepted, relative to the largest term of the equation.
 RICCATI_RTOL = 1e-6
+"""Largest Riccati residual accepted, relative to the largest term of the equation."""
 
 
 def check_detectable_stabilizable(

@@ -45,10 +45,10 @@ __all__ = [
     "StateObservation",
 ]
 
-#: The id under which ``import dipcontrol.interop.gym`` registers :class:`DoublePendulumCartEnv`.
 ENV_ID = "dipcontrol/DoublePendulumCart-v0"
-#: Default weights of the quadratic cost in the reward (state order of the package; R in 1/N^2).
+"""The id under which ``import dipcontrol.interop.gym`` registers :class:`DoublePendulumCartEnv`."""
 DEFAULT_Q = (1.0, 0.1, 10.0, 0.1, 10.0, 0.1)
+"""Default weights of the quadratic cost in the reward (state order of the package; R in 1/N^2)."""
 DEFAULT_R = 1e-3
 
 

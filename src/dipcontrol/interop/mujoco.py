@@ -51,12 +51,12 @@ __all__ = [
     "to_mjcf",
 ]
 
-#: Relative tolerance of the geometric checks (axes, upright links, centres of mass on the line).
 GEOMETRY_TOL = 1e-9
-#: Largest horizontal share of gravity accepted as "along -z" (Gymnasium's model has 1e-5 / 9.81).
+"""Relative tolerance of the geometric checks (axes, upright links, centres of mass on the line)."""
 GRAVITY_TILT_TOL = 1e-4
-#: Default integration step of the MuJoCo engine and of :func:`to_mjcf` (s).
+"""Largest horizontal share of gravity accepted as "along -z" (Gymnasium's model has 1e-5 / 9.81)."""
 DEFAULT_TIMESTEP = 1e-3
+"""Default integration step of the MuJoCo engine and of :func:`to_mjcf` (s)."""
 
 
 def _mujoco():

@@ -36,9 +36,8 @@ __all__ = [
     "write_results",
 ]
 
-#: The kinds of results folder.
 KINDS = ("run", "swingup", "tune", "front", "analysis", "compare")
-#: The JSON document of each kind (the report reads it; ``compare`` writes figures only).
+"""The kinds of results folder."""
 DOCUMENTS = {
     "run": "metrics.json",
     "swingup": "metrics.json",
@@ -46,7 +45,7 @@ DOCUMENTS = {
     "front": "result.json",
     "analysis": "result.json",
 }
-#: The file of the resolved inputs of each kind (TOML; run and swing-up: a scenario to rerun).
+"""The JSON document of each kind (the report reads it; ``compare`` writes figures only)."""
 INPUTS = {
     "run": "scenario.toml",
     "swingup": "scenario.toml",
@@ -54,9 +53,8 @@ INPUTS = {
     "front": "inputs.toml",
     "analysis": "inputs.toml",
 }
+"""The file of the resolved inputs of each kind (TOML; run and swing-up: a scenario to rerun)."""
 _COMMON = frozenset({"kind", "status", "command", "versions"})
-#: The keys every document of a kind carries at its top level (``kind`` and ``versions`` are
-#: added by the writer); the report reads these.
 SCHEMA: dict[str, frozenset[str]] = {
     "run": _COMMON
     | {
@@ -123,6 +121,8 @@ SCHEMA: dict[str, frozenset[str]] = {
     },
     "analysis": _COMMON | {"analysis", "results"},
 }
+"""The keys every document of a kind carries at its top level (``kind`` and ``versions`` are
+added by the writer); the report reads these."""
 
 
 def default_out_dir(name: str, root: str | Path = "runs") -> Path:

@@ -25,9 +25,9 @@ from dipcontrol.model.params import Params
 from dipcontrol.sim.options import SimOptions
 from dipcontrol.sim.rig import RigEffects
 
-#: Simulators of a run: dipcontrol's own (:func:`dipcontrol.simulate`) or MuJoCo's
-#: (:func:`dipcontrol.interop.mujoco.simulate`).
 ENGINES = ("dipcontrol", "mujoco")
+"""Simulators of a run: dipcontrol's own (:func:`dipcontrol.simulate`) or MuJoCo's
+(:func:`dipcontrol.interop.mujoco.simulate`)."""
 
 
 def rig_from_dict(data: Any) -> RigEffects:

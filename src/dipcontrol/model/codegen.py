@@ -24,8 +24,8 @@ from sympy.printing.numpy import NumPyPrinter
 from dipcontrol.model.symbolic import PARAM_NAMES, SymbolicModel, derive
 
 TARGET = Path(__file__).with_name("_generated.py")
-#: The CasADi backend: the same functions with CasADi's sin and cos (SX or MX arguments).
 CASADI_TARGET = Path(__file__).with_name("_generated_casadi.py")
+"""The CasADi backend: the same functions with CasADi's sin and cos (SX or MX arguments)."""
 
 _HEADER = '''"""Equations of motion generated from the Lagrangian by :mod:`dipcontrol.model.codegen`.
 

@@ -19,13 +19,13 @@ from dipcontrol.model import _generated as gen
 from dipcontrol.model.linear import LinearModel
 from dipcontrol.model.params import Params
 
-#: Angles (theta1, theta2) of the four equilibria, by name.
 EQUILIBRIA: dict[str, tuple[float, float]] = {
     "upright": (0.0, 0.0),
     "down-down": (np.pi, np.pi),
     "up-down": (0.0, np.pi),
     "down-up": (np.pi, 0.0),
 }
+"""Angles (theta1, theta2) of the four equilibria, by name."""
 
 POINT_NAMES = ("cart", "com1", "hinge2", "com2", "tip")
 

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-#: Names of the physical parameters, in the order the generated functions take them.
 PARAM_NAMES = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "g", "b0", "b1", "b2")
+"""Names of the physical parameters, in the order the generated functions take them."""
 
 
 @dataclass(frozen=True)

@@ -16,11 +16,11 @@ import numpy as np
 
 from dipcontrol.model.params import Params
 
-#: Typical magnitudes of [x, xdot, theta1, theta1dot, theta2, theta2dot] (m, m/s, rad, rad/s):
-#: the decision variables and the defects are divided by them.
 STATE_SCALE = np.array([0.5, 3.0, np.pi, 15.0, np.pi, 20.0])
-#: Largest number of intervals a plan may have (the NLP grows as 24 N variables).
+"""Typical magnitudes of [x, xdot, theta1, theta1dot, theta2, theta2dot] (m, m/s, rad, rad/s):
+the decision variables and the defects are divided by them."""
 MAX_INTERVALS = 400
+"""Largest number of intervals a plan may have (the NLP grows as 24 N variables)."""
 
 
 @functools.lru_cache(maxsize=8)

@@ -26,13 +26,13 @@ from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim.outcome import DIVERGENCE_LIMIT, classify, final_status
 from dipcontrol.sim.trajectory import Trajectory, output_grid
 
-#: e^2 of the paper's eq. (30): cart error, theta1 and theta2 (rad) with unit weights (the
-#: diagonal of W in ``itse = int t e' W e dt``).
 PAPER_ERROR_WEIGHT = np.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+"""e^2 of the paper's eq. (30): cart error, theta1 and theta2 (rad) with unit weights (the
+diagonal of W in ``itse = int t e' W e dt``)."""
 PAPER_ERROR_WEIGHT.setflags(write=False)
 
-#: Output samples one run may record (a (n, 6) float array each, plus the force).
 MAX_OUTPUT_SAMPLES = 50_000_000
+"""Output samples one run may record (a (n, 6) float array each, plus the force)."""
 
 Plant = DoublePendulumCart | LinearModel
 

@@ -28,29 +28,29 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-#: "stabilized" / "recovered": cart within CART_TOL (m) and angles within ANGLE_TOL (rad) of
-#: the set-point (over the last SETTLE_WINDOW s for "stabilized", at the end for "recovered").
 CART_TOL = 0.01
+""""stabilized" / "recovered": cart within CART_TOL (m) and angles within ANGLE_TOL (rad) of
+the set-point (over the last SETTLE_WINDOW s for "stabilized", at the end for "recovered")."""
 ANGLE_TOL = float(np.deg2rad(0.5))
 SETTLE_WINDOW = 0.5
-#: Band settling: the cart band is this fraction of the cart step (MATLAB stepinfo's 2 %).
 SETTLING_THRESHOLD = 0.02
+"""Band settling: the cart band is this fraction of the cart step (MATLAB stepinfo's 2 %)."""
 
-#: The two settling-time definitions, by the names shown wherever a settling time is shown.
 SETTLING_DEFINITIONS = {
     "stepinfo": "stepinfo: last entry into 2 % of the peak error about y(end)",
     "band": "band: last entry into 2 % of the cart step / 0.5 deg about the set-point",
 }
+"""The two settling-time definitions, by the names shown wherever a settling time is shown."""
 
 _SIGNALS = (0, 2, 4)  # cart, theta1, theta2 in the state
 
-#: The failures, in the order a state is checked for them (the batch kernel's codes 1, 2, 3
-#: name them in the order FELL, LEFT_TRACK, DIVERGED; see ``dipcontrol.sim.batch``).
 FAILURES = ("fell", "left_track", "diverged")
-#: Any state entry beyond this magnitude (m, m/s, rad, rad/s) ends the run as "diverged".
+"""The failures, in the order a state is checked for them (the batch kernel's codes 1, 2, 3
+name them in the order FELL, LEFT_TRACK, DIVERGED; see ``dipcontrol.sim.batch``)."""
 DIVERGENCE_LIMIT = 1e4
-#: Relative tolerance of the edges: ``|theta| >= fall_angle (1 - EDGE_TOL)`` has fallen.
+"""Any state entry beyond this magnitude (m, m/s, rad, rad/s) ends the run as "diverged"."""
 EDGE_TOL = 1e-9
+"""Relative tolerance of the edges: ``|theta| >= fall_angle (1 - EDGE_TOL)`` has fallen."""
 
 
 def classify(x: NDArray, fall_angle: float | None, x_max: float | None) -> tuple[str, str] | None:

@@ -11,9 +11,9 @@ import numpy as np
 from dipcontrol.errors import DipcontrolError
 from dipcontrol.formats import dumps
 
-#: How a run can end: "stabilized" / "not_settled" (:func:`dipcontrol.sim.outcome.final_status`),
-#: or a failure: "fell", "left_track", "diverged" (non-finite, beyond 1e4, or out of time).
 STATUSES = ("stabilized", "not_settled", "fell", "left_track", "diverged")
+"""How a run can end: "stabilized" / "not_settled" (:func:`dipcontrol.sim.outcome.final_status`),
+or a failure: "fell", "left_track", "diverged" (non-finite, beyond 1e4, or out of time)."""
 
 
 @dataclass(frozen=True, eq=False)

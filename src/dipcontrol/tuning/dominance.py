@@ -21,9 +21,9 @@ __all__ = [
     "thin_front",
 ]
 
-#: Relative tolerance of "at least as good" between a design and a front point: a preset's
-#: gain (SciPy's CARE) and the search's (the batched CARE) differ in the last digits.
 COVER_RTOL = 1e-6
+"""Relative tolerance of "at least as good" between a design and a front point: a preset's
+gain (SciPy's CARE) and the search's (the batched CARE) differ in the last digits."""
 
 
 def non_dominated(F: ArrayLike, against: ArrayLike | None = None) -> NDArray[np.bool_]:

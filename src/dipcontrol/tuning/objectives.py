@@ -57,12 +57,12 @@ __all__ = [
 OBJECTIVES = ("j_optim", "itse", "quadratic", "settling", "roa")
 PLANTS = ("linear", "nonlinear")
 
-#: Score of a failed candidate, and the base score of one that misses a requirement.
 FAILED = 1e10
+"""Score of a failed candidate, and the base score of one that misses a requirement."""
 INFEASIBLE = 1e6
 
-#: A nonlinear row stops as settled once every |error| and |velocity| is below this (SI).
 SETTLE_TOL = 1e-6
+"""A nonlinear row stops as settled once every |error| and |velocity| is below this (SI)."""
 
 _SIGNALS = (0, 2, 4)  # cart, theta1, theta2 in the state
 _CHUNK_SAMPLES = 250_000  # candidate-samples of the linear response held at once (~8 MB)
@@ -74,16 +74,16 @@ _TERM_OF = {
     "roa": "neg_max_equal_tilt_deg",
 }
 
-#: Equal tilts theta1_0 = theta2_0 the ``roa`` objective tries by default: 1, 2, ... 40 deg.
 ROA_TILTS = np.deg2rad(np.arange(1.0, 41.0))
-#: The roa search asks for settling within ``SETTLING_LIMIT`` minus this, s: its zero-order
-#: hold at 1 ms settled 1.5 ms earlier than DOP853 with continuous feedback on the boundary.
+"""Equal tilts theta1_0 = theta2_0 the ``roa`` objective tries by default: 1, 2, ... 40 deg."""
 ROA_SETTLING_MARGIN = 0.01
-#: Batched bisections of the bracket by default: 1 deg / 2^6, a 0.016 deg resolution.
+"""The roa search asks for settling within ``SETTLING_LIMIT`` minus this, s: its zero-order
+hold at 1 ms settled 1.5 ms earlier than DOP853 with continuous feedback on the boundary."""
 ROA_BISECTIONS = 6
-#: Tolerance of the exact (DOP853) bisection of the equal-tilt ROA, deg (as ``dipcontrol
-#: analyze roa``).
+"""Batched bisections of the bracket by default: 1 deg / 2^6, a 0.016 deg resolution."""
 ROA_TOL_DEG = 0.01
+"""Tolerance of the exact (DOP853) bisection of the equal-tilt ROA, deg (as ``dipcontrol
+analyze roa``)."""
 
 
 def roa_tilts(tilts: ArrayLike | None) -> NDArray[np.float64]:

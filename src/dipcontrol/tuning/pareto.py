@@ -46,15 +46,15 @@ __all__ = [
 ]
 
 FRONT_METHODS = ("nsga2",)
-#: Placeholder objective value of an infeasible candidate (pymoo never compares it).
 UNSCORED = 1e10
+"""Placeholder objective value of an infeasible candidate (pymoo never compares it)."""
 # Constraint values G of pymoo (> 0 infeasible): no design, and the base of a failed run.
 _NO_DESIGN, _FAILED_RUN = 3.0, 1.0
 
-#: Start of the name of a controller taken from a Pareto front (``dipcontrol tune --method
-#: nsga2``), e.g. "pareto point 3 of 41, pick knee, objectives settling,peak_force"; the
-#: report recognises it.
 FRONT_POINT_PREFIX = "pareto point "
+"""Start of the name of a controller taken from a Pareto front (``dipcontrol tune --method
+nsga2``), e.g. "pareto point 3 of 41, pick knee, objectives settling,peak_force"; the
+report recognises it."""
 
 
 @dataclass(frozen=True)
@@ -70,12 +70,6 @@ class FrontObjective:
     term: str
 
 
-#: The objectives :func:`pareto_front` offers, by name. Every one is measured on the run from
-#: the paper's ``PAPER_X0`` to the set-point 0.1 m (the default ``dipcontrol run`` scenario):
-#: ``settling`` the largest "band" settling time of cart, theta1, theta2 (s); ``peak_force``
-#: max ``|u|`` (N); ``effort`` ``int u^2 dt`` (N^2 s); ``itse`` ``int t e^2 dt`` (paper eq. (30)'s
-#: second term); ``roa`` the largest equal tilt recovered to ``x = 0`` under ``u_max`` (deg,
-#: maximised).
 FRONT_OBJECTIVES: dict[str, FrontObjective] = {
     o.name: o
     for o in (
@@ -88,6 +82,12 @@ FRONT_OBJECTIVES: dict[str, FrontObjective] = {
         FrontObjective("itse", "itse", "m^2 s^2 + rad^2 s^2", 1, "ITSE ∫t e² dt", "itse"),
     )
 }
+"""The objectives :func:`pareto_front` offers, by name. Every one is measured on the run from
+the paper's ``PAPER_X0`` to the set-point 0.1 m (the default ``dipcontrol run`` scenario):
+``settling`` the largest "band" settling time of cart, theta1, theta2 (s); ``peak_force``
+max ``|u|`` (N); ``effort`` ``int u^2 dt`` (N^2 s); ``itse`` ``int t e^2 dt`` (paper eq. (30)'s
+second term); ``roa`` the largest equal tilt recovered to ``x = 0`` under ``u_max`` (deg,
+maximised)."""
 
 
 def parse_objectives(objectives: str | Sequence[str]) -> tuple[str, ...]:

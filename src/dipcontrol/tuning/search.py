@@ -56,13 +56,13 @@ __all__ = [
 ]
 
 METHODS = ("pso", "ga")
-#: Q diagonal entries (state indices) each space searches; R is always the last gene.
 SPACES: dict[str, tuple[int, ...]] = {"paper": (0, 2, 4), "diagonal": (0, 1, 2, 3, 4, 5)}
+"""Q diagonal entries (state indices) each space searches; R is always the last gene."""
 Q_BOUNDS = (1.0, 1e4)
 R_BOUNDS = (1e-3, 10.0)
 STALL_GENERATIONS = 10
-#: The paper's Table V weights (presets), checked on the nonlinear plant beside a tuned result.
 PAPER_TUNED = ("paper-ga", "paper-pso")
+"""The paper's Table V weights (presets), checked on the nonlinear plant beside a tuned result."""
 
 
 @dataclass(frozen=True, eq=False)

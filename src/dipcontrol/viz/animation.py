@@ -40,10 +40,10 @@ from dipcontrol.viz.plots import finite_table, new_figure
 if TYPE_CHECKING:
     from dipcontrol.sim.trajectory import Trajectory
 
-#: Figure size (inches): at dpi 80 / 100 the frames are 512 x 288 / 640 x 360 pixels.
 FIGSIZE = (6.4, 3.6)
-#: Frames sampled to build the GIF's shared 255-colour palette.
+"""Figure size (inches): at dpi 80 / 100 the frames are 512 x 288 / 640 x 360 pixels."""
 PALETTE_SAMPLES = 6
+"""Frames sampled to build the GIF's shared 255-colour palette."""
 
 _ENDINGS = {
     "stabilized": "stabilized",

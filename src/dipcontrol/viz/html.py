@@ -37,7 +37,6 @@ __all__ = [
 
 STATE_LABELS = ("x", "ẋ", "θ1", "θ̇1", "θ2", "θ̇2")
 IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"}
-#: Badge style of a status word (any other word is "bad").
 STATUS_STYLES = {
     "stabilized": "ok",
     "found": "ok",
@@ -45,6 +44,7 @@ STATUS_STYLES = {
     "not_settled": "warn",
     "partly_recovered": "warn",
 }
+"""Badge style of a status word (any other word is "bad")."""
 
 CSS = """
 :root { --fg: #1f2328; --muted: #59636e; --line: #d1d9e0; --bg: #f6f8fa;

@@ -56,8 +56,8 @@ SIGNALS: dict[str, Signal] = {
     "theta2dot": Signal(6, "link 2 rate dθ2/dt", "deg/s", _DEG),
     "u": Signal(7, "force u", "N"),
 }
-#: Signal name -> index of its set-point in the state vector.
 SETPOINT_INDEX = {"cart": 0, "theta1": 2, "theta2": 4}
+"""Signal name -> index of its set-point in the state vector."""
 
 
 def new_figure(width: float, height: float, dpi: float = 100) -> Figure:

@@ -28,8 +28,8 @@ from dipcontrol.viz.html import (
 
 __all__ = ["PAGES", "analysis_page", "front_page", "swingup_page", "tune_page"]
 
-#: Analysis name -> what it is, in the subtitle.
 ANALYSES = {"roa": "region of attraction", "robustness": "Monte Carlo robustness"}
+"""Analysis name -> what it is, in the subtitle."""
 
 
 def _inputs(folder: Path, name: str) -> dict[str, Any]:
@@ -342,10 +342,10 @@ def analysis_page(folder: Path, doc: dict[str, Any]) -> tuple[str, str]:
     return subtitle, body + _folded(folder, doc)
 
 
-#: Page of each kind of results folder but the run's.
 PAGES: dict[str, Callable[[Path, dict[str, Any]], tuple[str, str]]] = {
     "swingup": swingup_page,
     "tune": tune_page,
     "front": front_page,
     "analysis": analysis_page,
 }
+"""Page of each kind of results folder but the run's."""

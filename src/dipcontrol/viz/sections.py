@@ -38,10 +38,10 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ("t", "x", "xdot", "theta1", "theta1dot", "theta2", "theta2dot", "u")
-#: Distributions whose versions are listed (dipcontrol's own from the package).
 DEPENDENCIES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pillow")
-#: Plots listed first, in this order; any other plot follows alphabetically.
+"""Distributions whose versions are listed (dipcontrol's own from the package)."""
 PLOT_ORDER = ("states", "velocities", "control", "energy", "solve_time")
+"""Plots listed first, in this order; any other plot follows alphabetically."""
 SIGNAL_UNITS = {"cart": "m", "theta1": "rad", "theta2": "rad"}
 METRIC_COLUMNS = (
     ("rise_time", "rise time (s)"),

@@ -25,10 +25,10 @@ from dipcontrol.model.plant import DoublePendulumCart
 
 __all__ = ["ANALYSES", "NMPC_TILT_TOL_DEG", "Analysis", "analysis_controllers", "analyze", "nmpc_roa"]
 
-#: The analyses.
 ANALYSES = ("roa", "robustness")
-#: Tolerance (deg) of the NMPC's equal-tilt bisection (each step is one closed loop).
+"""The analyses."""
 NMPC_TILT_TOL_DEG = 0.05
+"""Tolerance (deg) of the NMPC's equal-tilt bisection (each step is one closed loop)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,8 +12,8 @@ from dipcontrol.io.results import check_out_dir, write_results
 
 __all__ = ["Comparison", "compare_paper", "write_overlays"]
 
-#: The plants every paper controller is simulated on.
 PLANTS = ("linear", "nonlinear")
+"""The plants every paper controller is simulated on."""
 
 
 @dataclass(frozen=True, eq=False)

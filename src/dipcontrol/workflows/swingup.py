@@ -115,7 +115,6 @@ def swing_up(
     return SwingUp(plan, ctrl, traj, time.perf_counter() - clock)
 
 
-#: Options of a swing-up scenario (scenario.toml's [swingup] table) and their defaults.
 SWINGUP_DEFAULTS: dict[str, Any] = {
     "from": "down-down",
     "u_max": 20.0,
@@ -130,6 +129,7 @@ SWINGUP_DEFAULTS: dict[str, Any] = {
     "noise_std": None,
     "tracker": "tvlqr",
 }
+"""Options of a swing-up scenario (scenario.toml's [swingup] table) and their defaults."""
 
 
 def swingup_options(

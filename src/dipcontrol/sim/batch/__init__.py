@@ -43,10 +43,10 @@ from dipcontrol.sim.batch.result import (
 
 __all__ = ["COMPLETED", "DIVERGED", "FELL", "LEFT_TRACK", "STATUS_NAMES", "BatchResult", "simulate_batch"]
 
-#: Whether rows without rig effects take the ideal-loop kernel. Set it to False to send every
-#: row to the block kernel (the rig-effects path), as the tests and ``benchmarks/bench_batch.py``
-#: do to compare the two kernels; every row's result is the same either way.
 IDEAL_LOOP = True
+"""Whether rows without rig effects take the ideal-loop kernel. Set it to False to send every
+row to the block kernel (the rig-effects path), as the tests and ``benchmarks/bench_batch.py``
+do to compare the two kernels; every row's result is the same either way."""
 
 
 def simulate_batch(

@@ -19,14 +19,14 @@ import numba
 from dipcontrol.model import _generated as gen
 from dipcontrol.model.plant import solve_symmetric3
 
-#: LLVM fast-math flags of the kernels: fused multiply-add, no signed zeros, reciprocals. Not
-#: ``nnan``/``ninf`` (the kernels test for non-finite states) nor ``reassoc`` (it would undo
-#: the Cody-Waite reduction of :func:`~dipcontrol.sim.batch.physics.sincos`).
 FASTMATH = {"contract", "nsz", "arcp", "afn"}
+"""LLVM fast-math flags of the kernels: fused multiply-add, no signed zeros, reciprocals. Not
+``nnan``/``ninf`` (the kernels test for non-finite states) nor ``reassoc`` (it would undo
+the Cody-Waite reduction of :func:`~dipcontrol.sim.batch.physics.sincos`)."""
 
-#: Modules of this package whose text the kernels compile: those that define jitted functions
-#: or overloads, and the package modules they take compiled-in constants from.
 COMPILED_MODULES = ("bands", "block_kernel", "ideal_kernel", "jit", "physics", "result")
+"""Modules of this package whose text the kernels compile: those that define jitted functions
+or overloads, and the package modules they take compiled-in constants from."""
 
 
 def compiled_sources() -> dict[str, str]:

@@ -20,8 +20,8 @@ from numba.extending import overload
 from dipcontrol.model import _generated as gen
 from dipcontrol.model.plant import solve_symmetric3
 
-#: An angle as its sine and cosine; ``a - b`` of two pairs is the pair of the difference.
 Angle = namedtuple("Angle", ("sin", "cos"))
+"""An angle as its sine and cosine; ``a - b`` of two pairs is the pair of the difference."""
 
 
 def _is_angle(ty: numba.types.Type) -> bool:

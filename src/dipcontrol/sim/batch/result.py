@@ -10,10 +10,10 @@ import numpy as np
 
 from dipcontrol.sim.outcome import FAILURES
 
-#: Row status names, indexed by the codes in :attr:`BatchResult.status`: the failures are the
-#: simulator's own (:data:`dipcontrol.sim.outcome.FAILURES`), in its order; "completed" is a row
-#: that ran to ``t_final`` (or settled), whose verdict is then :func:`~dipcontrol.sim.outcome.recovered`.
 STATUS_NAMES = ("completed", *FAILURES)
+"""Row status names, indexed by the codes in :attr:`BatchResult.status`: the failures are the
+simulator's own (:data:`dipcontrol.sim.outcome.FAILURES`), in its order; "completed" is a row
+that ran to ``t_final`` (or settled), whose verdict is then :func:`~dipcontrol.sim.outcome.recovered`."""
 COMPLETED, FELL, LEFT_TRACK, DIVERGED = range(4)
 
 
@@ -48,11 +48,11 @@ class BatchResult:
         return [STATUS_NAMES[code] for code in self.status]
 
 
-#: The arrays of a :class:`BatchResult` as a named tuple, field for field (the kernels write
-#: into it: Numba takes named tuples of arrays, not dataclasses).
 KernelOutputs = NamedTuple(
     "KernelOutputs", [(field.name, np.ndarray) for field in dataclasses.fields(BatchResult)]
 )
+"""The arrays of a :class:`BatchResult` as a named tuple, field for field (the kernels write
+into it: Numba takes named tuples of arrays, not dataclasses)."""
 
 
 def empty_outputs(n: int) -> KernelOutputs:
