@@ -19,6 +19,7 @@ import numpy as np
 from dipcontrol.errors import ConfigError, DesignError, DipcontrolError
 
 STATE_NAMES = "[x, xdot, theta1, theta1dot, theta2, theta2dot]"
+"""The state order, as text for error messages."""
 
 MEMORY_FRACTION = 0.5
 """Largest allocation one call may plan for, as a fraction of the machine's physical memory."""

@@ -24,13 +24,17 @@ if TYPE_CHECKING:
     from dipcontrol.sim.trajectory import Trajectory
 
 SIGNALS = ("cart", "theta1", "theta2")
+"""The signals whose step metrics a run reports: the cart position and both angles."""
 
 SETTLING_LIMIT = 3.0
 """The paper's Table II: settling < 3 s (all), pendulum overshoot <= 20 deg, cart rise <= 0.5 s,
 zero steady-state error (checked as <= 1 % of the cart step / 0.5 deg for the angles)."""
 RISE_LIMIT = 0.5
+"""Table II's largest cart rise time, s."""
 OVERSHOOT_LIMIT = np.deg2rad(20.0)
+"""Table II's largest pendulum overshoot, rad (20 deg)."""
 SSE_ANGLE_LIMIT = np.deg2rad(0.5)
+"""Largest steady-state error of an angle counted as zero, rad (0.5 deg)."""
 
 
 def signal_metrics(traj: Trajectory) -> dict[str, dict[str, Any]]:

@@ -21,6 +21,7 @@ from dipcontrol.sim import Trajectory, simulate
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 
 METRICS = ("rise_time", "settling_time", "peak", "steady_state_error")
+"""The step metrics compared with the paper's tables, in order."""
 
 
 def paper_trajectories(

@@ -21,11 +21,13 @@ QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp")
 NLP_SOLVERS = ("sqpmethod", "ipopt")
 """NLP solvers (CasADi nlpsol plugins) on the multiple-shooting NLP."""
 SOLVERS = QP_SOLVERS + NLP_SOLVERS
+"""Every solver an NMPC accepts: the QP solvers, then the NLP solvers."""
 MAX_HORIZON = 200
 """Largest horizon (the condensed QP is dense: its construction grows as N^3)."""
 DEFAULT_Q = (20.0, 1.0, 50.0, 1.0, 50.0, 1.0)
 """Default weights on [x, xdot, theta1, theta1dot, theta2, theta2dot] (SI units) and R."""
 DEFAULT_R = 0.05
+"""Default force weight of the NMPC's stage cost, 1/N^2."""
 
 
 def _frozen(values: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ from dipcontrol.model.linear import LinearModel
 PAPER_X0 = np.array([0.0, 0.0, np.deg2rad(5.0), 0.0, np.deg2rad(5.0), 0.0])
 """The paper's initial state x0 = [0; 0; 5 pi/180; 0; 5 pi/180; 0] and cart set-point (m)."""
 PAPER_SETPOINT = 0.1
+"""The paper's cart set-point, m."""
 
 
 def paper_setpoint() -> np.ndarray:
@@ -50,6 +51,7 @@ CONTROLLER_PRESETS: dict[str, str] = {
     "paper-poles": "paper Table III: Ackermann, poles -4 +- 4.08j, -8 (x4)",
     **{k: v[2] for k, v in _LQR_WEIGHTS.items() if k != "report"},
 }
+"""Controller preset name to its one-line description."""
 
 
 def controller_preset(name: str, model: LinearModel, x_ref: Any = None) -> StateFeedback:

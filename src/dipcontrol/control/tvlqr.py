@@ -39,6 +39,7 @@ chosen by a search scored by the batch cases and Monte Carlo (benchmarks/bench_s
 the T = 2.0 s plan Q = diag(100, 1, 200, 1, 200, 1) passes 9 of 10 cases and 97 of 100 plants
 (+-5 %), where diag(20, 1, 50, 1, 50, 1) passed 8 of 10 and 93; R 0.05 gave 7 of 10."""
 DEFAULT_R = 0.5
+"""Default force weight of the TVLQR, 1/N^2."""
 MAX_KNOTS = 200_000
 """Most knots a TVLQR table may have."""
 

@@ -235,6 +235,7 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
 
 
 Estimator = KalmanFilter | DiscreteKalmanFilter  # and dipcontrol.estimation.ekf.ExtendedKalmanFilter
+"""The filters a controller's ``estimator`` may be (also ``ekf.ExtendedKalmanFilter``)."""
 
 
 def _output_matrix(model: LinearModel) -> np.ndarray:

@@ -50,6 +50,7 @@ ENV_ID = "dipcontrol/DoublePendulumCart-v0"
 DEFAULT_Q = (1.0, 0.1, 10.0, 0.1, 10.0, 0.1)
 """Default weights of the quadratic cost in the reward (state order of the package; R in 1/N^2)."""
 DEFAULT_R = 1e-3
+"""Default force weight of the reward's quadratic cost, 1/N^2."""
 
 
 class DoublePendulumCartEnv(gymnasium.Env):

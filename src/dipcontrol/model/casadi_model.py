@@ -20,6 +20,7 @@ from dipcontrol.model import _generated_casadi as gen
 from dipcontrol.model.plant import solve_symmetric3
 
 N_PARAMS = 13
+"""Number of physical parameters (the length of ``Params.as_tuple()``)."""
 
 
 def dynamics_expr(x: Any, u: Any, p: Any) -> Any:

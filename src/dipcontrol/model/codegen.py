@@ -24,6 +24,7 @@ from sympy.printing.numpy import NumPyPrinter
 from dipcontrol.model.symbolic import PARAM_NAMES, SymbolicModel, derive
 
 TARGET = Path(__file__).with_name("_generated.py")
+"""The generated NumPy module that :func:`main` writes."""
 CASADI_TARGET = Path(__file__).with_name("_generated_casadi.py")
 """The CasADi backend: the same functions with CasADi's sin and cos (SX or MX arguments)."""
 

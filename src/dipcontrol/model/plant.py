@@ -28,6 +28,7 @@ EQUILIBRIA: dict[str, tuple[float, float]] = {
 """Angles (theta1, theta2) of the four equilibria, by name."""
 
 POINT_NAMES = ("cart", "com1", "hinge2", "com2", "tip")
+"""Names of the points :meth:`DoublePendulumCart.positions` returns, in order."""
 
 
 def solve_symmetric3(m11, m12, m13, m22, m23, m33, f1, f2, f3):

@@ -35,6 +35,7 @@ MAX_OUTPUT_SAMPLES = 50_000_000
 """Output samples one run may record (a (n, 6) float array each, plus the force)."""
 
 Plant = DoublePendulumCart | LinearModel
+"""What a closed loop simulates: the nonlinear plant or a linear model."""
 
 
 class WallTimeError(Exception):

@@ -32,7 +32,9 @@ CART_TOL = 0.01
 """"stabilized" / "recovered": cart within CART_TOL (m) and angles within ANGLE_TOL (rad) of
 the set-point (over the last SETTLE_WINDOW s for "stabilized", at the end for "recovered")."""
 ANGLE_TOL = float(np.deg2rad(0.5))
+"""Angle tolerance of "stabilized" and "recovered", rad (0.5 deg)."""
 SETTLE_WINDOW = 0.5
+"""Final window over which "stabilized" is checked, s."""
 SETTLING_THRESHOLD = 0.02
 """Band settling: the cart band is this fraction of the cart step (MATLAB stepinfo's 2 %)."""
 

@@ -42,6 +42,7 @@ from dipcontrol.sim.rig import RigEffects
 from dipcontrol.sim.trajectory import Trajectory
 
 METHODS = ("rk4", "euler")
+"""The fixed-step schemes of :func:`run_sampled`."""
 
 
 def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method: str = "rk4") -> Trajectory:

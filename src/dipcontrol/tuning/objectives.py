@@ -55,11 +55,14 @@ __all__ = [
 ]
 
 OBJECTIVES = ("j_optim", "itse", "quadratic", "settling", "roa")
+"""The objectives an :class:`Objective` can score (defined in its Notes)."""
 PLANTS = ("linear", "nonlinear")
+"""The plants candidates can be scored on."""
 
 FAILED = 1e10
 """Score of a failed candidate, and the base score of one that misses a requirement."""
 INFEASIBLE = 1e6
+"""Base score of a candidate that misses a requirement (its violation is added)."""
 
 SETTLE_TOL = 1e-6
 """A nonlinear row stops as settled once every |error| and |velocity| is below this (SI)."""

@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 FRONT_METHODS = ("nsga2",)
+"""The multi-objective search methods (NSGA-II)."""
 UNSCORED = 1e10
 """Placeholder objective value of an infeasible candidate (pymoo never compares it)."""
 # Constraint values G of pymoo (> 0 infeasible): no design, and the base of a failed run.
@@ -151,10 +152,9 @@ class FrontObjectives:
         Names of ``FRONT_OBJECTIVES``, at least two.
     evaluation : Objective, optional
         The run whose terms the objectives are: an :class:`~dipcontrol.tuning.objectives.Objective`
-        on the nonlinear plant with a settling band (name ``settling`` or ``roa``) and without
-        ``requirements`` (else ConfigError); its ``u_max`` saturates the force (``roa`` needs
-        one), its ``tilts`` and ``bisections`` measure ``roa``. Default: the paper's plant, no
-        force limit.
+        on the nonlinear plant, name ``settling`` or ``roa``, no ``requirements`` (else
+        ConfigError); its ``u_max`` saturates the force (``roa`` needs one), its ``tilts`` and
+        ``bisections`` measure ``roa``. Default: the paper's plant, no force limit.
     """
 
     objectives: tuple[str, ...]

@@ -1,20 +1,15 @@
 """GA and PSO search over the LQR weights Q, R (paper section III.D): :func:`tune`.
 
-Search space (:class:`SearchSpace`): the paper's ``z = [Q11, Q33, Q55, R]`` with the other
-diagonal entries of Q at 1, bounds ``lb = [1, 1, 1, 0.001]``, ``ub = [1e4, 1e4, 1e4, 10]``;
-or ``"diagonal"``, all six diagonal entries of Q and R (Q entries in [1, 1e4]). The
-optimisers search ``y = log10 z`` (``scaling="log"``, the default) or ``z`` itself
-(``"linear"``). Each generation is scored in one call of an :class:`~.objectives.Objective`
-(the whole population at once, linear or nonlinear plant).
-
-Optimisers: ``"ga"``, pymoo's ``GA`` driven by ask/tell; ``"pso"``, a global-best particle
-swarm written here (SPSO-2007 constants, absorbing walls as MATLAB's ``particleswarm``).
-Both are seeded: the same call gives the same result. Stopping rules, checked after every
-generation: ``generations``; ``time_limit`` (s of wall time, so the last generation may
-overrun it); ``tol``, the relative improvement over the last ``STALL_GENERATIONS``
-generations (MATLAB's ``FunctionTolerance``). The winner is checked on the nonlinear plant
-(:func:`nonlinear_check`) and, for ``roa``, exactly (:func:`roa_check`). Why PSO is
-hand-written, and the measured robust-tuning searches: ``docs/design/tuning.md``.
+The genes (:class:`SearchSpace`) are the paper's ``z = [Q11, Q33, Q55, R]`` (the other Q
+entries 1) or all six Q entries and R, searched as ``log10 z`` (default) or ``z``; each
+generation is scored in one call of an :class:`~.objectives.Objective`. Optimisers: ``"ga"``,
+pymoo's ``GA`` driven by ask/tell; ``"pso"``, a global-best particle swarm written here
+(SPSO-2007 constants, absorbing walls as MATLAB's ``particleswarm``); both seeded. Stopping
+rules, checked after every generation: ``generations``; ``time_limit`` (wall time, so the last
+generation may overrun it); ``tol`` over ``STALL_GENERATIONS`` (MATLAB's
+``FunctionTolerance``). The winner is checked on the nonlinear plant (:func:`nonlinear_check`)
+and, for ``roa``, exactly (:func:`roa_check`). Why PSO is hand-written, and the measured
+robust-tuning searches: ``docs/design/tuning.md``.
 """
 
 from __future__ import annotations
@@ -56,11 +51,15 @@ __all__ = [
 ]
 
 METHODS = ("pso", "ga")
+"""The single-objective optimisers: particle swarm and genetic algorithm."""
 SPACES: dict[str, tuple[int, ...]] = {"paper": (0, 2, 4), "diagonal": (0, 1, 2, 3, 4, 5)}
 """Q diagonal entries (state indices) each space searches; R is always the last gene."""
 Q_BOUNDS = (1.0, 1e4)
+"""Default bounds of a Q diagonal entry."""
 R_BOUNDS = (1e-3, 10.0)
+"""Default bounds of R, 1/N^2."""
 STALL_GENERATIONS = 10
+"""Generations over which ``tol`` measures the relative improvement."""
 PAPER_TUNED = ("paper-ga", "paper-pso")
 """The paper's Table V weights (presets), checked on the nonlinear plant beside a tuned result."""
 
@@ -275,6 +274,7 @@ class TuneResult(SearchRun):
 # --- optimisers -------------------------------------------------------------------------
 
 Evaluate = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+"""A population scorer: the search coordinates of a population to its scores."""
 
 
 class _ParticleSwarm:

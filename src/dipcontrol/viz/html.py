@@ -36,7 +36,9 @@ __all__ = [
 ]
 
 STATE_LABELS = ("x", "ẋ", "θ1", "θ̇1", "θ2", "θ̇2")
+"""Display labels of the six states."""
 IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"}
+"""MIME type of each image suffix a report embeds."""
 STATUS_STYLES = {
     "stabilized": "ok",
     "found": "ok",
@@ -88,8 +90,10 @@ details { border: 1px solid var(--line); border-radius: 6px; padding: 4px 12px; 
 details > summary { cursor: pointer; font-weight: 600; font-size: 16px; padding: 4px 0; }
 details[open] > summary { border-bottom: 1px solid var(--line); margin-bottom: 8px; }
 """
+"""The reports' style sheet."""
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
+"""The reports' content security policy: no network, inline styles and data images only."""
 
 
 def escape(value: Any) -> str:

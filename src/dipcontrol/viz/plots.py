@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from dipcontrol.sim.trajectory import Trajectory
 
 FORMATS = ("png", "svg")
+"""The figure file formats :func:`save_figure` writes."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ SIGNALS: dict[str, Signal] = {
     "theta2dot": Signal(6, "link 2 rate dθ2/dt", "deg/s", _DEG),
     "u": Signal(7, "force u", "N"),
 }
+"""The plottable signals by name."""
 SETPOINT_INDEX = {"cart": 0, "theta1": 2, "theta2": 4}
 """Signal name -> index of its set-point in the state vector."""
 

@@ -38,11 +38,13 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ("t", "x", "xdot", "theta1", "theta1dot", "theta2", "theta2dot", "u")
+"""Columns of ``trajectory.csv``: time, the six states, the force."""
 DEPENDENCIES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pillow")
 """Distributions whose versions are listed (dipcontrol's own from the package)."""
 PLOT_ORDER = ("states", "velocities", "control", "energy", "solve_time")
 """Plots listed first, in this order; any other plot follows alphabetically."""
 SIGNAL_UNITS = {"cart": "m", "theta1": "rad", "theta2": "rad"}
+"""Unit of each step-metric signal."""
 METRIC_COLUMNS = (
     ("rise_time", "rise time (s)"),
     ("settling_time", "settling time (s), stepinfo"),
@@ -51,6 +53,7 @@ METRIC_COLUMNS = (
     ("overshoot", "overshoot (%)"),
     ("steady_state_error", "steady-state error"),
 )
+"""The step-metric columns of a report's table: key and header."""
 
 
 # ---------------------------------------------------------------------- reading the folder

@@ -24,6 +24,7 @@ from dipcontrol.tuning.pareto import (
 __all__ = ["DEFAULT_OBJECTIVES", "FrontRun", "reproduce_command", "run_front"]
 
 DEFAULT_OBJECTIVES = "settling,peak_force"
+"""The objectives of ``dipcontrol tune --method nsga2`` unless given."""
 
 
 def reproduce_command(tuned: Path, plant_flags: Sequence[str], u_max: float | None, t_final: float) -> str:

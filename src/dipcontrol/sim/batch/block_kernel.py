@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from dipcontrol.sim.batch.result import KernelOutputs
 
 BLOCK = 32  # rows stepped together, one SIMD lane each
+"""Rows the block kernel steps together, one SIMD lane each."""
 
 
 @numba.njit(inline="always")
@@ -349,6 +350,7 @@ def make_block_kernel(key: str) -> numba.core.registry.CPUDispatcher:
 
 
 KERNEL = make_block_kernel(physics_key())
+"""The compiled block kernel for the current physics (rows the ideal kernel does not take)."""
 
 
 def run_blocks(loop: RowInputs, rules: StepRules, rig: RigInputs, out: KernelOutputs) -> None:

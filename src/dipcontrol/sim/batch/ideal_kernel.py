@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from dipcontrol.sim.batch.result import KernelOutputs
 
 LANES = 32  # rows in flight per thread
+"""Rows in flight per thread in the ideal kernel."""
 _PAD = 8  # the lane loop runs over a multiple of this (no scalar remainder; the rest repeat)
 # Rows of the lane table F (NF, LANES): state, gain, set-point, u_eq, r, step count, outputs,
 # quadratic weights, parameters, status code and row index of each lane.
@@ -275,6 +276,7 @@ def make_ideal_kernel(key: str) -> numba.core.registry.CPUDispatcher:
 
 
 KERNEL = make_ideal_kernel(physics_key())
+"""The compiled ideal kernel for the current physics (rows without rig effects under a constant law)."""
 
 
 def run_ideal(order: np.ndarray, loop: RowInputs, rules: StepRules, out: KernelOutputs, shared: bool) -> None:

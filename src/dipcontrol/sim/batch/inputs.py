@@ -29,7 +29,9 @@ from dipcontrol.validation import (
 )
 
 N_PARAMS = len(Params().as_tuple())
+"""Number of physical parameters in a row of ``params`` (``Params.as_tuple()``)."""
 MAX_STEPS = 100_000_000  # bound on the time loop (about 10 s of kernel time per row)
+"""Bound on the time loop, steps (about 10 s of kernel time per row)."""
 _STEP_SLACK = 1e-9  # fraction of dt below which a remainder of t_final / dt is not a step
 
 

@@ -53,8 +53,11 @@ def _compile_on_angles(func: types.FunctionType) -> numba.core.registry.CPUDispa
 
 
 mass_matrix = _compile_on_angles(gen.mass_matrix)
+"""The generated mass matrix ``M(q)``, compiled for the kernels."""
 forcing = _compile_on_angles(gen.forcing)
+"""The generated forcing vector ``F(q, qdot, u)``, compiled for the kernels."""
 solve3 = numba.njit(inline="always")(solve_symmetric3)
+"""The symmetric 3 x 3 solve of the model, compiled and inlined for the kernels."""
 
 # Cody-Waite split of pi/2 (33 + 33 + 53 bits): k * _PIO2_1 and k * _PIO2_2 are exact for
 # |k| < 2^20, so the reduced angle is exact to rounding for |theta| < 1.6e6 rad.

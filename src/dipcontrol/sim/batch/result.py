@@ -15,6 +15,7 @@ STATUS_NAMES = ("completed", *FAILURES)
 simulator's own (:data:`dipcontrol.sim.outcome.FAILURES`), in its order; "completed" is a row
 that ran to ``t_final`` (or settled), whose verdict is then :func:`~dipcontrol.sim.outcome.recovered`."""
 COMPLETED, FELL, LEFT_TRACK, DIVERGED = range(4)
+"""Status codes of a batch row: completed, fell, left the track, diverged (``STATUS_NAMES`` order)."""
 
 
 @dataclass(frozen=True, eq=False)
