@@ -68,15 +68,28 @@ def format_modes(values: list[complex]) -> str:
 
 @dataclass(frozen=True, eq=False)
 class StateFeedback:
-    """``u = u_eq - K (x - x_ref)``, optionally sampled with zero-order hold.
+    """A constant state feedback ``u = u_eq - K (x - x_ref)``, optionally sampled with a zero-order hold.
+
+    Parameters
+    ----------
+    K : ndarray, shape (1, 6)
+        The gain (N per state unit).
+    x_ref : ndarray, shape (6,), optional
+        The set-point state; the cart set-point is ``x_ref[0]`` (m). Default zeros (upright).
+    name : str, optional
+        Label used in tables and reports; default ``"state-feedback"``.
+    sample_time : float, optional
+        Controller period (s) of a sampled controller; None (default) for continuous time.
+    u_eq : float, optional
+        Feed-forward force at the equilibrium (N); default 0 (upright).
 
     Attributes
     ----------
-    K : (1, 6) gain (N per state unit)
-    x_ref : (6,) set-point state (the cart set-point is x_ref[0], m)
-    name : label used in tables and reports
-    sample_time : controller period (s) for a sampled controller, None for continuous
-    u_eq : feed-forward force at the equilibrium (N), 0 upright
+    estimator : None
+        State feedback: the loop passes the (measured) state itself.
+    poles : ndarray or None
+        The design's own closed-loop poles (set by LQR, DLQR and PolePlacement); None for a
+        plain gain.
     """
 
     K: np.ndarray
@@ -144,10 +157,39 @@ class StateFeedback:
 
 @dataclass(frozen=True, eq=False, init=False)
 class LQR(StateFeedback):
-    """Continuous-time LQR on a linear model: minimises the integral of x'Qx + u'Ru.
+    """Continuous-time LQR on a linear model: minimises the integral of ``x'Qx + u'Ru``.
 
-    ``LQR(model, Q, R)`` with Q (6, 6) or its diagonal (6,), R scalar or (1, 1).
-    Attributes: K (1, 6), S (6, 6) CARE solution, Q, R, poles (closed loop).
+    Parameters
+    ----------
+    model : LinearModel
+        The linearisation the design is made on.
+    Q : array_like, shape (6, 6) or (6,)
+        State weight, or its diagonal.
+    R : float or array_like, shape (1, 1)
+        Force weight (1/N^2).
+    x_ref : array_like, shape (6,), optional
+        Set-point; default zeros.
+    name : str, optional
+        Label; default ``"lqr"``.
+
+    Attributes
+    ----------
+    K : ndarray, shape (1, 6)
+        The optimal gain ``R^-1 B' S``.
+    S : ndarray, shape (6, 6)
+        The CARE solution.
+    Q : ndarray, shape (6, 6)
+        The state weight.
+    R : ndarray, shape (1, 1)
+        The force weight.
+    poles : ndarray of complex, shape (6,)
+        The closed-loop poles (1/s).
+
+    Raises
+    ------
+    DesignError
+        On bad weights, a model that is not stabilisable or detectable with these weights, or
+        a Riccati solution that fails its residual check.
     """
 
     S: np.ndarray
@@ -176,9 +218,41 @@ class LQR(StateFeedback):
 
 @dataclass(frozen=True, eq=False, init=False)
 class DLQR(StateFeedback):
-    """Discrete LQR for the zero-order-hold discretisation of ``model`` at period ``dt`` (s).
+    """Discrete LQR for the zero-order-hold discretisation of ``model`` at period ``dt``.
 
-    Attributes: K (1, 6), S (6, 6) DARE solution, Q, R, Ad, Bd, poles (discrete closed loop, z-plane).
+    Parameters
+    ----------
+    model : LinearModel
+        The continuous-time linearisation; it is discretised with a zero-order hold.
+    Q : array_like, shape (6, 6) or (6,)
+        State weight, or its diagonal.
+    R : float or array_like, shape (1, 1)
+        Force weight (1/N^2).
+    dt : float
+        Sample period (s), > 0; the controller's ``sample_time``.
+    x_ref : array_like, shape (6,), optional
+        Set-point; default zeros.
+    name : str, optional
+        Label; default ``"dlqr"``.
+
+    Attributes
+    ----------
+    K : ndarray, shape (1, 6)
+        The optimal gain.
+    S : ndarray, shape (6, 6)
+        The DARE solution.
+    Q, R : ndarray
+        The weights, (6, 6) and (1, 1).
+    Ad, Bd : ndarray
+        The discretised model, (6, 6) and (6, 1).
+    poles : ndarray of complex, shape (6,)
+        The discrete closed-loop poles (z-plane).
+
+    Raises
+    ------
+    DesignError
+        On a bad period or weights, a discretised model that is not stabilisable or detectable,
+        or a Riccati solution that fails its residual check.
     """
 
     S: np.ndarray
@@ -214,15 +288,44 @@ class DLQR(StateFeedback):
 
 @dataclass(frozen=True, eq=False, init=False)
 class PolePlacement(StateFeedback):
-    """State feedback placing the closed-loop poles of ``model`` (method "acker" or "place").
+    """State feedback placing the closed-loop poles of ``model``.
 
-    Ackermann's formula (python-control) handles repeated poles such as the paper's
-    ``[-4 +- 4.08j, -8, -8, -8, -8]``; "place" (SciPy's ``place_poles``) needs distinct poles for
-    a single input. The result is verified through the characteristic polynomial of A - B K:
-    its coefficients must match those of the requested poles to ``POLY_RTOL`` (relative to the
+    Parameters
+    ----------
+    model : LinearModel
+        The linearisation; it must be controllable.
+    poles : array_like of complex, shape (6,)
+        The requested poles (1/s), finite, complex ones in conjugate pairs.
+    method : {"acker", "place"}, optional
+        Ackermann's formula (python-control, default), which handles repeated poles such as the
+        paper's ``[-4 +- 4.08j, -8, -8, -8, -8]``; or SciPy's ``place_poles``, which needs
+        distinct poles for a single input.
+    x_ref : array_like, shape (6,), optional
+        Set-point; default zeros.
+    name : str, optional
+        Label; default ``"pole-placement"``.
+
+    Attributes
+    ----------
+    K : ndarray, shape (1, 6)
+        The gain.
+    requested : ndarray of complex, shape (6,)
+        The requested poles, sorted.
+    poles : ndarray of complex, shape (6,)
+        The achieved eigenvalues of ``A - B K``.
+
+    Raises
+    ------
+    DesignError
+        On bad poles, an uncontrollable model, an unknown method, or a placement that misses the
+        requested poles.
+
+    Notes
+    -----
+    The result is verified through the characteristic polynomial of ``A - B K``: its
+    coefficients must match those of the requested poles to ``POLY_RTOL`` (relative to the
     largest coefficient), a test that stays well-conditioned for repeated poles, whose
     eigenvalues are only accurate to about (machine epsilon)^(1/multiplicity).
-    Attributes: K (1, 6), requested (sorted requested poles), poles (achieved eigenvalues).
     """
 
     requested: np.ndarray

@@ -17,14 +17,34 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, eq=False)
 class LinearModel:
-    """A linearisation of the plant (NumPy arrays, SI units, state order of the package).
+    """A linearisation ``dx/dt = A dx + B du``, ``y = C dx + D du`` of the plant (SI units).
 
-    Attributes
+    Deviations ``dx``, ``du`` are from the equilibrium ``(x_eq, u_eq)``; states in the package's
+    order ``[x, xdot, theta1, theta1dot, theta2, theta2dot]``. The arrays are stored read-only.
+
+    Parameters
     ----------
-    A : (n, n), B : (n, m), C : (p, n), D : (p, m)
-    x_eq : (n,) state and u_eq : input (N) it was linearised at
-    params : the physical parameters (None for a user-built model)
-    equilibrium : name of the equilibrium, or "custom"
+    A : ndarray, shape (n, n)
+        State matrix (1/s).
+    B : ndarray, shape (n, m)
+        Input matrix.
+    C : ndarray, shape (p, n)
+        Output matrix.
+    D : ndarray, shape (p, m)
+        Feed-through matrix.
+    x_eq : ndarray, shape (n,), optional
+        The state it was linearised at; default zeros.
+    u_eq : float, optional
+        The input (N) it was linearised at; default 0.
+    params : Params, optional
+        The physical parameters; None for a user-built model.
+    equilibrium : str, optional
+        Name of the equilibrium, or ``"custom"`` (default).
+
+    Raises
+    ------
+    DipcontrolError
+        On non-finite entries or inconsistent shapes.
     """
 
     A: np.ndarray

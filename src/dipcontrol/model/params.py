@@ -25,20 +25,33 @@ _PRESETS: dict[str, str] = {
 
 @dataclass(frozen=True)
 class Params:
-    """Parameters of the cart and both links (SI units).
-
-    Attributes
-    ----------
-    M, m1, m2 : masses of the cart and links 1, 2 (kg), > 0
-    L1, L2 : link lengths (m), > 0; hinge 2 sits at distance L1 from hinge 1; L2 places the tip
-    l1, l2 : distance from each link's hinge to its centre of mass (m), >= 0
-    J1, J2 : inertia of each link about its own centre of mass (kg m^2), >= 0
-    g : gravitational acceleration (m/s^2), > 0
-    b0 : viscous friction of the cart (N s/m), >= 0
-    b1 : viscous friction of joint 1, on theta1 (N m s/rad), >= 0
-    b2 : viscous friction of joint 2, on the relative angle theta2 - theta1 (N m s/rad), >= 0
+    """Physical parameters of the cart and both links (SI units).
 
     The defaults are the ``habib-ayankoso`` preset.
+
+    Parameters
+    ----------
+    M, m1, m2 : float
+        Masses of the cart and of links 1 and 2 (kg), > 0.
+    L1, L2 : float
+        Link lengths (m), > 0: hinge 2 sits at distance ``L1`` from hinge 1; ``L2`` places the tip.
+    l1, l2 : float
+        Distance from each link's hinge to its centre of mass (m), >= 0.
+    J1, J2 : float
+        Inertia of each link about its own centre of mass (kg m^2), >= 0.
+    g : float
+        Gravitational acceleration (m/s^2), > 0.
+    b0 : float
+        Viscous friction of the cart (N s/m), >= 0.
+    b1 : float
+        Viscous friction of joint 1, on ``theta1`` (N m s/rad), >= 0.
+    b2 : float
+        Viscous friction of joint 2, on the relative angle ``theta2 - theta1`` (N m s/rad), >= 0.
+
+    Raises
+    ------
+    ParameterError
+        When a value is not a finite number or breaks its rule.
     """
 
     M: float = 0.7

@@ -71,7 +71,24 @@ def _states(x: np.ndarray | list) -> np.ndarray:
 
 
 class DoublePendulumCart:
-    """The nonlinear cart-double-pendulum plant for one set of :class:`Params`."""
+    """The nonlinear cart-double-pendulum plant for one set of :class:`Params`.
+
+    State ``x = [x, xdot, theta1, theta1dot, theta2, theta2dot]`` (m, m/s, rad, rad/s, rad,
+    rad/s), both angles absolute and measured from upright; input: the force ``u`` on the cart
+    (N). The dynamics are generated from the one SymPy derivation (:mod:`dipcontrol.model.symbolic`).
+
+    Parameters
+    ----------
+    params : Params, optional
+        The physical parameters; default ``Params()``.
+
+    Attributes
+    ----------
+    params : Params
+        The physical parameters.
+    n_states : int
+        6.
+    """
 
     n_states = 6
 

@@ -35,14 +35,38 @@ def simulate(
 
     Parameters
     ----------
-    plant : DoublePendulumCart (nonlinear) or LinearModel (same call)
-    controller : any :class:`dipcontrol.control.contract.Controller` (``u = controller(t, x)``)
-    x0 : (6,) initial state;  t_final : horizon (s)
-    options : a :class:`~dipcontrol.sim.options.SimOptions` (default: all its defaults)
-    **keywords : fields of :class:`~dipcontrol.sim.options.SimOptions` replacing those of
-        ``options``: ``x_ref``, ``u_max`` (N), ``x_max`` (m), ``dt_out`` (s), ``method``
-        ("dop853", "rk4", "euler"), ``dt`` (s), ``rtol``, ``atol``, ``fall_angle`` (rad),
-        ``cost_weights``, ``max_wall_time`` (s), ``error_weight``, ``effects``
+    plant : DoublePendulumCart or LinearModel
+        The nonlinear plant, or a linear model (same call).
+    controller : Controller
+        Any :class:`~dipcontrol.control.contract.Controller` (``u = controller(t, x)``); wrap a
+        plain force or schedule in :class:`~dipcontrol.control.time_varying.OpenLoop`.
+    x0 : array_like, shape (6,)
+        Initial state (m, m/s, rad, rad/s, rad, rad/s).
+    t_final : float
+        Horizon (s).
+    options : SimOptions, optional
+        The run's options; default all of :class:`~dipcontrol.sim.options.SimOptions`' defaults.
+    **keywords
+        Fields of :class:`~dipcontrol.sim.options.SimOptions` replacing those of ``options``:
+        ``x_ref``, ``u_max`` (N), ``x_max`` (m), ``dt_out`` (s), ``method`` (``"dop853"``,
+        ``"rk4"``, ``"euler"``), ``dt`` (s), ``rtol``, ``atol``, ``fall_angle`` (rad),
+        ``cost_weights``, ``max_wall_time`` (s), ``error_weight``, ``effects``.
+
+    Returns
+    -------
+    Trajectory
+        The run, with its status and cost integrals.
+
+    Raises
+    ------
+    ConfigError
+        When ``controller`` does not follow the contract, or on an unknown method or option.
+
+    Notes
+    -----
+    ``method="dop853"`` integrates the loop with SciPy's DOP853 when there are no active rig
+    effects and no estimator; otherwise, and for ``"rk4"`` and ``"euler"``, the fixed-step loop
+    (:func:`~dipcontrol.sim.sampled.run_sampled`) runs it, with RK4 for ``"dop853"``.
     """
     require_controller(
         controller, "wrap a plain force or schedule in dipcontrol.control.time_varying.OpenLoop"

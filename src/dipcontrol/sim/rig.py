@@ -19,17 +19,30 @@ from dipcontrol.validation import count, positive
 
 @dataclass(frozen=True)
 class RigEffects:
-    """Non-ideal effects of a rig (SI units); ``None`` / 0 means off.
+    """Non-ideal effects of a rig (SI units); ``None`` or 0 means off.
 
-    Attributes
+    Parameters
     ----------
-    sample_time : controller period Ts (s); default the controller's own, else 1 ms
-    noise_std : standard deviations of the noise on [x, theta1, theta2] (m, rad, rad)
-    counts_per_rev : angle encoder counts per revolution (quantisation of theta1, theta2)
-    cart_resolution : cart encoder resolution (m per count)
-    delay : computation delay between sampling and applying the force (s), >= 0
-    actuator_tau : time constant of a first-order actuator lag (s), >= 0
-    seed : seed of the noise generator
+    sample_time : float, optional
+        Controller period ``Ts`` (s); default the controller's own, else the loop's step ``dt``.
+    noise_std : tuple of 3 float, optional
+        Standard deviations of the noise on ``[x, theta1, theta2]`` (m, rad, rad); a scalar is
+        shared.
+    counts_per_rev : int, optional
+        Angle encoder counts per revolution (quantisation of ``theta1``, ``theta2``).
+    cart_resolution : float, optional
+        Cart encoder resolution (m per count).
+    delay : float, optional
+        Computation delay between sampling and applying the force (s), >= 0; default 0.
+    actuator_tau : float, optional
+        Time constant of a first-order actuator lag (s), >= 0; default 0.
+    seed : int, optional
+        Seed of the noise generator, >= 0; default 0.
+
+    Raises
+    ------
+    ConfigError
+        On a value out of range.
     """
 
     sample_time: float | None = None

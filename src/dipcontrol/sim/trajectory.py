@@ -20,15 +20,26 @@ or a failure: "fell", "left_track", "diverged" (non-finite, beyond 1e4, or out o
 class Trajectory:
     """A simulated run (SI units).
 
-    Attributes
+    Parameters
     ----------
-    t : (n,) s;  x : (n, 6) states;  u : (n,) applied (saturated) force, N
-    y : (n, 3) outputs [x, theta1, theta2]
-    status : one of STATUSES;  message : why the run ended
-    t_event : time of the fall / track exit / divergence (NaN if none)
-    integrals : ``effort``, ``itse``, ``quadratic`` up to the end of the run
-    inputs : what produced it (plant, controller, x0, x_ref, limits, method)
-    x_est : (n, 6) the controller's state estimate (output feedback / noisy rigs), else None
+    t : ndarray, shape (n,)
+        Sample times (s).
+    x : ndarray, shape (n, 6)
+        States at those times (m, m/s, rad, rad/s, rad, rad/s).
+    u : ndarray, shape (n,)
+        The applied (saturated) force (N).
+    status : str
+        One of ``STATUSES``.
+    message : str
+        Why the run ended.
+    t_event : float
+        Time (s) of the fall, track exit or divergence; NaN if none.
+    integrals : dict of str to float
+        ``effort``, ``itse`` and ``quadratic`` up to the end of the run.
+    inputs : dict, optional
+        What produced it (plant, controller, ``x0``, ``x_ref``, limits, method).
+    x_est : ndarray, shape (n, 6), optional
+        The controller's state estimate (output feedback, noisy rigs); else None.
     """
 
     t: np.ndarray
