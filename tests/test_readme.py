@@ -30,13 +30,14 @@ SMALL_RUNS = {
 
 
 def _blocks(language: str) -> list[str]:
+    """The bodies of the README's fenced blocks of ``language`` (a regular expression)."""
     text = README.read_text(encoding="utf-8")
-    return re.findall(rf"^```{language}\n(.*?)^```", text, flags=re.S | re.M)
+    return re.findall(rf"^```(?:{language})\n(.*?)^```", text, flags=re.S | re.M)
 
 
 def _cli_lines() -> list[list[str]]:
     lines = []
-    for block in _blocks("sh"):
+    for block in _blocks("sh|bash|shell|console"):
         for line in block.splitlines():
             words = shlex.split(line, comments=True)
             if words and words[0] == "dipcontrol":
