@@ -2,6 +2,15 @@ site_name: dipcontrol
 site_description: Model, simulate, swing up and balance a double inverted pendulum on a cart
 docs_dir: docs
 site_dir: site
+# docs/hooks.py: before the build, draws the figures of docs/figures.py into docs/generated/ and
+# copies the notebooks there; warns (an error under --strict) on a public name without a docstring
+# or a module without an API page.
+hooks:
+  - docs/hooks.py
+exclude_docs: |
+  /hooks.py
+  /figures.py
+  __pycache__/
 theme:
   name: material
   features:
@@ -10,11 +19,19 @@ theme:
     - content.code.copy
 plugins:
   - search
+  - mkdocs-jupyter:
+      include: ["generated/notebooks/*.ipynb"]
+      execute: true
+      allow_errors: false
+      kernel_name: python3
+      cache: false
+      include_source: true
   - mkdocstrings:
       handlers:
         python:
           paths: [src]
           options:
+            extensions: [docs/hooks.py:CommentDocstrings]
             docstring_style: numpy
             show_source: false
             show_root_heading: true
@@ -32,10 +49,30 @@ markdown_extensions:
       permalink: true
   - pymdownx.superfences
   - pymdownx.snippets:
+      base_path: [!relative $config_dir]
       check_paths: true
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - Conventions: conventions.md
+  - Capabilities:
+      - Balance: balance.md
+      - Tune: tune.md
+      - Rig and LQG: rig-and-lqg.md
+      - Swing-up: swing-up.md
+      - NMPC: nmpc.md
+      - MuJoCo and Gymnasium: mujoco-gym.md
+      - Pareto fronts: pareto.md
+  - What the seeds get wrong: seeds.md
+  - Benchmarks: benchmarks.md
+  - Architecture: architecture.md
+  - Notebooks:
+      - Reproduce the paper: generated/notebooks/01_reproduce_the_paper.ipynb
+      - Tune and analyse: generated/notebooks/02_tune_and_analyse.ipynb
+      - Rig and LQG: generated/notebooks/03_rig_and_lqg.ipynb
+      - Swing-up: generated/notebooks/04_swing_up.ipynb
   - API reference:
+      - dipcontrol: api/index.md
       - Base: api/base.md
       - model: api/model.md
       - control: api/control.md
@@ -49,3 +86,10 @@ nav:
       - io: api/io.md
       - workflows: api/workflows.md
       - cli: api/cli.md
+  - Design notes:
+      - The batch kernel: design/batch-kernel.md
+      - NMPC: design/nmpc.md
+      - Planning: design/planning.md
+      - Results folders: design/results-folders.md
+      - Tuning: design/tuning.md
+  - Changelog: changelog.md
