@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test test-fast bench lint clean
+.PHONY: run test test-fast bench lint docs docs-serve clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -13,8 +13,14 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
+# the tests build the site too (tests/test_docs_site.py), so the dev install has the docs extra
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[dev,mp4]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,mp4,docs]"
+	touch $(VENV)/.installed $(VENV)/.installed-docs $@
+
+# the site's pages draw figures with MuJoCo and Gymnasium too (docs/figures.py)
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[docs,gym]"
 	touch $(VENV)/.installed $@
 
 run: $(VENV)/.installed
@@ -30,8 +36,16 @@ bench: $(VENV)/.installed-dev
 	$(BIN)/python benchmarks/run_all.py
 
 lint: $(VENV)/.installed-dev
-	$(BIN)/python -m ruff check src tests benchmarks
-	$(BIN)/python -m ruff format --check src tests benchmarks
+	$(BIN)/python -m ruff check src tests benchmarks docs
+	$(BIN)/python -m ruff format --check src tests benchmarks docs
+
+# The site, into site/ (git-ignored): figures and notebooks are made by the build (docs/hooks.py);
+# a warning (a broken reference, a missing page, an undocumented public name) fails it.
+docs: $(VENV)/.installed-docs
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+docs-serve: $(VENV)/.installed-docs  # http://127.0.0.1:8000, rebuilt on each change
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) runs site docs/generated

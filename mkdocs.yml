@@ -38,6 +38,7 @@ plugins:
             show_root_full_path: true
             members_order: source
             separate_signature: true
+            merge_init_into_class: true
             show_signature_annotations: true
             filters: ["!^_"]
 markdown_extensions:

@@ -66,8 +66,9 @@ def on_pre_build(config) -> None:
         sync(fresh, docs / GENERATED)
     # the kernels that mkdocs-jupyter starts later inherit this (the figures were drawn with Agg)
     os.environ["MPLBACKEND"] = KERNEL_BACKEND
-    for problem in api_problems(root / "src", docs / "api"):
-        log.warning(problem)
+    if (docs / "api").is_dir():
+        for problem in api_problems(root / "src", docs / "api"):
+            log.warning(problem)
 
 
 def load_figures(figures_py: Path) -> dict[str, Callable[[Path], None]]:
@@ -89,9 +90,11 @@ def draw_figures(figures_py: Path, out: Path) -> list[Path]:
     figures = load_figures(figures_py)
     if not figures:
         return []
+    os.environ.setdefault("SOURCE_DATE_EPOCH", "0")  # no date in an SVG or PDF: the same bytes
     import matplotlib
 
     matplotlib.use("Agg", force=True)
+    matplotlib.rcParams["svg.hashsalt"] = "dipcontrol-docs"
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)

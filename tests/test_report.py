@@ -11,13 +11,15 @@ from __future__ import annotations
 import base64
 import importlib.metadata
 import json
-import shutil
 import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _browser import NO_CHROMIUM
+from _browser import chromium as _chromium
+from _browser import chromium_command as _chromium_command
 from PIL import Image
 
 from dipcontrol.cli import main
@@ -351,14 +353,6 @@ def test_tune_front_and_analysis_reports_show_their_results(kinds):
     assert "roa-paper-poles plot" in [a.get("alt") for t, a in page.tags if t == "img"]
 
 
-def _chromium() -> str | None:
-    return (
-        shutil.which("chromium")
-        or shutil.which("chromium-browser")
-        or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
-    )
-
-
 def _page_requests(netlog: Path) -> list[str]:
     """http(s) URLs that a document requested, from a Chromium net log.
 
@@ -389,28 +383,10 @@ def _render(
     return pixels, _page_requests(netlog)
 
 
-def _chromium_command(page: Path, tmp: Path, *options: str) -> list[str]:
-    """Headless Chromium opening ``page`` with ``options``, its own profile, no background traffic."""
-    return [
-        _chromium(),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={tmp / ('profile-' + page.stem)}",
-        *options,
-        page.resolve().as_uri(),
-    ]
-
-
 @pytest.mark.browser
 def test_browser_renders_without_network(run, tmp_path):
     if _chromium() is None:
-        pytest.skip("headless Chromium not found (install chromium to run the browser test)")
+        pytest.skip(NO_CHROMIUM)
     _, path, _, _ = run
     # The detector must see a page's requests: a control page with an image and a stylesheet.
     control = tmp_path / "control.html"
@@ -433,7 +409,7 @@ def test_browser_renders_without_network(run, tmp_path):
 def test_first_screen_shows_the_run(run, tmp_path):
     """A screenshot of the first screen (1200 x 800) shows the animation and the states plot."""
     if _chromium() is None:
-        pytest.skip("headless Chromium not found (install chromium to run the browser test)")
+        pytest.skip(NO_CHROMIUM)
     _, path, _, _ = run
     pixels, requests = _render(path, tmp_path, size=(1200, 800), mode="RGB")
     assert pixels.shape == (800, 1200, 3) and requests == []
@@ -457,7 +433,7 @@ def test_first_screen_of_every_kind(kinds, kind, tmp_path):
     leads, and the first figure is drawn on the first screen (1200 x 800): blanking that one
     image changes the screenshot."""
     if _chromium() is None:
-        pytest.skip("headless Chromium not found (install chromium to run the browser test)")
+        pytest.skip(NO_CHROMIUM)
     folder, doc, _ = kinds[kind]
     dom = subprocess.run(
         _chromium_command(folder / "report.html", tmp_path, "--dump-dom"),
