@@ -166,9 +166,10 @@ def api_problems(src: Path, api: Path) -> Iterator[str]:
 
 
 def undocumented(src: Path) -> list[str]:
-    """Public modules of ``dipcontrol``, and public module-level classes and functions, without a
-    docstring (read by griffe, without importing). Methods are not asked: a protocol's methods
-    (``reset``, ``describe``) are documented by the protocol."""
+    """Public modules of ``dipcontrol``, their public classes and functions, and the names of their
+    ``__all__``, without a docstring, as griffe reads them (a lazy export is found by importing its
+    package). Methods are not asked: a protocol's methods (``reset``, ``describe``) are documented
+    by the protocol."""
     loader = griffe.GriffeLoader(
         search_paths=[str(src)], extensions=griffe.load_extensions(CommentDocstrings)
     )
@@ -196,9 +197,51 @@ def undocumented(src: Path) -> list[str]:
                 defined = obj.is_module and (member.is_class or member.is_function)
                 if member.is_module or defined or (member.is_attribute and name in _exports(obj)):
                     visit(member)
+        if obj.is_module and "__all__" in obj.members:
+            missing.extend(_undocumented_lazy_exports(package, obj))
 
     visit(package)
     return sorted(set(missing))
+
+
+def _undocumented_lazy_exports(package, module) -> Iterator[str]:
+    """The names of ``module.__all__`` that it loads on first use, without a docstring where defined."""
+    loaded = importlib.import_module(module.path)
+    for name in loaded.__all__:
+        if name.startswith("__") or name in module.members:
+            continue
+        value = getattr(loaded, name)
+        if isinstance(getattr(value, "__module__", None), str) and hasattr(value, "__qualname__"):
+            paths = [f"{value.__module__}.{value.__qualname__}"]
+        else:  # a constant: the modules that assign it
+            paths = [m.path + "." + name for m in _modules(package) if _assigns(m, name, value)]
+        targets = [package.modules_collection.get_member(p) for p in paths if _has(package, p)]
+        if not targets:
+            yield f"{module.path}.{name} (griffe finds no definition of it)"
+        elif not any(t.docstring for t in targets):
+            yield f"{module.path}.{name} (= {targets[0].path})"
+
+
+def _modules(module) -> Iterator:
+    yield module
+    for name, member in module.members.items():
+        if not member.is_alias and member.is_module and not name.startswith("_"):
+            yield from _modules(member)
+
+
+def _assigns(module, name: str, value) -> bool:
+    member = module.members.get(name)
+    if member is None or member.is_alias or not member.is_attribute:
+        return False
+    return getattr(importlib.import_module(module.path), name, None) is value
+
+
+def _has(package, path: str) -> bool:
+    try:
+        package.modules_collection.get_member(path)
+    except (KeyError, ValueError):
+        return False
+    return True
 
 
 class CommentDocstrings(griffe.Extension):

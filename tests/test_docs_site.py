@@ -213,18 +213,22 @@ def _public_names() -> dict[str, str]:
             value = getattr(loaded, name)
             if inspect.isclass(value) or inspect.isfunction(value):
                 names[f"{module}.{name}"] = f"{value.__module__}.{value.__qualname__}"
-            else:  # a constant: defined in this module or imported by name from the one that is
-                names[f"{module}.{name}"] = _defined_at(module, path, name)
+            else:  # a constant
+                names[f"{module}.{name}"] = _defined_at(value, name)
     return names
 
 
-def _defined_at(module: str, path: Path, name: str) -> str:
-    for node in ast.parse(path.read_text("utf-8")).body:
-        if isinstance(node, ast.ImportFrom) and any(a.name == name and not a.asname for a in node.names):
-            source = importlib.util.resolve_name("." * node.level + (node.module or ""), module)
-            spec = importlib.util.find_spec(source)
-            return _defined_at(source, Path(spec.origin), name)
-    return f"{module}.{name}"
+def _defined_at(value, name: str) -> str:
+    """The module that assigns ``name`` at its top level to ``value`` (a constant), as module.name."""
+    for module in _modules():
+        path = SRC / Path(*module.split("."))
+        path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+        for node in ast.parse(path.read_text("utf-8")).body:
+            targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
+            names = {n.id for t in targets if t is not None for n in ast.walk(t) if isinstance(n, ast.Name)}
+            if name in names and getattr(importlib.import_module(module), name, None) is value:
+                return f"{module}.{name}"
+    raise AssertionError(f"no module of dipcontrol assigns {name}")
 
 
 @pytest.fixture(scope="session")
