@@ -7,6 +7,8 @@ site_dir: site
 # or a module without an API page.
 hooks:
   - docs/hooks.py
+# mkdocs serve rebuilds on a change there too (the docstrings, the notebooks, the changelog)
+watch: [src, examples/notebooks, CHANGELOG.md]
 exclude_docs: |
   /hooks.py
   /figures.py
