@@ -14,12 +14,19 @@ Before each build:
 :class:`CommentDocstrings` is a griffe extension (``extensions:`` of mkdocstrings in mkdocs.yml):
 the ``#:`` comment above a module-level constant is that constant's docstring, as in the source.
 
+After the build, the docstrings' cross-references (``:class:`~dipcontrol.sim.Trajectory```,
+``:func:`simulate```, reST roles as the source writes them) become links to the objects' anchors
+in the API reference: a full ``dipcontrol.`` path that names no documented object is a broken
+reference, a warning; a short name links where it names exactly one documented object.
+
 Nothing is kept between builds: every build draws every figure. A file is rewritten only when its
 bytes change, so that ``mkdocs serve`` (which watches ``docs/``) does not rebuild in a loop.
 """
 
 from __future__ import annotations
 
+import functools
+import importlib
 import importlib.util
 import logging
 import os
@@ -264,3 +271,62 @@ class CommentDocstrings(griffe.Extension):
 def _exports(obj) -> set[str]:
     """The names of a module's ``__all__`` that griffe could read (none if it is computed)."""
     return {str(e) for e in (getattr(obj, "exports", None) or ())}
+
+
+#: A reST cross-reference as mkdocstrings renders it: the role, then the target in a code span.
+ROLE = re.compile(r":(?:class|func|meth|attr|mod|data|exc|obj):<code>(~?)([\w.]+)</code>")
+ANCHOR = re.compile(r'id="(dipcontrol[\w.]*)"')
+
+
+def on_post_build(config) -> None:
+    site = Path(config["site_dir"])
+    pages = sorted(site.rglob("*.html"))
+    anchors: dict[str, Path] = {}
+    for page in pages:
+        for name in ANCHOR.findall(page.read_text(encoding="utf-8")):
+            anchors.setdefault(name, page)
+    for page in pages:
+        html = page.read_text(encoding="utf-8")
+        linked = ROLE.sub(functools.partial(cross_reference, page=page, anchors=anchors), html)
+        if linked != html:
+            page.write_text(linked, encoding="utf-8")
+
+
+def resolve(target: str, anchors: dict[str, Path]) -> str | None:
+    """The anchor a reference names: itself; for a re-exported name (``dipcontrol.simulate``) the
+    object's own home; else the one documented object whose name it ends (None: none or several)."""
+    name = target.lstrip(".")
+    if name in anchors:
+        return name
+    home = _home(name)
+    if home in anchors:
+        return home
+    ends = [a for a in anchors if a.endswith("." + name)]
+    return ends[0] if len(ends) == 1 else None
+
+
+def _home(name: str) -> str | None:
+    """``module.qualname`` of the class or function a dotted ``dipcontrol`` path names, if any."""
+    module, _, attr = name.rpartition(".")
+    if not module.startswith("dipcontrol"):
+        return None
+    try:
+        obj = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError):
+        return None
+    qualname = getattr(obj, "__qualname__", None)
+    return f"{obj.__module__}.{qualname}" if qualname and hasattr(obj, "__module__") else None
+
+
+def cross_reference(match: re.Match, *, page: Path, anchors: dict[str, Path]) -> str:
+    """A link to the referenced object, or its name as code when it is not documented."""
+    short, target = match.group(1) == "~", match.group(2)
+    text = target.rsplit(".", 1)[-1] if short else target.lstrip(".")
+    anchor = resolve(target, anchors)
+    if anchor is None:
+        private = any(part.startswith("_") for part in target.split("."))
+        if target.startswith("dipcontrol.") and not private:
+            log.warning(f"broken reference {target} in {page.name}: no documented object has that name")
+        return f"<code>{text}</code>"
+    href = os.path.relpath(anchors[anchor], page.parent).replace(os.sep, "/")
+    return f'<a href="{href}#{anchor}"><code>{text}</code></a>'

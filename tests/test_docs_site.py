@@ -165,6 +165,33 @@ def _directives() -> list[str]:
     return [m for page in pages for m in DIRECTIVE.findall(page.read_text("utf-8"))]
 
 
+def test_cross_references_link_to_the_documented_object(tmp_path, caplog):
+    """reST roles in docstrings become links: by full path, by a re-export's home, by a unique
+    short name; a full dipcontrol path that names nothing documented is a broken reference."""
+    api = tmp_path / "api" / "sim" / "index.html"
+    anchors = {
+        "dipcontrol.sim.core.simulate": api,
+        "dipcontrol.sim.trajectory.Trajectory": api,
+        "dipcontrol.interop.mujoco.simulate": api,
+    }
+    page = tmp_path / "index.html"
+
+    def render(html):
+        return hooks.ROLE.sub(lambda m: hooks.cross_reference(m, page=page, anchors=anchors), html)
+
+    linked = render(":class:<code>~dipcontrol.sim.trajectory.Trajectory</code>")
+    assert (
+        linked
+        == '<a href="api/sim/index.html#dipcontrol.sim.trajectory.Trajectory"><code>Trajectory</code></a>'
+    )
+    assert "#dipcontrol.sim.core.simulate" in render(":func:<code>dipcontrol.simulate</code>")  # its home
+    assert "#dipcontrol.sim.trajectory.Trajectory" in render(":class:<code>.trajectory.Trajectory</code>")
+    assert render(":func:<code>simulate</code>") == "<code>simulate</code>"  # two objects: no link
+    with caplog.at_level("WARNING"):
+        assert render(":func:<code>dipcontrol.sim.nothing</code>") == "<code>dipcontrol.sim.nothing</code>"
+    assert "broken reference dipcontrol.sim.nothing" in caplog.text
+
+
 def test_the_api_pages_document_each_module_once():
     directives = _directives()
     assert sorted(directives) == sorted(_modules())  # a new module without a page fails here

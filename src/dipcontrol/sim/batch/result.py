@@ -14,7 +14,14 @@ STATUS_NAMES = ("completed", *FAILURES)
 """Row status names, indexed by the codes in :attr:`BatchResult.status`: the failures are the
 simulator's own (:data:`dipcontrol.sim.outcome.FAILURES`), in its order; "completed" is a row
 that ran to ``t_final`` (or settled), whose verdict is then :func:`~dipcontrol.sim.outcome.recovered`."""
-COMPLETED, FELL, LEFT_TRACK, DIVERGED = range(4)
+COMPLETED = 0
+"""Code of a row that ran to ``t_final`` (or settled)."""
+FELL = 1
+"""Code of a row whose link reached the fall angle."""
+LEFT_TRACK = 2
+"""Code of a row whose cart left the track."""
+DIVERGED = 3
+"""Code of a row whose state became non-finite."""
 """Status codes of a batch row: completed, fell, left the track, diverged (``STATUS_NAMES`` order)."""
 
 
