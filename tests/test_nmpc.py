@@ -367,6 +367,7 @@ def test_analyze_roa_nmpc_bisects_with_the_exact_simulator(capsys, tmp_path):
     )
     result = json.loads(capsys.readouterr().out)
     assert code == 0 and result["runs"] >= 3 and "exact bisection" in result["method"]
+    assert result["design"]["type"] == "nmpc"
     assert result["max_equal_tilt_deg"] > 6.0  # beyond every LQR preset (5-6 deg)
     assert (tmp_path / "roa" / "roa-nmpc.json").is_file()
     assert cli.main(["analyze", "robustness", "--controller", "nmpc"]) == 2

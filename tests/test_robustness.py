@@ -160,3 +160,22 @@ def test_monte_carlo_of_a_time_varying_law_and_its_equilibrium_force(paper_linea
     pushed = StateFeedback(K=lqr.K, x_ref=lqr.x_ref, u_eq=2.0)
     c = monte_carlo(Params(), pushed, samples=20, seed=3)
     assert a.success.all() and not c.success.any()
+
+
+def test_a_controller_without_a_batch_law_gets_the_exact_bisection(paper_linear):
+    """The dispatch asks the contract (``linear_law() is None``), not the controller's class."""
+    from dipcontrol.control.state_feedback import LQR
+    from dipcontrol.errors import ConfigError
+    from dipcontrol.estimation import LQG, KalmanFilter
+    from dipcontrol.model.params import Params
+    from dipcontrol.workflows.analysis import analyze
+
+    lqg = LQG(
+        LQR(paper_linear, [10, 1, 100, 50, 1000, 1000], 0.01),
+        KalmanFilter(paper_linear, [1e-4] * 6, [1e-6, 1e-5, 1e-5]),
+    )
+    res = analyze("roa", Params(), [lqg], t_final=2.0, u_max=20.0).results[0]
+    assert "exact bisection" in res["method"] and res["design"]["type"] == "lqg" and res["runs"] >= 3
+    assert 0 < res["max_equal_tilt_deg"] < 90
+    with pytest.raises(ConfigError, match="cannot run lqg"):
+        analyze("robustness", Params(), [lqg])

@@ -1,7 +1,7 @@
 """``dipcontrol analyze roa|robustness``: region of attraction and Monte Carlo robustness.
 
 The analyses are :func:`dipcontrol.workflows.analysis.analyze` (an NMPC's region of attraction
-by exact bisection, :func:`~dipcontrol.workflows.analysis.nmpc_roa`); this module parses,
+by exact bisection, :func:`~dipcontrol.workflows.analysis.exact_roa`); this module parses,
 calls and prints.
 """
 
@@ -114,15 +114,19 @@ def _fmt(v: float | None) -> str:
 
 def _line(kind: str, r: dict[str, Any]) -> str:
     """One controller's result as the line ``analyze`` prints."""
-    if "nmpc" in r:
+    if "design" in r:  # the exact bisection of a controller the batch cannot run
         limit = "none" if r["u_max"] is None else f"{r['u_max']:g} N"
         track = "none" if r["x_max"] is None else f"{r['x_max']:g} m"
-        n = r["nmpc"]
+        d = r["design"]
+        design = (
+            f"; horizon {d['horizon']} x {d['sample_time'] * 1e3:g} ms, solver {d['solver']}"
+            if d["type"] == "nmpc"
+            else ""
+        )
         return (
             f"{r['controller']:<12} force limit {limit:<8} track {track:<7} largest equal tilt "
             f"{r['max_equal_tilt_deg']:6.2f} deg (exact bisection to {NMPC_TILT_TOL_DEG:g} deg: "
-            f"{r['runs']} closed loops of {r['t_final']:g} s, {r['seconds']:.1f} s; horizon "
-            f"{n['horizon']} x {n['sample_time'] * 1e3:g} ms, solver {n['solver']})"
+            f"{r['runs']} closed loops of {r['t_final']:g} s, {r['seconds']:.1f} s{design})"
         )
     if kind == "roa":
         limit = "none" if r["u_max"] is None else f"{r['u_max']:g} N"

@@ -1,8 +1,9 @@
 """Region of attraction and Monte Carlo robustness, and their results folder (``dipcontrol analyze``).
 
-``analyze roa`` of an NMPC cannot use the batch grid (the compiled kernel runs linear feedback
-laws, not a controller that solves an optimisation each sample): :func:`nmpc_roa` bisects the
-largest recovered equal tilt with the exact simulator, one NMPC closed loop per tested tilt,
+``analyze roa`` of a controller that is no affine state-feedback law (an NMPC, which solves an
+optimisation each sample; an LQG) cannot use the batch grid (the compiled kernel runs linear
+feedback laws): :func:`exact_roa` bisects the largest recovered equal tilt with the exact
+simulator, one closed loop per tested tilt,
 and says how many runs and seconds that took.
 """
 
@@ -15,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 from dipcontrol.control.contract import Controller
-from dipcontrol.control.nmpc import NMPC
 from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_SETPOINT
 from dipcontrol.errors import ConfigError
 from dipcontrol.io.controller_spec import build_controller
@@ -23,12 +23,12 @@ from dipcontrol.io.results import check_out_dir, inputs_toml, write_results
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import DoublePendulumCart
 
-__all__ = ["ANALYSES", "NMPC_TILT_TOL_DEG", "Analysis", "analysis_controllers", "analyze", "nmpc_roa"]
+__all__ = ["ANALYSES", "NMPC_TILT_TOL_DEG", "Analysis", "analysis_controllers", "analyze", "exact_roa"]
 
 ANALYSES = ("roa", "robustness")
 """The analyses."""
 NMPC_TILT_TOL_DEG = 0.05
-"""Tolerance (deg) of the NMPC's equal-tilt bisection (each step is one closed loop)."""
+"""Tolerance (deg) of the exact equal-tilt bisection (each step is one closed loop)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,9 +139,10 @@ def analyze(
     """The region of attraction (``what = "roa"``: a ``grid`` x ``grid`` of tilts within
     +-``max_angle`` deg, ``t_final`` default 10 s) or the Monte Carlo robustness (``samples``
     plants with errors uniform in +-``spread`` %, ``t_final`` default 5 s) of each controller;
-    written to ``out_dir`` when given. An NMPC goes to :func:`nmpc_roa`."""
-    if isinstance(controllers[0], NMPC):
-        return nmpc_roa(
+    written to ``out_dir`` when given. A controller with no batch law (its contract's
+    ``linear_law()`` is None: an NMPC, an LQG) goes to :func:`exact_roa`."""
+    if controllers[0].linear_law() is None:
+        return exact_roa(
             what,
             params,
             controllers[0],
@@ -191,10 +192,10 @@ def analyze(
     return _write(what, out, force, results, figures, inputs, params, command)
 
 
-def nmpc_roa(
+def exact_roa(
     what: str,
     params: Params,
-    ctrl: NMPC,
+    ctrl: Controller,
     out_dir: str | Path | None = None,
     *,
     force: bool = False,
@@ -203,15 +204,15 @@ def nmpc_roa(
     u_max: float | None = None,
     x_max: float | None = None,
 ) -> Analysis:
-    """The region of attraction of an NMPC: the exact bisection of the largest equal tilt
-    (see the module docstring), to :data:`NMPC_TILT_TOL_DEG`, simulated under ``u_max`` (N)
-    and ``x_max`` (m) (None: no limit)."""
+    """The region of attraction of a controller the batch kernel cannot run: the exact
+    bisection of the largest equal tilt (see the module docstring), to
+    :data:`NMPC_TILT_TOL_DEG`, simulated under ``u_max`` (N) and ``x_max`` (m) (None: no limit)."""
     from dipcontrol.analysis.equal_tilt import equal_tilt_by_bisection
 
     if what != "roa":
         raise ConfigError(
-            "analyze robustness runs the batch kernel, which cannot run an NMPC; "
-            "use analyze roa --controller nmpc, or dipcontrol run with [rig] effects"
+            f"analyze robustness runs the batch kernel, which cannot run {ctrl.name} (no linear law); "
+            "use analyze roa, or dipcontrol run with [rig] effects"
         )
     out = check_out_dir(out_dir, force) if out_dir is not None else None
     t_final = t_final or 10.0
@@ -222,13 +223,13 @@ def nmpc_roa(
         "u_max": u_max,
         "x_max": x_max,
         "max_equal_tilt_deg": tilt,
-        "method": "exact bisection (DOP853, one NMPC closed loop per tilt; the batch grid does not apply)",
+        "method": "exact bisection (DOP853, one closed loop per tilt; the batch grid does not apply)",
         "tol_deg": NMPC_TILT_TOL_DEG,
         "runs": runs,
         "t_final": t_final,
         "seconds": time.perf_counter() - clock,
-        "nmpc": ctrl.describe(),
+        "design": ctrl.describe(),
     }
-    result["nmpc"].pop("solve_times", None)
+    result["design"].pop("solve_times", None)
     inputs = {"controllers": [ctrl.name], "t_final": t_final, "u_max": u_max, "x_max": x_max}
     return _write("roa", out, force, [result], [(f"roa-{ctrl.name}", None)], inputs, params, command)
