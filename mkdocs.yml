@@ -91,8 +91,10 @@ nav:
       - cli: api/cli.md
   - Design notes:
       - The batch kernel: design/batch-kernel.md
+      - Step-response metrics: design/metrics.md
       - NMPC: design/nmpc.md
       - Planning: design/planning.md
       - Results folders: design/results-folders.md
+      - Simulation: design/simulation.md
       - Tuning: design/tuning.md
   - Changelog: changelog.md
