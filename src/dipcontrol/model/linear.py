@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,7 +22,7 @@ class LinearModel:
     Attributes
     ----------
     A : (n, n), B : (n, m), C : (p, n), D : (p, m)
-    x_eq : (n,) state and u_eq : input (N) it was linearised at
+    x_eq : (n,) state (zeros when not given) and u_eq : input (N) it was linearised at
     params : the physical parameters (None for a user-built model)
     equilibrium : name of the equilibrium, or "custom"
     """
@@ -31,12 +31,14 @@ class LinearModel:
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
-    x_eq: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    x_eq: np.ndarray | None = None
     u_eq: float = 0.0
     params: Params | None = None
     equilibrium: str = "custom"
 
     def __post_init__(self) -> None:
+        if self.x_eq is None:
+            object.__setattr__(self, "x_eq", np.zeros(np.shape(self.A)[0]))
         for name in ("A", "B", "C", "D", "x_eq"):
             arr = np.array(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(arr)):

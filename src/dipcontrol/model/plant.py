@@ -10,22 +10,17 @@ batched ``numpy.linalg.solve`` on ``(N, 3, 3)`` stacks, and compilable by Numba)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from dipcontrol.errors import DipcontrolError
+from dipcontrol.errors import ConfigError, DipcontrolError
 from dipcontrol.model import _generated as gen
-from dipcontrol.model.linear import LinearModel
+from dipcontrol.model.chain import CartPendulum, Energy, check_inputs, check_states, equilibria
 from dipcontrol.model.params import Params
 
+__all__ = ["EQUILIBRIA", "POINT_NAMES", "DoublePendulumCart", "Energy", "solve_symmetric3"]
+
 #: Angles (theta1, theta2) of the four equilibria, by name.
-EQUILIBRIA: dict[str, tuple[float, float]] = {
-    "upright": (0.0, 0.0),
-    "down-down": (np.pi, np.pi),
-    "up-down": (0.0, np.pi),
-    "down-up": (np.pi, 0.0),
-}
+EQUILIBRIA: dict[str, tuple[float, float]] = equilibria(2)  # type: ignore[assignment]
 
 POINT_NAMES = ("cart", "com1", "hinge2", "com2", "tip")
 
@@ -46,39 +41,28 @@ def solve_symmetric3(m11, m12, m13, m22, m23, m33, f1, f2, f3):
     )
 
 
-@dataclass(frozen=True)
-class Energy:
-    """Kinetic, potential and total energy (J), each of the batch shape of the states."""
+class DoublePendulumCart(CartPendulum):
+    """The nonlinear cart-double-pendulum plant for one set of :class:`Params` of 2 links.
 
-    kinetic: np.ndarray
-    potential: np.ndarray
+    The generated module (:mod:`dipcontrol.model._generated`) is its fast path; the closed form of
+    :class:`~dipcontrol.model.chain.CartPendulum` gives the same numbers (a test checks it).
 
-    @property
-    def total(self) -> np.ndarray:
-        return self.kinetic + self.potential
-
-
-def _states(x: np.ndarray | list) -> np.ndarray:
-    arr = np.asarray(x, dtype=float)
-    if arr.shape[-1:] != (6,) or arr.ndim > 2:
-        raise DipcontrolError(
-            f"state must have shape (6,) or (N, 6) [x, xdot, theta1, theta1dot, theta2, theta2dot],"
-            f" got {arr.shape}"
-        )
-    return arr
-
-
-class DoublePendulumCart:
-    """The nonlinear cart-double-pendulum plant for one set of :class:`Params`."""
+    Parameters
+    ----------
+    params : Params, optional
+        Two links; default ``Params()`` (the ``habib-ayankoso`` preset).
+    """
 
     n_states = 6
 
     def __init__(self, params: Params | None = None) -> None:
-        self.params = params if params is not None else Params()
+        super().__init__(params)
+        if self.params.n_links != 2:
+            raise ConfigError(
+                f"DoublePendulumCart is the double (2 links); these parameters have "
+                f"{self.params.n_links} link(s): use CartPendulum"
+            )
         self._p = self.params.as_tuple()
-
-    def __repr__(self) -> str:
-        return f"DoublePendulumCart({self.params!r})"
 
     def mass_matrix(self, q: np.ndarray | list) -> np.ndarray:
         """Mass matrix M(q), shape (3, 3) for q = [x, theta1, theta2] of shape (3,), else (N, 3, 3)."""
@@ -98,10 +82,8 @@ class DoublePendulumCart:
 
     def dynamics(self, x: np.ndarray | list, u: np.ndarray | float = 0.0) -> np.ndarray:
         """State derivative dx/dt, same shape as ``x`` ((6,) or (N, 6)); ``u`` scalar or (N,)."""
-        x = _states(x)
-        u = np.asarray(u, dtype=float)
-        if u.ndim > 1 or (u.ndim == 1 and (x.ndim == 1 or u.shape[0] != x.shape[0])):
-            raise DipcontrolError(f"u must be a scalar or have shape (N,) matching x, got {u.shape}")
+        x = check_states(x, 2)
+        u = check_inputs(u, x)
         acc = self.accelerations(x, u)
         out = np.empty_like(x)
         out[..., 0] = x[..., 1]
@@ -112,50 +94,19 @@ class DoublePendulumCart:
 
     def energy(self, x: np.ndarray | list) -> Energy:
         """Kinetic and potential energy of states (6,) or (N, 6); V = 0 at hinge height."""
-        s = _states(x).T
+        s = check_states(x, 2).T
         kinetic, potential = gen.energy(self._p, *s)
         return Energy(np.asarray(kinetic, dtype=float), np.asarray(potential, dtype=float))
 
     def positions(self, x: np.ndarray | list) -> dict[str, np.ndarray]:
         """Points for drawing: ``cart, com1, hinge2, com2, tip`` -> (x, y) of shape (2,) or (N, 2), m."""
-        s = _states(x)
+        s = check_states(x, 2)
         coords = np.broadcast_arrays(*gen.points(self._p, s[..., 0], s[..., 2], s[..., 4]))
         return {
             name: np.stack([coords[2 * i], coords[2 * i + 1]], axis=-1) for i, name in enumerate(POINT_NAMES)
         }
 
-    def equilibrium(self, name: str = "upright", cart_position: float = 0.0) -> np.ndarray:
-        """State (6,) of a named equilibrium: upright, down-down, up-down or down-up."""
-        if name not in EQUILIBRIA:
-            raise DipcontrolError(f"unknown equilibrium {name!r}; known: {', '.join(EQUILIBRIA)}")
-        th1, th2 = EQUILIBRIA[name]
-        return np.array([cart_position, 0.0, th1, 0.0, th2, 0.0])
-
-    def linearize(self, x_eq: np.ndarray | list | str | None = None, u_eq: float = 0.0) -> LinearModel:
-        """Exact Jacobians A = df/dx (6, 6), B = df/du (6, 1) at ``x_eq`` (a state or a name).
-
-        Uses the symbolic derivatives of the residual ``R = M(q) qdd - F``:
-        ``d qdd / dz = -M^-1 dR/dz`` at the point's own accelerations, exact at any state.
-        The output is ``y = [x, theta1, theta2]`` (C, D as in the course report).
-        """
-        name = "upright" if x_eq is None else (x_eq if isinstance(x_eq, str) else "custom")
-        x0 = self.equilibrium(name) if name != "custom" else _states(x_eq)
-        if x0.ndim != 1:
-            raise DipcontrolError(f"x_eq must be one state of shape (6,), got {x0.shape}")
-        u0 = float(u_eq)
-        acc = self.accelerations(x0, u0)
-        jac = np.asarray(np.broadcast_arrays(*gen.residual_jacobian(self._p, *x0, *acc, u0)), float)
-        dr_dq, dr_dqd, dr_du = jac[:9].reshape(3, 3), jac[9:18].reshape(3, 3), jac[18:]
-        minv = np.linalg.inv(self.mass_matrix(x0[[0, 2, 4]]))
-        a = np.zeros((6, 6))
-        b = np.zeros((6, 1))
-        pos, vel = [0, 2, 4], [1, 3, 5]
-        a[pos, vel] = 1.0
-        a[np.ix_(vel, pos)] = -minv @ dr_dq
-        a[np.ix_(vel, vel)] = -minv @ dr_dqd
-        b[vel, 0] = -minv @ dr_du
-        c = np.zeros((3, 6))
-        c[[0, 1, 2], pos] = 1.0
-        return LinearModel(
-            A=a, B=b, C=c, D=np.zeros((3, 1)), x_eq=x0, u_eq=u0, params=self.params, equilibrium=name
-        )
+    def residual_jacobian(self, x: np.ndarray, qdd: tuple | np.ndarray, u: float) -> tuple[np.ndarray, ...]:
+        """dR/dq, dR/dqd (3, 3) and dR/du (3,) of ``R = M(q) qdd - F`` (the generated derivatives)."""
+        jac = np.asarray(np.broadcast_arrays(*gen.residual_jacobian(self._p, *x, *qdd, u)), float)
+        return jac[:9].reshape(3, 3), jac[9:18].reshape(3, 3), jac[18:]
