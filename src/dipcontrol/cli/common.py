@@ -20,7 +20,7 @@ from dipcontrol.control.presets import CONTROLLER_PRESETS
 from dipcontrol.formats import dumps
 from dipcontrol.io.controller_spec import controller_table
 from dipcontrol.io.scenario import read_toml
-from dipcontrol.model.params import Params
+from dipcontrol.model.params import Params, require_double
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 
 __all__ = [
@@ -74,8 +74,11 @@ def params_from_args(args: argparse.Namespace) -> Params:
 
         return params_from_file(args.mjcf)
     if getattr(args, "params", None):
-        return Params.from_toml(args.params)
-    return Params.preset(args.preset or "habib-ayankoso")
+        params = Params.from_toml(args.params)
+    else:
+        params = Params.preset(args.preset or "habib-ayankoso")
+    require_double(params, "the command line")
+    return params
 
 
 def plant_flags(args: argparse.Namespace) -> list[str]:

@@ -40,7 +40,7 @@ from dipcontrol.control.nmpc_solvers import condense, horizon_functions, nlp_sol
 from dipcontrol.control.state_feedback import DLQR
 from dipcontrol.errors import ConfigError, DesignError
 from dipcontrol.model.linear import LinearModel
-from dipcontrol.model.params import Params
+from dipcontrol.model.params import Params, require_double
 from dipcontrol.model.plant import DoublePendulumCart
 
 if TYPE_CHECKING:  # a plan is read through params, T, x_goal, state_at and force_at only
@@ -150,6 +150,7 @@ class NMPC:
             raise ConfigError("give the NMPC either a config or keyword options, not both")
         self.config = config if config is not None else NMPCConfig.from_options(options)
         self.params = params if params is not None else Params()
+        require_double(self.params, "NMPC")
         self.plan = plan
         self.name = self.config.name
         c = self.config

@@ -51,7 +51,7 @@ except ImportError:  # pragma: no cover - the gym extra is absent
 
 from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.model.integration import rk4_step
-from dipcontrol.model.params import Params
+from dipcontrol.model.params import Params, require_double
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim.outcome import classify
 from dipcontrol.sim.rig import RigEffects
@@ -116,6 +116,7 @@ class DoublePendulumCartEnv(gymnasium.Env):
         if params is not None and preset is not None:
             raise ConfigError("give params or preset, not both")
         self.params = Params.preset(preset) if preset is not None else (params or Params())
+        require_double(self.params, "the Gymnasium environment")
         self.plant = DoublePendulumCart(self.params)
         for name, value in (
             ("dt", dt),

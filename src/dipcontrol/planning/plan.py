@@ -19,7 +19,7 @@ import numpy as np
 
 from dipcontrol import validation as check
 from dipcontrol.errors import DipcontrolError
-from dipcontrol.model.params import Params
+from dipcontrol.model.params import Params, require_double
 from dipcontrol.model.plant import EQUILIBRIA, DoublePendulumCart
 from dipcontrol.planning.collocation import MAX_INTERVALS, STATE_SCALE, CollocationProblem
 from dipcontrol.planning.strategy import search, windings_to_try
@@ -324,6 +324,7 @@ def plan_swingup(
     Raises PlanningError (one line naming the limit) when no start converges.
     """
     params = params if params is not None else Params()
+    require_double(params, "plan_swingup")
     x0v, xgv = named_state(x0, "start state x0"), named_state(x_goal, "goal state x_goal")
     if np.any(xgv[[1, 3, 5]] != 0):
         raise PlanningError("the goal state must be at rest (zero velocities)")

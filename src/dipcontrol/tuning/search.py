@@ -34,7 +34,7 @@ from dipcontrol.analysis.evaluation import SETTLING_LIMIT, evaluate
 from dipcontrol.control.presets import PAPER_X0, controller_preset, paper_setpoint
 from dipcontrol.control.state_feedback import LQR
 from dipcontrol.errors import ConfigError, DesignError
-from dipcontrol.model.params import Params
+from dipcontrol.model.params import Params, require_double
 from dipcontrol.model.plant import DoublePendulumCart
 from dipcontrol.sim import simulate
 from dipcontrol.sim.outcome import band_settling_times, settling_bands
@@ -431,6 +431,7 @@ def tune(
     tol = check.positive("tol", tol, allow_none=True, allow_zero=True)
     search_space = SearchSpace(space, scaling, lower, upper)
     params = params if params is not None else Params()
+    require_double(params, "tune")
     score = Objective(
         objective,
         plant,

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from dipcontrol.control.time_varying import TimeVaryingFeedback
-from dipcontrol.model.params import Params
+from dipcontrol.model.params import Params, require_double
 from dipcontrol.sim.batch.block_kernel import run_blocks
 from dipcontrol.sim.batch.ideal_kernel import run_ideal
 from dipcontrol.sim.batch.inputs import (
@@ -122,6 +122,8 @@ def simulate_batch(
     :class:`~dipcontrol.errors.ConfigError` before anything large is allocated.
     """
     law = law_inputs(K, x_ref, u_eq, feedback, sample_time)
+    if isinstance(params, Params):
+        require_double(params, "simulate_batch")
     per_row = row_inputs(params, x0, law, q_diag, r, delay, actuator_tau, counts_per_rev, cart_resolution)
     drawn = noise_rows(noise, noise_std, seeds)
     n = row_count(per_row, drawn)
