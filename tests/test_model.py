@@ -13,6 +13,8 @@ from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, LinearModel, Params
 from dipcontrol.errors import DipcontrolError
+from dipcontrol.model.chain import CartPendulum
+from dipcontrol.model.params import Link
 from dipcontrol.model.plant import EQUILIBRIA
 
 
@@ -206,27 +208,39 @@ def test_energy_conserved_frictionless(paper_plant):
     assert drift.max() < 1e-9
 
 
-def test_energy_never_increases_with_friction():
-    plant = DoublePendulumCart(Params(b0=0.3, b1=0.01, b2=0.02))
-    x0 = np.array([0.0, 0.5, 2.0, -1.0, -2.5, 3.0])
+@pytest.mark.parametrize(
+    ("plant", "x0", "t_final", "loss"),
+    [
+        (DoublePendulumCart(Params(b0=0.3, b1=0.01, b2=0.02)), [0.0, 0.5, 2.0, -1.0, -2.5, 3.0], 8, 0.1),
+        (
+            CartPendulum(Params(b0=0.3, links=(Link(0.2, 0.4, 0.2, 0.003, 0.01),) * 3)),
+            [0.0, 0.5, 2.0, -1.0, -2.5, 3.0, 1.0, 0.0],
+            4,
+            0.05,
+        ),
+    ],
+)
+def test_energy_never_increases_with_friction(plant, x0, t_final, loss):
     sol = solve_ivp(
         lambda t, x: plant.dynamics(x),
-        (0, 8),
-        x0,
+        (0, t_final),
+        np.array(x0),
         method="DOP853",
         rtol=1e-11,
         atol=1e-11,
-        t_eval=np.linspace(0, 8, 801),
+        t_eval=np.linspace(0, t_final, 100 * t_final + 1),
     )
     e = plant.energy(sol.y.T).total
     assert np.all(np.diff(e) <= 1e-9)
-    assert e[-1] < e[0] - 0.1
+    assert e[-1] < e[0] - loss
 
 
-def _fd_jacobian(plant, x, u, h=1e-6):
-    a = np.empty((6, 6))
-    for j in range(6):
-        dx = np.zeros(6)
+def fd_jacobian(plant, x, u, h=1e-6):
+    """Central differences of ``plant.dynamics`` at ``(x, u)``: A (n, n) and B (n, 1), any n."""
+    n = np.size(x)
+    a = np.empty((n, n))
+    for j in range(n):
+        dx = np.zeros(n)
         dx[j] = h
         a[:, j] = (plant.dynamics(x + dx, u) - plant.dynamics(x - dx, u)) / (2 * h)
     b = (plant.dynamics(x, u + h) - plant.dynamics(x, u - h)) / (2 * h)
@@ -242,7 +256,7 @@ def test_linearize_matches_finite_differences(name, params):
     lin = plant.linearize(name)
     assert isinstance(lin, LinearModel) and lin.equilibrium == name
     np.testing.assert_allclose(plant.dynamics(lin.x_eq), 0.0, atol=1e-12)
-    a, b = _fd_jacobian(plant, lin.x_eq, 0.0)
+    a, b = fd_jacobian(plant, lin.x_eq, 0.0)
     scale = np.abs(lin.A).max()
     np.testing.assert_allclose(lin.A, a, rtol=1e-6, atol=1e-6 * scale)
     np.testing.assert_allclose(lin.B, b, rtol=1e-6, atol=1e-6 * np.abs(lin.B).max())
@@ -252,7 +266,7 @@ def test_linearize_at_arbitrary_state(rng):
     plant = DoublePendulumCart(Params(b0=0.1, b2=0.01))
     x = rng.uniform(-2, 2, 6)
     lin = plant.linearize(x, u_eq=3.0)
-    a, b = _fd_jacobian(plant, x, 3.0)
+    a, b = fd_jacobian(plant, x, 3.0)
     np.testing.assert_allclose(lin.A, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
     np.testing.assert_allclose(lin.B, b, rtol=1e-6, atol=1e-9)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from test_model import fd_jacobian
 
 from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.errors import ConfigError, DipcontrolError
@@ -126,36 +127,7 @@ def test_energy_is_conserved_without_friction(n):
     assert np.abs(plant.energy(bad.y.T).total - e0).max() / abs(e0) > 1e-6
 
 
-def test_friction_only_takes_energy_out():
-    plant = CartPendulum(random_params(np.random.default_rng(3), 3))
-    x0 = np.array([0.0, 0.5, 2.0, -1.0, -2.5, 3.0, 1.0, 0.0])
-    sol = solve_ivp(
-        lambda t, x: plant.dynamics(x),
-        (0, 4),
-        x0,
-        method="DOP853",
-        rtol=1e-11,
-        atol=1e-11,
-        t_eval=np.linspace(0, 4, 401),
-    )
-    e = plant.energy(sol.y.T).total
-    assert np.all(np.diff(e) <= 1e-9) and e[-1] < e[0] - 0.05
-
-
 # ------------------------------------------------------------ (d) linearisation against finite differences
-def fd_jacobian(
-    plant: CartPendulum, x: np.ndarray, u: float, h: float = 1e-6
-) -> tuple[np.ndarray, np.ndarray]:
-    n = x.size
-    a = np.empty((n, n))
-    for j in range(n):
-        dx = np.zeros(n)
-        dx[j] = h
-        a[:, j] = (plant.dynamics(x + dx, u) - plant.dynamics(x - dx, u)) / (2 * h)
-    b = (plant.dynamics(x, u + h) - plant.dynamics(x, u - h)) / (2 * h)
-    return a, b[:, None]
-
-
 @pytest.mark.parametrize("name", ["upright", "down-down-down", "up-down-up", "down-up-up", "up-up-down"])
 def test_triple_linearisation_equals_finite_differences(name):
     plant = CartPendulum(random_params(np.random.default_rng(11), 3))
