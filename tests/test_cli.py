@@ -55,7 +55,8 @@ def test_linearize_params_file(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("args", "match"),
     [
-        (["linearize", "--preset", "nope"], "known presets: habib-ayankoso, uniform-rods"),
+        (["linearize", "--preset", "nope"], "known presets: cartpole, habib-ayankoso, triple, uniform-rods"),
+        (["linearize", "--preset", "triple"], r"supports the double \(2 links\) only so far"),
         (["linearize", "--at", "sideways"], "invalid choice"),
         (["linearize", "--bogus"], "unrecognized arguments"),
         (["nosuch"], "invalid choice"),
