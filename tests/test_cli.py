@@ -56,7 +56,7 @@ def test_linearize_params_file(capsys, tmp_path):
     ("args", "match"),
     [
         (["linearize", "--preset", "nope"], "known presets: cartpole, habib-ayankoso, triple, uniform-rods"),
-        (["linearize", "--preset", "triple"], r"supports the double \(2 links\) only so far"),
+        (["linearize", "--preset", "triple"], "supports the double (2 links) only so far"),
         (["linearize", "--at", "sideways"], "invalid choice"),
         (["linearize", "--bogus"], "unrecognized arguments"),
         (["nosuch"], "invalid choice"),
