@@ -92,6 +92,7 @@ nav:
   - Design notes:
       - The batch kernel: design/batch-kernel.md
       - Step-response metrics: design/metrics.md
+      - N links: design/n-links.md
       - NMPC: design/nmpc.md
       - Planning: design/planning.md
       - Results folders: design/results-folders.md

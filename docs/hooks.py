@@ -306,16 +306,25 @@ def resolve(target: str, anchors: dict[str, Path]) -> str | None:
 
 
 def _home(name: str) -> str | None:
-    """``module.qualname`` of the class or function a dotted ``dipcontrol`` path names, if any."""
-    module, _, attr = name.rpartition(".")
-    if not module.startswith("dipcontrol"):
+    """``module.qualname`` of the class, function or method a dotted ``dipcontrol`` path names
+    (through re-exports and inheritance), if any."""
+    parts = name.split(".")
+    if parts[0] != "dipcontrol":
         return None
-    try:
-        obj = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError):
-        return None
-    qualname = getattr(obj, "__qualname__", None)
-    return f"{obj.__module__}.{qualname}" if qualname and hasattr(obj, "__module__") else None
+    for cut in range(len(parts) - 1, 0, -1):  # the longest importable module, then attributes
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return None
+        qualname = getattr(obj, "__qualname__", None)
+        module = getattr(obj, "__module__", None)
+        return f"{module}.{qualname}" if qualname and module else None
+    return None
 
 
 def cross_reference(match: re.Match, *, page: Path, anchors: dict[str, Path]) -> str:

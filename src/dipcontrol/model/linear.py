@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -17,46 +17,28 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, eq=False)
 class LinearModel:
-    """A linearisation ``dx/dt = A dx + B du``, ``y = C dx + D du`` of the plant (SI units).
+    """A linearisation of the plant (NumPy arrays, SI units, state order of the package).
 
-    Deviations ``dx``, ``du`` are from the equilibrium ``(x_eq, u_eq)``; states in the package's
-    order ``[x, xdot, theta1, theta1dot, theta2, theta2dot]``. The arrays are stored read-only.
-
-    Parameters
+    Attributes
     ----------
-    A : ndarray, shape (n, n)
-        State matrix (1/s).
-    B : ndarray, shape (n, m)
-        Input matrix.
-    C : ndarray, shape (p, n)
-        Output matrix.
-    D : ndarray, shape (p, m)
-        Feed-through matrix.
-    x_eq : ndarray, shape (n,), optional
-        The state it was linearised at; default zeros.
-    u_eq : float, optional
-        The input (N) it was linearised at; default 0.
-    params : Params, optional
-        The physical parameters; None for a user-built model.
-    equilibrium : str, optional
-        Name of the equilibrium, or ``"custom"`` (default).
-
-    Raises
-    ------
-    DipcontrolError
-        On non-finite entries or inconsistent shapes.
+    A : (n, n), B : (n, m), C : (p, n), D : (p, m)
+    x_eq : (n,) state (zeros when not given) and u_eq : input (N) it was linearised at
+    params : the physical parameters (None for a user-built model)
+    equilibrium : name of the equilibrium, or "custom"
     """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
-    x_eq: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    x_eq: np.ndarray | None = None
     u_eq: float = 0.0
     params: Params | None = None
     equilibrium: str = "custom"
 
     def __post_init__(self) -> None:
+        if self.x_eq is None:
+            object.__setattr__(self, "x_eq", np.zeros(np.shape(self.A)[0]))
         for name in ("A", "B", "C", "D", "x_eq"):
             arr = np.array(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(arr)):
@@ -73,7 +55,6 @@ class LinearModel:
 
     @property
     def n_states(self) -> int:
-        """The number of states (the rows of ``A``)."""
         return self.A.shape[0]
 
     def dynamics(self, x: np.ndarray, u: np.ndarray | float = 0.0) -> np.ndarray:
@@ -101,7 +82,6 @@ class LinearModel:
         return np.vstack(blocks)
 
     def controllability_rank(self) -> int:
-        """The numerical rank of the controllability matrix."""
         return int(np.linalg.matrix_rank(self.controllability_matrix()))
 
     def controllability_condition(self) -> float:
@@ -109,15 +89,12 @@ class LinearModel:
         return float(np.linalg.cond(self.controllability_matrix()))
 
     def is_controllable(self) -> bool:
-        """Whether the controllability matrix has full rank."""
         return self.controllability_rank() == self.n_states
 
     def observability_rank(self) -> int:
-        """The numerical rank of the observability matrix."""
         return int(np.linalg.matrix_rank(self.observability_matrix()))
 
     def is_observable(self) -> bool:
-        """Whether the observability matrix has full rank."""
         return self.observability_rank() == self.n_states
 
     def to_statespace(self) -> control.StateSpace:
