@@ -215,3 +215,21 @@ def test_no_near_copy_of_six_lines_across_modules():
         text=True,
     )
     assert run.returncode == 0, run.stdout
+
+
+def test_no_package_exports_a_name_that_one_of_its_modules_has():
+    """``package.name`` would be the export or the submodule depending on what was imported
+    first (importing ``package.name`` sets the attribute), so no export shares a module's name."""
+    for name, path in MODULES.items():
+        if path.name != "__init__.py":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        exported = {
+            elt.value
+            for node in tree.body
+            if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", None) == "__all__"
+            for elt in getattr(node.value, "elts", [])
+            if isinstance(elt, ast.Constant)
+        }
+        submodules = {m.rpartition(".")[2] for m in MODULES if m.rpartition(".")[0] == name}
+        assert not exported & submodules, f"{name} exports {sorted(exported & submodules)}"

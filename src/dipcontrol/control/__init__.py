@@ -18,7 +18,6 @@ from dipcontrol.lazy import lazy_exports
 __getattr__ = lazy_exports(
     __name__,
     {
-        "tvlqr": "dipcontrol.control.tvlqr",
         "NMPC": "dipcontrol.control.nmpc",
         "NMPCConfig": "dipcontrol.control.nmpc_config",
         "controller_preset": "dipcontrol.control.presets",
@@ -39,5 +38,4 @@ __all__ = [
     "StateFeedback",
     "TimeVaryingFeedback",
     "controller_preset",
-    "tvlqr",
 ]
