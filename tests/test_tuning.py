@@ -221,6 +221,7 @@ def test_seconds_is_the_search_and_check_seconds_the_checks(monkeypatch):
     t0 = clock.perf_counter()
     res = tune("pso", population=4, generations=2, seed=0)
     total = clock.perf_counter() - t0
+    # readings of the fake clock only (1 ms each, +100 s in the check): nothing here is wall time
     assert res.check_seconds >= 100.0 > res.seconds > 0
     assert res.seconds + res.check_seconds <= total
     d = res.to_dict()

@@ -66,5 +66,14 @@ class SimOptions:
 
     def loop_keywords(self) -> dict[str, Any]:
         """The keywords of :meth:`~dipcontrol.sim.closed_loop.ClosedLoop.build`."""
-        names = ("x_ref", "u_max", "x_max", "dt_out", "fall_angle", "cost_weights", "max_wall_time")
-        return {name: getattr(self, name) for name in names} | {"error_weight": self.error_weight}
+        names = (
+            "x_ref",
+            "u_max",
+            "x_max",
+            "dt_out",
+            "fall_angle",
+            "cost_weights",
+            "max_wall_time",
+            "error_weight",
+        )
+        return {name: getattr(self, name) for name in names}
