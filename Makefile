@@ -13,7 +13,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
-# the tests build the site too (tests/test_docs_site.py), so the dev install has the docs extra
+# the tests build the site too (tests/project/test_docs_site.py), so the dev install has the docs extra
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[dev,mp4,docs]"
 	touch $(VENV)/.installed $(VENV)/.installed-docs $@

@@ -13,7 +13,7 @@ The subpackages form layers, bottom first: the base modules (``errors``, ``valid
 ``formats``, ``lazy``, ``blas``); ``model``; ``control`` and ``estimation``; ``sim``;
 ``planning``, ``analysis`` and ``tuning``; ``interop``, ``viz`` and ``io``; ``workflows``;
 ``cli``. A module imports its own layer and the layers below it, never a layer above
-(``tests/test_architecture.py`` checks it).
+(``tests/project/test_architecture.py`` checks it).
 """
 
 from __future__ import annotations

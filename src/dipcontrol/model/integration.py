@@ -3,7 +3,7 @@
 The sampled closed loop (:mod:`dipcontrol.sim.sampled`), the Gymnasium environment and the
 extended Kalman filter's prediction step with :func:`rk4_step`. It is not the only fixed step
 in dipcontrol: the compiled batch kernel (:mod:`dipcontrol.sim.batch`) has its own RK4, which
-``tests/test_batch.py`` cross-checks against a NumPy RK4 and against the sampled loop; the
+``tests/sim/test_batch.py`` cross-checks against a NumPy RK4 and against the sampled loop; the
 NMPC's prediction model (:func:`dipcontrol.control.nmpc_solvers.rk4`, CasADi) and the TVLQR's
 Riccati integration have theirs, and the MuJoCo engine steps with MuJoCo's RK4.
 """

@@ -10,6 +10,7 @@ import zlib
 
 import numpy as np
 import pytest
+from _helpers import ROOT
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -206,11 +207,10 @@ def test_the_serial_transport_over_a_pseudo_terminal_pair():
 
 
 def test_the_example_scenarios_load():
-    from pathlib import Path
 
     from dipcontrol.hardware.scenario import HilScenario
 
-    folder = Path(__file__).parents[1] / "examples" / "hil"
+    folder = ROOT / "examples" / "hil"
     loaded = {p.stem: HilScenario.from_toml(p) for p in sorted(folder.glob("*.toml"))}
     assert set(loaded) == {"balance", "swingup"}
     assert loaded["swingup"].swingup == {"T": 2.0} and loaded["swingup"].loop.start == "hanging"

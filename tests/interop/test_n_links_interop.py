@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT, random_params, random_states, rel_close
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_n_links import random_params, random_states, rel_close
 
 from dipcontrol import Params
 from dipcontrol.errors import ConfigError
@@ -169,7 +169,7 @@ def test_a_chain_of_hinges_is_found_and_checked():
 
 
 # ------------------------------------------------------------------ Gymnasium's InvertedPendulum-v5
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "gym_balance.py"
+EXAMPLE = ROOT / "examples" / "gym_balance.py"
 
 
 def test_inverted_pendulum_adapter_reads_the_state_mujoco_holds():
@@ -219,7 +219,7 @@ def test_inverted_pendulum_steps_are_the_model_params_from_model_reads():
 
 
 def test_a_dlqr_from_params_from_model_balances_gymnasium_inverted_pendulum():
-    """Mirrors the double's test on InvertedDoublePendulum-v5 (tests/test_gym.py): a DLQR designed
+    """Mirrors the double's test on InvertedDoublePendulum-v5 (tests/interop/test_gym.py): a DLQR designed
     at the env's 0.04 s period runs the full 1000 steps on 20 seeds."""
     import importlib.util
 

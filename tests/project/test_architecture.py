@@ -16,8 +16,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
-SRC = Path(__file__).resolve().parents[1] / "src" / "dipcontrol"
+SRC = ROOT / "src" / "dipcontrol"
 
 
 def _module_name(path: Path) -> str:

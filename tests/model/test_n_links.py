@@ -5,40 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _helpers import fd_jacobian, random_params, random_states, rel_close
 from scipy.integrate import solve_ivp
-from test_model import fd_jacobian
 
 from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.errors import ConfigError, DipcontrolError
 from dipcontrol.model.chain import CartPendulum, equilibria, point_names
 from dipcontrol.model.params import Link, param_names
 from dipcontrol.model.plant import EQUILIBRIA
-
-
-def random_params(rng: np.random.Generator, n: int, friction: bool = True) -> Params:
-    """General links (l, L, J independent), with or without friction."""
-    links = tuple(
-        Link(
-            m=rng.uniform(0.05, 1.0),
-            L=rng.uniform(0.2, 1.0),
-            l=rng.uniform(0.0, 1.0),
-            J=rng.uniform(1e-3, 0.05),
-            b=rng.uniform(0.0, 0.1) if friction else 0.0,
-        )
-        for _ in range(n)
-    )
-    return Params(M=rng.uniform(0.3, 2.0), g=9.81, b0=rng.uniform(0, 0.5) if friction else 0.0, links=links)
-
-
-def random_states(rng: np.random.Generator, n: int, k: int) -> np.ndarray:
-    scale = np.tile([1.0, 2.0], n + 1) * np.r_[1.0, 1.0, np.tile([np.pi, 5.0], n)]
-    return rng.uniform(-1, 1, (k, 2 * n + 2)) * scale
-
-
-def rel_close(got: np.ndarray, expected: np.ndarray, rtol: float) -> None:
-    """Agreement to ``rtol`` of the largest entry (entries near zero are judged on that scale)."""
-    scale = max(1.0, np.abs(expected).max())
-    np.testing.assert_allclose(got, expected, rtol=rtol, atol=rtol * scale)
 
 
 # ---------------------------------------------------------------- (a) the closed form against SymPy

@@ -7,10 +7,10 @@ import os
 import shlex
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT
 
 from dipcontrol import DoublePendulumCart
 from dipcontrol.cli import main
@@ -146,9 +146,8 @@ def test_run_json_and_flags(capsys, tmp_path):
 
 
 def test_examples_load_and_design():
-    from pathlib import Path
 
-    files = sorted(Path(__file__).parents[1].joinpath("examples").glob("*.toml"))
+    files = sorted(ROOT.joinpath("examples").glob("*.toml"))
     assert len(files) >= 3
     for f in files:
         s = Scenario.from_toml(f)
@@ -256,9 +255,8 @@ def test_run_mp4(capsys, tmp_path):
 
 
 def test_rig_run_report_shows_effects(capsys, tmp_path):
-    from pathlib import Path
 
-    example = Path(__file__).parents[1] / "examples" / "lqg-rig.toml"
+    example = ROOT / "examples" / "lqg-rig.toml"
     out = tmp_path / "rig"
     code, _text, _ = run_cli(
         capsys,
@@ -465,9 +463,7 @@ def new_user(tmp_path, *args, stdin=subprocess.DEVNULL, timeout=180):
 
     env = {
         **os.environ,
-        "PYTHONPATH": os.pathsep.join(
-            [str(Path(__file__).parents[1] / "src"), os.environ.get("PYTHONPATH", "")]
-        ),
+        "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]),
     }
     proc = subprocess.run(
         [sys.executable, "-m", "dipcontrol", *args],
@@ -528,7 +524,7 @@ def test_shared_option_groups_are_declared_once_and_every_writer_has_them():
     """--out/--force/--json, the rig effects and the limits live in cli/common.py only."""
     from dipcontrol.cli import build_parser
 
-    folder = Path(__file__).parents[1] / "src" / "dipcontrol" / "cli"
+    folder = ROOT / "src" / "dipcontrol" / "cli"
     for flag in ('"--out"', '"--force"', '"--u-max"', '"--x-max"'):
         holders = [p.name for p in folder.glob("*.py") if flag in p.read_text(encoding="utf-8")]
         assert holders == ["common.py"], (flag, holders)

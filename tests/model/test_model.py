@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from _helpers import fd_jacobian
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -233,18 +234,6 @@ def test_energy_never_increases_with_friction(plant, x0, t_final, loss):
     e = plant.energy(sol.y.T).total
     assert np.all(np.diff(e) <= 1e-9)
     assert e[-1] < e[0] - loss
-
-
-def fd_jacobian(plant, x, u, h=1e-6):
-    """Central differences of ``plant.dynamics`` at ``(x, u)``: A (n, n) and B (n, 1), any n."""
-    n = np.size(x)
-    a = np.empty((n, n))
-    for j in range(n):
-        dx = np.zeros(n)
-        dx[j] = h
-        a[:, j] = (plant.dynamics(x + dx, u) - plant.dynamics(x - dx, u)) / (2 * h)
-    b = (plant.dynamics(x, u + h) - plant.dynamics(x, u - h)) / (2 * h)
-    return a, b[:, None]
 
 
 @pytest.mark.parametrize("name", list(EQUILIBRIA))

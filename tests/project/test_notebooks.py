@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
 nbformat = pytest.importorskip("nbformat", reason="the notebooks extra is not installed")
 nbclient = pytest.importorskip("nbclient", reason="the notebooks extra is not installed")
 pytest.importorskip("ipykernel", reason="the notebooks extra is not installed")
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "examples" / "notebooks").glob("*.ipynb"))
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+NOTEBOOKS = sorted((ROOT / "examples" / "notebooks").glob("*.ipynb"))
+SRC = str(ROOT / "src")
 #: Seconds one cell may run before nbclient stops the kernel (the longest cell takes ~20 s).
 CELL_TIMEOUT = 1800
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import importlib.util
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT
 
 from dipcontrol import DoublePendulumCart, Params, RigEffects, simulate
 from dipcontrol.control.state_feedback import DLQR
@@ -30,7 +30,7 @@ from dipcontrol.interop.gym import (  # noqa: E402
     StateObservation,
 )
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "gym_balance.py"
+EXAMPLE = ROOT / "examples" / "gym_balance.py"
 
 
 @pytest.mark.parametrize(

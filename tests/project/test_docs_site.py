@@ -21,8 +21,8 @@ from pathlib import Path
 
 import pytest
 from _browser import NO_CHROMIUM, chromium, dump_dom
+from _helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SRC, DOCS = ROOT / "src", ROOT / "docs"
 PACKAGE = SRC / "dipcontrol"
 #: A module's ``::: dotted.name`` line in an API page.

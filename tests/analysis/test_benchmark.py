@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from _helpers import ROOT
 
 from dipcontrol.analysis import benchmark as bm
 from dipcontrol.analysis.benchmark_runs import exact_verdicts, run_batch, run_cases
@@ -230,9 +231,8 @@ def test_kernel_effects_off_give_the_plain_rows_bit_for_bit(lqr):
 
 
 def test_the_docs_render_the_suite_table():
-    from pathlib import Path
 
-    text = (Path(__file__).parents[1] / "docs" / "benchmark.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs" / "benchmark.md").read_text(encoding="utf-8")
     for row in bm.suite_table():
         cells = (row[k] for k in ("criterion", "parameter", "levels", "repetitions", "cases"))
         line = "| " + " | ".join(str(c) for c in cells) + " |"

@@ -292,8 +292,8 @@ def kinds(tmp_path_factory):
 def test_every_folder_carries_its_kind_schema_and_inputs(kinds):
     from dipcontrol.io.results import INPUTS
 
-    # the hil kind needs an emulator process (tests/test_hardware_faults.py checks its folders);
-    # a leaderboard has no inputs and no report of its own (tests/test_benchmark.py checks it)
+    # the hil kind needs an emulator process (tests/hardware/test_hardware_faults.py checks its folders);
+    # a leaderboard has no inputs and no report of its own (tests/analysis/test_benchmark.py checks it)
     assert set(kinds) == set(SCHEMA) - {"hil", "leaderboard"}
     for kind, (folder, doc, _) in kinds.items():
         assert doc["kind"] == kind and set(doc) >= SCHEMA[kind], kind

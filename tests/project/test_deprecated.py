@@ -10,10 +10,11 @@ import warnings
 from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
 from dipcontrol._deprecated import MOVED
 
-CHANGELOG = Path(__file__).resolve().parents[1] / "CHANGELOG.md"
+CHANGELOG = ROOT / "CHANGELOG.md"
 
 
 @pytest.mark.parametrize("old", sorted(MOVED))

@@ -7,8 +7,8 @@ import struct
 from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # The NSGA-II front runs the batch kernel, which Numba compiles on first use (tens of seconds).
 SLOW = {"pareto.png"}
