@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from dipcontrol.model.params import Link, Params
 from dipcontrol.sim.outcome import ANGLE_TOL as SETTLE_ANGLE_TOL
@@ -69,3 +73,16 @@ def rel_close(got: np.ndarray, expected: np.ndarray, rtol: float) -> None:
     """Agreement to ``rtol`` of the largest entry (entries near zero are judged on that scale)."""
     scale = max(1.0, np.abs(expected).max())
     np.testing.assert_allclose(got, expected, rtol=rtol, atol=rtol * scale)
+
+
+def mkdocs_build(config: Path, out: Path, *options: str) -> subprocess.CompletedProcess:
+    """``mkdocs build -f config -d out OPTIONS`` in a child process (skips without the docs extra)."""
+    pytest.importorskip("mkdocs", reason="the docs extra is not installed (pip install -e '.[docs]')")
+    return subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "-f", str(config), "-d", str(out), *options],
+        cwd=config.parent,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )

@@ -1,4 +1,5 @@
-"""The documentation's figures (docs/figures.py): every entry draws a PNG of the documented size."""
+"""The documentation's figures (docs/figures.py): every entry is a PNG of the documented size in the
+built site (the build's hook draws them, ``docs/hooks.py``)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,6 @@ import pytest
 from _helpers import ROOT
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-# The NSGA-II front runs the batch kernel, which Numba compiles on first use (tens of seconds).
-SLOW = {"pareto.png"}
 
 
 def _figures_module():
@@ -40,13 +39,10 @@ def test_every_capability_page_has_its_figure():
         assert f"(generated/{page}.png)" in text, f"docs/{page}.md does not show generated/{page}.png"
 
 
-@pytest.mark.parametrize(
-    "name",
-    [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in FIGURES.FIGURES],
-)
-def test_figure_is_a_png_of_the_documented_width(name, tmp_path):
-    path = tmp_path / name
-    FIGURES.FIGURES[name](path)
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(FIGURES.FIGURES))
+def test_figure_is_a_png_of_the_documented_width(name, site):
+    path = site / "generated" / name
     assert path.stat().st_size > 10_000, f"{name} is nearly empty"
     width, height = _png_size(path)
     assert width == 800  # WIDTH_PX, as the module docstring states

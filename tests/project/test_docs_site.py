@@ -13,15 +13,13 @@ import importlib.util
 import inspect
 import os
 import re
-import subprocess
-import sys
 import textwrap
 from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
 from _browser import NO_CHROMIUM, chromium, dump_dom
-from _helpers import ROOT
+from _helpers import ROOT, mkdocs_build
 
 SRC, DOCS = ROOT / "src", ROOT / "docs"
 PACKAGE = SRC / "dipcontrol"
@@ -40,18 +38,6 @@ def _load_hooks():
 
 
 hooks = _load_hooks()
-
-
-def _mkdocs(config: Path, out: Path, *options: str) -> subprocess.CompletedProcess:
-    pytest.importorskip("mkdocs", reason="the docs extra is not installed (pip install -e '.[docs]')")
-    return subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "-f", str(config), "-d", str(out), *options],
-        cwd=config.parent,
-        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
-        capture_output=True,
-        text=True,
-        timeout=1800,
-    )
 
 
 # --- the hook ------------------------------------------------------------------------------------
@@ -134,7 +120,7 @@ def test_a_page_shows_a_figure_that_the_build_made(tmp_path):
     config = tmp_path / "mkdocs.yml"
     exclude = "exclude_docs: |\n  /figures.py\n"
     config.write_text(f"site_name: t\nhooks: [{DOCS / 'hooks.py'}]\n{exclude}", encoding="utf-8")
-    built = _mkdocs(config, tmp_path / "site", "--strict")
+    built = mkdocs_build(config, tmp_path / "site", "--strict")
     assert built.returncode == 0, built.stderr
     assert (tmp_path / "site" / "generated" / "one.png").read_bytes().startswith(b"\x89PNG")
     assert 'src="generated/one.png"' in (tmp_path / "site" / "index.html").read_text(encoding="utf-8")
@@ -142,7 +128,7 @@ def test_a_page_shows_a_figure_that_the_build_made(tmp_path):
     # the same site without the hook (and a fresh docs/ folder): the image is missing
     (docs / "generated" / "one.png").unlink()
     config.write_text(f"site_name: t\n{exclude}", encoding="utf-8")
-    unhooked = _mkdocs(config, tmp_path / "site2", "--strict")
+    unhooked = mkdocs_build(config, tmp_path / "site2", "--strict")
     assert unhooked.returncode != 0 and "generated/one.png" in unhooked.stderr
 
 
@@ -256,21 +242,6 @@ def _defined_at(value, name: str) -> str:
             if name in names and getattr(importlib.import_module(module), name, None) is value:
                 return f"{module}.{name}"
     raise AssertionError(f"no module of dipcontrol assigns {name}")
-
-
-@pytest.fixture(scope="session")
-def site(tmp_path_factory) -> Path:
-    """The built site: ``site/`` if it is newer than every source, else a build into a tmp folder."""
-    index = ROOT / "site" / "index.html"
-    sources = [ROOT / "mkdocs.yml", ROOT / "CHANGELOG.md", *SRC.rglob("*.py")]
-    sources += [p for p in DOCS.rglob("*") if p.is_file() and "generated" not in p.relative_to(DOCS).parts]
-    sources += list((ROOT / "examples" / "notebooks").glob("*.ipynb"))
-    if index.is_file() and index.stat().st_mtime >= max(p.stat().st_mtime for p in sources):
-        return index.parent
-    out = tmp_path_factory.mktemp("site")
-    built = _mkdocs(ROOT / "mkdocs.yml", out)  # not --strict: `make docs` is the strict build
-    assert built.returncode == 0, built.stderr[-5000:]
-    return out
 
 
 def _anchors(site: Path) -> set[str]:

@@ -45,16 +45,19 @@ def _cli_lines() -> list[list[str]]:
     return lines
 
 
-def _dipcontrol(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg"}
-    return subprocess.run(
-        [sys.executable, "-m", "dipcontrol", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def _dipcontrol(args: list[str], cwd: Path, capsys, monkeypatch) -> tuple[int, str, str]:
+    """``dipcontrol ARGS`` in ``cwd``, in this process (the CLI's own ``main``, as the console
+    script calls it): (exit code, stdout, stderr). ``test_cli.py`` starts the console script in
+    a process of its own."""
+    from dipcontrol import cli
+
+    monkeypatch.chdir(cwd)
+    try:
+        code = cli.main(args)
+    except SystemExit as exc:  # argparse's --help
+        code = exc.code or 0
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def test_readme_is_at_most_180_lines():
@@ -93,18 +96,18 @@ def test_python_example_runs(tmp_path):
 
 
 @pytest.mark.parametrize("words", _cli_lines(), ids=lambda w: " ".join(w[1:3]))
-def test_cli_line_names_only_real_flags(words, tmp_path):
+def test_cli_line_names_only_real_flags(words, tmp_path, capsys, monkeypatch):
     command = words[1]
-    helped = _dipcontrol([command, "--help"], tmp_path)
-    assert helped.returncode == 0, helped.stderr
+    code, helped, err = _dipcontrol([command, "--help"], tmp_path, capsys, monkeypatch)
+    assert code == 0, err
     for flag in (w.split("=")[0] for w in words[2:] if w.startswith("--")):
-        assert re.search(rf"(?<![\w-]){re.escape(flag)}(?![\w-])", helped.stdout), (
+        assert re.search(rf"(?<![\w-]){re.escape(flag)}(?![\w-])", helped), (
             f"{flag} is not a flag of dipcontrol {command}"
         )
 
 
 @pytest.mark.parametrize("words", _cli_lines(), ids=lambda w: " ".join(w[1:3]))
-def test_cli_line_runs(words, tmp_path):
+def test_cli_line_runs(words, tmp_path, capsys, monkeypatch):
     command = words[1]
     if command in SMALL_RUNS:
         args = [*words[1:], *SMALL_RUNS[command]]
@@ -113,11 +116,11 @@ def test_cli_line_runs(words, tmp_path):
     elif command == "report":
         # a real folder to rebuild: the smallest run, in place of the README's runs/default
         run = [*SMALL_RUNS["run"], "--out", str(tmp_path / "runs" / "default")]
-        assert _dipcontrol(["run", *run], tmp_path).returncode == 0
+        assert _dipcontrol(["run", *run], tmp_path, capsys, monkeypatch)[0] == 0
         args = words[1:]
     else:
         args = [*words[1:], "--help"]
-    done = _dipcontrol(args, tmp_path)
-    assert done.returncode == 0, f"dipcontrol {' '.join(args)}\n{done.stderr}"
+    code, _, err = _dipcontrol(args, tmp_path, capsys, monkeypatch)
+    assert code == 0, f"dipcontrol {' '.join(args)}\n{err}"
     if command == "report":
         assert (tmp_path / "runs" / "default" / "report.html").is_file()
