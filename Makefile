@@ -26,11 +26,15 @@ $(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
 run: $(VENV)/.installed
 	$(BIN)/dipcontrol run --name default --out runs/default --force
 
+# In parallel on every core (pytest-xdist); the tests of the built site share one worker
+# (xdist_group, --dist loadgroup). tests/README.md gives the layout and the budget.
+PYTEST := $(BIN)/python -m pytest -q -n auto --dist loadgroup
+
 test: $(VENV)/.installed-dev
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
 
 test-fast: $(VENV)/.installed-dev  # everything but the tests marked slow
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
 
 bench: $(VENV)/.installed-dev
 	$(BIN)/python benchmarks/run_all.py

@@ -64,6 +64,7 @@ def test_casadi_model_of_n_links_equals_the_closed_form(n_links, rng):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("derive-4")  # with the closed form's check of derive(4): one derivation
 def test_casadi_model_of_four_links_with_friction(rng):
     _check_casadi_model(FOUR, rng)
 

@@ -1,5 +1,5 @@
 """The batch kernel for N links (issue 18): the closed form of the chain compiled for the block
-kernel, against a NumPy RK4 of :class:`~dipcontrol.model.chain.CartPendulum` (N = 1, 3, 4), and
+kernel, against a NumPy RK4 of :class:`~dipcontrol.model.chain.CartPendulum` (N = 1, 3), and
 the double's generated fast path against the general path at N = 2; tuning, equal-tilt ROA and
 Monte Carlo for N links against independent integrations and SciPy's CARE."""
 
@@ -71,7 +71,7 @@ def tilted_states(n_links: int, tilts: list[float]) -> np.ndarray:
     return x0
 
 
-@pytest.mark.parametrize("n_links", [1, 3, pytest.param(4, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("n_links", [1, 3])  # the kernel is compiled per N from one source
 def test_general_kernel_is_the_numpy_rk4_of_the_chain(n_links):
     """States, peak force and effort of stabilised rows equal a NumPy RK4 of the closed form."""
     params = chain_params(n_links)

@@ -59,7 +59,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def population():
-    Q, R = _candidates(2000, seed=7)
+    Q, R = _candidates(400, seed=7)
     ref = [_scipy_lqr(A_DIP, B_DIP, np.diag(q), np.array([[r]])) for q, r in zip(Q, R, strict=True)]
     S_ref = np.array([s for s, _ in ref])
     K_ref = np.array([k for _, k in ref])

@@ -161,7 +161,8 @@ def test_mp4_frames_and_size(tmp_path, fall_run, paper_plant):
     path = anim.save_mp4(tmp_path / "run.mp4")
     reader = ffmpeg.read_frames(str(path))
     meta = next(reader)
-    assert sum(1 for _ in reader) == anim.n_frames
+    reader.close()  # while ffmpeg runs: read to the end, imageio-ffmpeg leaves its stdin pipe open
+    assert ffmpeg.count_frames_and_secs(str(path))[0] == anim.n_frames
     width, height = anim.figure.get_size_inches() * 50
     assert tuple(meta["size"]) == (round(width) // 2 * 2, round(height) // 2 * 2)
 
