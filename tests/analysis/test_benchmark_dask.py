@@ -39,7 +39,8 @@ def test_a_local_cluster_gives_the_local_verdicts():
         model,
     )
     cases = bm.reduced_cases(2, 2, 2)
-    few = [c for c in cases if c.criterion in ("model", "delay", "pushes")][::3]
+    # the exact loop: one case of each of three criteria (one work unit a case)
+    few = [next(c for c in cases if c.criterion == name) for name in ("model", "delay", "pushes")]
     local = {
         "lqr": _verdicts(run_cases(lqr, cases, "balance", PARAMS)),
         "lqg": _verdicts(run_cases(lqg, few, "balance", PARAMS)),

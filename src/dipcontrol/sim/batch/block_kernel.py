@@ -7,6 +7,10 @@ round-robin to the threads. Force noise, the first-order response law and pushes
 force on the cart or torque on a link) act on the command or the plant as the benchmark's
 suite defines them (:mod:`dipcontrol.analysis.benchmark`). The conventions are in
 ``docs/design/batch-kernel.md``.
+
+Its helpers, and those of :mod:`.chain_physics`, are plain jitted functions that LLVM inlines:
+Numba's own ``inline="always"`` made each kernel three to four times longer to compile for the
+same machine code (the design page has the figures). The double's generated physics keeps it.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ BLOCK = 32  # rows stepped together, one SIMD lane each
 NS, NP, NY = 6, 13, 3
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _derivatives(PB, Z, F, s, D):
     """D[:, i] = dz/dt of lane i's state Z[:, i] under the force F[s, i] (one vectorised loop)."""
     for i in range(BLOCK):
@@ -44,7 +48,7 @@ def _derivatives(PB, Z, F, s, D):
             D[r, i] = d[r]
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _add_link_torques(PB, Z, G, D):
     """D[:, i] += the accelerations of lane i's link torques G[1:3, i] (N m), by superposition.
 
@@ -59,7 +63,7 @@ def _add_link_torques(PB, Z, G, D):
         D[5, i] += a[2]
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _axpy(out, Z, a, D):
     """out = Z + a D over the block."""
     for r in range(Z.shape[0]):
@@ -67,7 +71,7 @@ def _axpy(out, Z, a, D):
             out[r, i] = Z[r, i] + a * D[r, i]
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _weighted_square(Z, i, ref, w):
     """sum_j w_j (Z[j, i] - ref[j, i])^2 for one lane."""
     total = 0.0
@@ -76,7 +80,7 @@ def _weighted_square(Z, i, ref, w):
     return total
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _fallen(Z, i, fall_angle):
     """Whether lane i has a link beyond the fall angle."""
     fell = abs(Z[2, i]) > fall_angle
@@ -85,13 +89,13 @@ def _fallen(Z, i, fall_angle):
     return fell
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _quantised(v, quantum):
     """v rounded to a multiple of quantum (half to even, as np.round); quantum 0: unchanged."""
     return np.rint(v / quantum) * quantum if quantum > 0.0 else v
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _lag_stages(f, u, tau, h):
     """Forces at the four RK4 stages and at the step end of ``tau df/dt = u - f`` (tau > 0)."""
     l1 = (u - f) / tau
@@ -104,7 +108,7 @@ def _lag_stages(f, u, tau, h):
     return f, f2, f3, f4, f + h / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _knot_blend(T, k, w, L):
     """``L[j, :] = (1 - w) T[k, j] + w T[k + 1, j]`` in every lane, for a (m, 2N+2) knot table."""
     for j in range(T.shape[1]):
@@ -113,7 +117,7 @@ def _knot_blend(T, k, w, L):
             L[j, i] = v
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _law_from_table(TT, TK, TU, TX, t, knot, LK, LR, LU):
     """The tabulated law at time t into every lane, as ``TimeVaryingFeedback.at``; -> knot.
 

@@ -18,7 +18,7 @@ import numpy as np
 from dipcontrol.sim.batch.physics import sincos
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _chain_mass(PB, Z, W, n):
     """Into the scratch ``W``: sin, cos, ``h_k``, the total link mass and ``M(q)`` of every lane.
 
@@ -52,7 +52,7 @@ def _chain_mass(PB, Z, W, n):
     return SN, CS, H, B, FAC, A
 
 
-@numba.njit(inline="always")
+@numba.njit
 def _chain_solve(A, B, FAC):
     """``B <- A^-1 B`` in every lane, by elimination on the upper triangle (A[r, j] = A[j, r])."""
     nq = B.shape[0]
@@ -73,7 +73,7 @@ def _chain_solve(A, B, FAC):
             B[r, i] /= A[r, r, i]
 
 
-@numba.njit(inline="always")
+@numba.njit
 def chain_derivatives(PB, Z, F, s, D):
     """D[:, i] = dz/dt of lane i's state Z[:, i] (2N+2 rows) under the force F[s, i], N.
 
@@ -110,7 +110,7 @@ def chain_derivatives(PB, Z, F, s, D):
             D[2 * k + 1, i] = B[k, i]
 
 
-@numba.njit(inline="always")
+@numba.njit
 def chain_link_torques(PB, Z, G, D):
     """D[:, i] += the accelerations ``M(q)^-1 [0, G[1:, i]]`` of lane i's link torques (N m).
 
