@@ -15,20 +15,20 @@ from dipcontrol import DoublePendulumCart, Params
 from dipcontrol.analysis.robustness import monte_carlo, region_of_attraction
 from dipcontrol.control.presets import controller_preset
 from dipcontrol.sim import simulate
-from dipcontrol.sim.batch import simulate_batch
+from dipcontrol.sim.batch import AffineLaw, BatchLimits, simulate_batch
 
 
 def main() -> None:
     params = Params()
     plant = DoublePendulumCart(params)
     ctrl = controller_preset("paper-poles", plant.linearize())
-    simulate_batch(params, ctrl.K[0], np.zeros((2, 6)), 0.01)  # compile / load the kernel
+    simulate_batch(params, AffineLaw(K=ctrl.K[0]), np.zeros((2, 6)), 0.01)  # compile / load the kernel
     angles = np.deg2rad(np.linspace(-30, 30, 100))
     t1, t2 = np.meshgrid(angles, angles, indexing="ij")
     x0 = np.zeros((10_000, 6))
     x0[:, 2], x0[:, 4] = t1.ravel(), t2.ravel()
     t0 = time.perf_counter()
-    simulate_batch(params, ctrl.K[0], x0, 5.0, dt=1e-3, u_max=20.0)
+    simulate_batch(params, AffineLaw(K=ctrl.K[0]), x0, 5.0, dt=1e-3, limits=BatchLimits(u_max=20.0))
     grid = time.perf_counter() - t0
     t0 = time.perf_counter()
     n_base = 10

@@ -37,7 +37,7 @@ from dipcontrol.model import _generated as gen
 from dipcontrol.model.params import Link, Params
 from dipcontrol.model.plant import DoublePendulumCart, plant_for, solve_symmetric3
 from dipcontrol.sim import batch as batch_module
-from dipcontrol.sim.batch import simulate_batch
+from dipcontrol.sim.batch import AffineLaw, BatchCosts, BatchLimits, simulate_batch
 from dipcontrol.sim.closed_loop import PAPER_ERROR_WEIGHT
 from dipcontrol.tuning.linear_batch import care_batch
 from dipcontrol.tuning.objectives import SETTLE_TOL
@@ -136,7 +136,7 @@ def n_link_runs() -> dict[str, object]:
         x0[:, 2::2] = np.deg2rad(np.linspace(0.1, 1.0, ROWS))[:, None]
 
         def run(params=params, K=K, x0=x0):
-            return simulate_batch(params, K, x0, N_LINKS_T_FINAL, dt=DT)
+            return simulate_batch(params, AffineLaw(K=K), x0, N_LINKS_T_FINAL, dt=DT)
 
         runs[f"N={n} general"] = block_kernel(run, "CHAIN_PHYSICS", True) if n == 2 else run
         if n == 2:
@@ -182,15 +182,21 @@ def pso_search(repeats: int = 3) -> None:
 
 def main() -> None:
     K = population()
-    kw = dict(x_ref=paper_setpoint(), error_weight=PAPER_ERROR_WEIGHT, settle_tol=SETTLE_TOL)
+    costs = BatchCosts(error_weight=PAPER_ERROR_WEIGHT)
+    limits = BatchLimits(settle_tol=SETTLE_TOL)
+
+    def batched(gains: np.ndarray):
+        law = AffineLaw(K=gains, x_ref=paper_setpoint())
+        return simulate_batch(Params(), law, PAPER_X0, T_FINAL, dt=DT, limits=limits, costs=costs)
+
     reference = reference_kernel()
     lin = DoublePendulumCart(Params()).linearize()
     K_one = np.tile(care_batch(lin.A, lin.B, np.ones((1, 6)), np.ones(1)).K[0, 0], (ROWS, 1))
     runs = {
         "numpy": lambda: numpy_rk4(K, 1.0),
-        "batch": lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw),
-        "block": block_kernel(lambda: simulate_batch(Params(), K, PAPER_X0, T_FINAL, dt=DT, **kw)),
-        "batch_full": lambda: simulate_batch(Params(), K_one, PAPER_X0, T_FINAL, dt=DT, **kw),
+        "batch": lambda: batched(K),
+        "block": block_kernel(lambda: batched(K)),
+        "batch_full": lambda: batched(K_one),
     }
     if reference is not None:
         runs["reference"] = reference

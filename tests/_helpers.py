@@ -69,3 +69,22 @@ def rel_close(got: np.ndarray, expected: np.ndarray, rtol: float) -> None:
     """Agreement to ``rtol`` of the largest entry (entries near zero are judged on that scale)."""
     scale = max(1.0, np.abs(expected).max())
     np.testing.assert_allclose(got, expected, rtol=rtol, atol=rtol * scale)
+
+
+def batch_keywords(**loose) -> dict:
+    """``simulate_batch``'s keywords for a table of cases written with flat names: each of
+    ``K, x_ref, u_eq, feedback``, the limits, the costs and the effects (``seeds``: ``seed``) goes
+    into its value (``law``, ``limits``, ``costs``, ``effects``), the rest is passed on."""
+    from dipcontrol.sim.batch import DEPRECATED_KEYWORDS, AffineLaw, BatchCosts, BatchEffects, BatchLimits
+
+    kinds = {"law": AffineLaw, "limits": BatchLimits, "costs": BatchCosts, "effects": BatchEffects}
+    out = {
+        name: value
+        for name, value in loose.items()
+        if not any(name in v for v in DEPRECATED_KEYWORDS.values())
+    }
+    for value, names in DEPRECATED_KEYWORDS.items():
+        fields = {"seed" if n == "seeds" else n: loose[n] for n in names if n in loose}
+        if fields or (value == "law" and "law" not in out):
+            out[value] = kinds[value](**fields)
+    return out

@@ -21,6 +21,8 @@ def warm_batch_kernels() -> None:
     kernel: the ideal loop and the block kernel of the double's generated model, and the block
     kernel on the closed form of the chain for each of :data:`KERNEL_LINKS`.
     """
+    from _helpers import batch_keywords
+
     from dipcontrol.model.params import Link
     from dipcontrol.sim import batch
 
@@ -33,7 +35,9 @@ def warm_batch_kernels() -> None:
         for chain_physics, effects in runs:
             saved, batch.CHAIN_PHYSICS = batch.CHAIN_PHYSICS, chain_physics
             try:
-                batch.simulate_batch(params, np.zeros(x0.shape[1]), x0, 4e-3, **effects)
+                batch.simulate_batch(
+                    **batch_keywords(params=params, K=np.zeros(x0.shape[1]), x0=x0, t_final=4e-3, **effects)
+                )
             finally:
                 batch.CHAIN_PHYSICS = saved
 

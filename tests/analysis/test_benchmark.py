@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from _helpers import ROOT
+from _helpers import ROOT, batch_keywords
 
 from dipcontrol.analysis import benchmark as bm
 from dipcontrol.analysis.benchmark_runs import exact_verdicts, run_batch, run_cases
@@ -204,29 +204,42 @@ def test_kernel_effects_off_give_the_plain_rows_bit_for_bit(lqr):
 
     law = lqr.linear_law()
     x0 = bm.start_state("balance")
-    common = {"t_final": 3.0, "u_max": 20.0, "x_max": 0.5, "fall_angle": np.inf, "sample_time": 0.002, **law}
-    plain = simulate_batch(PARAMS, x0=x0, delay=0.004, **common)
+    common = {
+        "t_final": 3.0,
+        "u_max": 20.0,
+        "x_max": 0.5,
+        "fall_angle": np.inf,
+        "sample_time": 0.002,
+        "law": law,
+    }
+    plain = simulate_batch(**batch_keywords(params=PARAMS, x0=x0, delay=0.004, **common))
     n_samples = 1500
     off = simulate_batch(
-        PARAMS,
-        x0=x0,
-        delay=0.004,
-        response=1.0,
-        force_noise=np.zeros(n_samples),
-        pushes=np.array([[1.0, 1.1, 1.0, 0.0], [1.5, 1.6, 0.0, 0.0]]),
-        **common,
+        **batch_keywords(
+            params=PARAMS,
+            x0=x0,
+            delay=0.004,
+            response=1.0,
+            force_noise=np.zeros(n_samples),
+            pushes=np.array([[1.0, 1.1, 1.0, 0.0], [1.5, 1.6, 0.0, 0.0]]),
+            **common,
+        )
     )
     np.testing.assert_array_equal(plain.x_final, off.x_final)
     np.testing.assert_array_equal(plain.effort, off.effort)
     # without saturation a cart push is the same force as noise on the command on the same
     # samples (t = 1.002 ... 1.050 s); the push does not count in the actuator's effort
     free = {**common, "u_max": None}
-    pushed = simulate_batch(PARAMS, x0=x0, pushes=np.array([[1.0005, 1.0505, 0.0, 4.0]]), **free)
+    pushed = simulate_batch(
+        **batch_keywords(params=PARAMS, x0=x0, pushes=np.array([[1.0005, 1.0505, 0.0, 4.0]]), **free)
+    )
     noise = np.zeros(n_samples)
     noise[501:526] = 4.0
-    commanded = simulate_batch(PARAMS, x0=x0, force_noise=noise, **free)
+    commanded = simulate_batch(**batch_keywords(params=PARAMS, x0=x0, force_noise=noise, **free))
     np.testing.assert_allclose(pushed.x_final, commanded.x_final, rtol=0, atol=1e-12)
-    assert not np.allclose(pushed.x_final, simulate_batch(PARAMS, x0=x0, **free).x_final)
+    assert not np.allclose(
+        pushed.x_final, simulate_batch(**batch_keywords(params=PARAMS, x0=x0, **free)).x_final
+    )
     assert commanded.effort[0] != pushed.effort[0]  # the noise is in the command, the push is not
 
 
@@ -246,7 +259,7 @@ def test_pushes_on_the_chain_path_match_the_double_and_a_numpy_rk4(monkeypatch):
     NumPy (G the held generalised forces on [x, theta1, theta2, theta3])."""
     from dipcontrol.model.chain import CartPendulum
     from dipcontrol.sim import batch as batch_module
-    from dipcontrol.sim.batch import simulate_batch
+    from dipcontrol.sim.batch import AffineLaw, BatchEffects, BatchLimits, simulate_batch
 
     law = controller_preset("report", DoublePendulumCart(PARAMS).linearize()).linear_law()
     x0 = np.tile(bm.start_state("balance"), (3, 1))
@@ -257,13 +270,15 @@ def test_pushes_on_the_chain_path_match_the_double_and_a_numpy_rk4(monkeypatch):
             [[0.1, 0.4, 2.0, 0.2], [0.3, 0.35, 1.0, -0.5]],
         ]
     )
-    kw = {"t_final": 1.5, "sample_time": 0.002, "delay": 0.002, "u_max": 20.0, "pushes": pushes, **law}
-    fast = simulate_batch(PARAMS, x0=x0, **kw)
+    kw = {"t_final": 1.5, "sample_time": 0.002, "delay": 0.002, "u_max": 20.0, "pushes": pushes, "law": law}
+    fast = simulate_batch(**batch_keywords(params=PARAMS, x0=x0, **kw))
     monkeypatch.setattr(batch_module, "CHAIN_PHYSICS", True)
-    general = simulate_batch(PARAMS, x0=x0, **kw)
+    general = simulate_batch(**batch_keywords(params=PARAMS, x0=x0, **kw))
     np.testing.assert_array_equal(fast.status, general.status)
     np.testing.assert_allclose(fast.x_final, general.x_final, rtol=0, atol=1e-9)
-    assert not np.allclose(fast.x_final, simulate_batch(PARAMS, x0=x0, **{**kw, "pushes": None}).x_final)
+    assert not np.allclose(
+        fast.x_final, simulate_batch(**batch_keywords(params=PARAMS, x0=x0, **{**kw, "pushes": None})).x_final
+    )
     monkeypatch.setattr(batch_module, "CHAIN_PHYSICS", False)
 
     links = tuple(Link(m=0.3 - 0.05 * i, L=0.4, l=0.18, J=0.004, b=0.002 * (i + 1)) for i in range(3))
@@ -274,7 +289,13 @@ def test_pushes_on_the_chain_path_match_the_double_and_a_numpy_rk4(monkeypatch):
     x[2::2] = [0.01, -0.01, 0.02]
     pulse = np.array([[0.05, 0.15, 3.0, 0.05], [0.1, 0.12, 0.0, 2.0]])
     res = simulate_batch(
-        triple, np.zeros(8), x, steps * dt, dt=dt, u_max=None, fall_angle=np.inf, pushes=pulse
+        triple,
+        AffineLaw(K=np.zeros(8)),
+        x,
+        steps * dt,
+        dt=dt,
+        effects=BatchEffects(pushes=pulse),
+        limits=BatchLimits(u_max=None, fall_angle=np.inf),
     )
     for step in range(steps):
         t = step * dt
@@ -294,4 +315,6 @@ def test_pushes_on_the_chain_path_match_the_double_and_a_numpy_rk4(monkeypatch):
         x = x + dt / 6 * (k1 + 2 * (k2 + k3) + f(x + dt * k3))
     np.testing.assert_allclose(res.x_final[0], x, rtol=0, atol=1e-11)
     with pytest.raises(ConfigError, match=r"1\.\.3 \(link\)"):
-        simulate_batch(triple, np.zeros(8), x, 0.1, pushes=[[0.0, 0.1, 4.0, 1.0]])
+        simulate_batch(
+            triple, AffineLaw(K=np.zeros(8)), x, 0.1, effects=BatchEffects(pushes=[[0.0, 0.1, 4.0, 1.0]])
+        )

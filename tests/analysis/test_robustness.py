@@ -15,7 +15,7 @@ from dipcontrol.control.presets import controller_preset
 from dipcontrol.control.state_feedback import StateFeedback
 from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError
-from dipcontrol.sim import simulate
+from dipcontrol.sim import RigEffects, simulate
 from dipcontrol.sim.outcome import recovered
 
 
@@ -138,14 +138,35 @@ def test_cli_analyze(capsys, tmp_path):
 
 def test_monte_carlo_with_noise_and_delay(paper_linear_module):
     ctrl = controller_preset("paper-poles", paper_linear_module, x_ref=[0.1, 0, 0, 0, 0, 0])
-    kw = dict(samples=40, spread=0.05, seed=3, sample_time=0.005, noise_std=(1e-4, 1e-3, 1e-3), delay=0.002)
+    rig = RigEffects(sample_time=0.005, noise_std=(1e-4, 1e-3, 1e-3), delay=0.002)
+    kw = dict(samples=40, spread=0.05, seed=3, effects=rig)
     a, b = monte_carlo(Params(), ctrl, **kw), monte_carlo(Params(), ctrl, **kw)
     np.testing.assert_array_equal(a.peak_force, b.peak_force)
     quiet = monte_carlo(Params(), ctrl, samples=40, spread=0.05, seed=3)
     assert np.median(a.peak_force) > np.median(quiet.peak_force)  # noise through differences
     assert a.to_dict()["delay"] == 0.002
     with pytest.raises(ValueError, match="delay"):
-        monte_carlo(Params(), ctrl, samples=2, t_final=1.0, delay=2.0)
+        monte_carlo(Params(), ctrl, samples=2, t_final=1.0, effects=RigEffects(delay=2.0))
+
+
+@pytest.mark.parametrize("name", ["sample_time", "noise_std", "delay"])
+def test_the_loose_effects_of_monte_carlo_and_analyze_are_deprecated(paper_linear_module, name):
+    """Each loose keyword of the previous release still works, with a DeprecationWarning, and gives
+    the run of the effects value."""
+    from dipcontrol.workflows.analysis import analyze
+
+    ctrl = controller_preset("paper-poles", paper_linear_module)
+    value = {"sample_time": 0.005, "noise_std": (1e-4, 1e-3, 1e-3), "delay": 0.002}[name]
+    kw = dict(samples=4, spread=0.05, seed=3, t_final=1.0)
+    new = monte_carlo(Params(), ctrl, **kw, effects=RigEffects(**{name: value}))
+    with pytest.warns(DeprecationWarning, match=f"monte_carlo's {name} is deprecated"):
+        old = monte_carlo(Params(), ctrl, **kw, **{name: value})
+    np.testing.assert_array_equal(old.peak_force, new.peak_force)
+    with pytest.warns(DeprecationWarning, match=f"analyze's {name} is deprecated"):
+        done = analyze(
+            "robustness", Params(), [ctrl], samples=4, spread=5.0, seed=3, t_final=1.0, **{name: value}
+        )
+    assert done.results[0]["peak_force"] == new.to_dict()["peak_force"]
 
 
 def test_monte_carlo_of_a_time_varying_law_and_its_equilibrium_force(paper_linear_module):

@@ -66,12 +66,17 @@ class _Left:
 
 @pytest.mark.slow
 def test_monte_carlo_swingup_final_states_equal_the_loop(plan):
-    from dipcontrol.sim.batch import simulate_batch
+    from dipcontrol.sim.batch import AffineLaw, BatchLimits, simulate_batch
 
     ctrl = plan.controller()
     rows = sample_params(plan.params, 2, 0.05, 1)
     res = simulate_batch(
-        rows, None, plan.x0, 1.2, dt=1e-3, u_max=U_MAX, x_max=X_MAX, fall_angle=np.inf, feedback=ctrl
+        rows,
+        AffineLaw(feedback=ctrl),
+        plan.x0,
+        1.2,
+        dt=1e-3,
+        limits=BatchLimits(u_max=U_MAX, x_max=X_MAX, fall_angle=np.inf),
     )
     for i, row in enumerate(rows):
         run = simulate(

@@ -62,11 +62,12 @@ def test_time_varying_and_open_loop_poles(paper_linear):
 def test_linear_law_is_what_the_batch_runs(paper_linear):
     lqr = LQR(paper_linear, Q, R, x_ref=[0.1, 0, 0, 0, 0, 0])
     law = batch_law(lqr)
-    np.testing.assert_array_equal(law["K"], lqr.K[0])
-    np.testing.assert_array_equal(law["x_ref"], [0.1, 0, 0, 0, 0, 0])
-    assert law["u_eq"] == 0.0
+    np.testing.assert_array_equal(law.K, lqr.K[0])
+    np.testing.assert_array_equal(law.x_ref, [0.1, 0, 0, 0, 0, 0])
+    assert law.u_eq == 0.0 and law.feedback is None
     tvf = TimeVaryingFeedback.from_state_feedback(lqr)
-    assert batch_law(tvf) == {"K": None, "feedback": tvf}
+    law = batch_law(tvf)
+    assert law.feedback is tvf and law.K is None
     lqg = LQG(lqr, KalmanFilter(paper_linear, W, V))
     for ctrl in (lqg, OpenLoop()):
         assert ctrl.linear_law() is None

@@ -10,6 +10,7 @@ import numba
 import numpy as np
 import pytest
 import scipy.linalg
+from _helpers import batch_keywords
 from scipy.integrate import solve_ivp
 
 from dipcontrol import DoublePendulumCart, Params
@@ -24,6 +25,10 @@ from dipcontrol.sim.batch import (
     FELL,
     LEFT_TRACK,
     STATUS_NAMES,
+    AffineLaw,
+    BatchCosts,
+    BatchEffects,
+    BatchLimits,
     block_kernel,
     ideal_kernel,
     simulate_batch,
@@ -90,7 +95,9 @@ def test_open_loop_matches_numpy_rk4_and_is_fourth_order(plant):
     exact = dop853(lambda t, x: plant.dynamics(x), x0, 0.5).y[:, -1]
     errors = []
     for dt in (0.02, 0.01):
-        res = simulate_batch(Params(), np.zeros(6), x0, 0.5, dt=dt, fall_angle=np.inf)
+        res = simulate_batch(
+            Params(), AffineLaw(K=np.zeros(6)), x0, 0.5, dt=dt, limits=BatchLimits(fall_angle=np.inf)
+        )
         ref, _ = numpy_rk4(plant, np.zeros(6), x0, [dt] * round(0.5 / dt))
         np.testing.assert_allclose(res.x_final[0], ref[-1], rtol=0, atol=1e-12)
         errors.append(np.abs(res.x_final[0] - exact).max())
@@ -101,7 +108,7 @@ def test_closed_loop_matches_numpy_rk4_and_zoh_is_first_order(plant, K_lqr):
     exact = dop853(lambda t, x: plant.dynamics(x, -K_lqr @ x), X0, 2.0).y[:, -1]
     errors = []
     for dt in (4e-3, 2e-3, 1e-3):
-        res = simulate_batch(Params(), K_lqr, X0, 2.0, dt=dt)
+        res = simulate_batch(Params(), AffineLaw(K=K_lqr), X0, 2.0, dt=dt)
         assert res.status[0] == COMPLETED and res.t_end[0] == 2.0
         errors.append(np.abs(res.x_final[0] - exact).max())
     ref, forces = numpy_rk4(plant, K_lqr, X0, [1e-3] * 2000)
@@ -117,7 +124,9 @@ def test_state_and_integrals_match_exact_zoh_to_fourth_order(plant, K_lqr):
     errors = []
     for dt in (0.01, 0.005):
         ref = zoh_reference(plant, K_lqr, X0, 0.4, dt, q_diag, r)
-        res = simulate_batch(Params(), K_lqr, X0, 0.4, dt=dt, q_diag=q_diag, r=r)
+        res = simulate_batch(
+            Params(), AffineLaw(K=K_lqr), X0, 0.4, dt=dt, costs=BatchCosts(q_diag=q_diag, r=r)
+        )
         got = np.concatenate([res.x_final[0], [res.effort[0], res.itse[0], res.quadratic[0]]])
         np.testing.assert_allclose(got, ref, rtol=1e-5)
         errors.append(np.max(np.abs(got - ref) / np.abs(ref)))
@@ -125,7 +134,7 @@ def test_state_and_integrals_match_exact_zoh_to_fourth_order(plant, K_lqr):
 
 
 def test_last_step_is_shortened_to_end_at_t_final(plant, K_lqr):
-    res = simulate_batch(Params(), K_lqr, X0, 0.1005, dt=1e-3)
+    res = simulate_batch(Params(), AffineLaw(K=K_lqr), X0, 0.1005, dt=1e-3)
     ref, _ = numpy_rk4(plant, K_lqr, X0, [1e-3] * 100 + [0.1005 - 0.1])
     assert res.t_end[0] == 0.1005
     np.testing.assert_allclose(res.x_final[0], ref[-1], rtol=0, atol=1e-13)
@@ -134,7 +143,7 @@ def test_last_step_is_shortened_to_end_at_t_final(plant, K_lqr):
 def test_last_outside_is_the_interpolated_band_entry(plant, K_lqr):
     dt, t_final = 1e-3, 3.0
     band = np.array([1e-9, np.inf, 0.01, 0.05, 10.0, np.inf])
-    res = simulate_batch(Params(), K_lqr, X0, t_final, dt=dt, band=band)
+    res = simulate_batch(Params(), AffineLaw(K=K_lqr), X0, t_final, dt=dt, costs=BatchCosts(band=band))
     states, _ = numpy_rk4(plant, K_lqr, X0, [dt] * round(t_final / dt))
     t = dt * np.arange(len(states))
     assert res.last_outside[0, 0] == t_final  # never settles to a nanometre
@@ -175,18 +184,24 @@ def test_rows_are_independent_of_each_other_and_of_threads(K_lqr):
     q_diag, r = rng.uniform(0, 2, (n, 6)), rng.uniform(0.1, 1, n)
     K[3] = 1e9  # a diverging row among them
     kw = dict(t_final=1.5, fall_angle=np.inf, band=np.full(6, 0.02))
-    batch = simulate_batch(params, K, x0, x_ref=x_ref, q_diag=q_diag, r=r, **kw)
+    batch = simulate_batch(**batch_keywords(params=params, K=K, x0=x0, x_ref=x_ref, q_diag=q_diag, r=r, **kw))
     assert batch.status[3] == DIVERGED
     for name in ("t_end", "x_final", "max_abs_u", "effort", "itse", "quadratic", "last_outside"):
         assert np.all(np.isfinite(getattr(batch, name))), name
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        serial = simulate_batch(params, K, x0, x_ref=x_ref, q_diag=q_diag, r=r, **kw)
+        serial = simulate_batch(
+            **batch_keywords(params=params, K=K, x0=x0, x_ref=x_ref, q_diag=q_diag, r=r, **kw)
+        )
     finally:
         numba.set_num_threads(threads)
     for i in range(n):
-        alone = simulate_batch(params[i], K[i], x0[i], x_ref=x_ref[i], q_diag=q_diag[i], r=r[i], **kw)
+        alone = simulate_batch(
+            **batch_keywords(
+                params=params[i], K=K[i], x0=x0[i], x_ref=x_ref[i], q_diag=q_diag[i], r=r[i], **kw
+            )
+        )
         for name in (
             "status",
             "t_end",
@@ -210,7 +225,7 @@ def test_falling_row_stops_at_the_fall(plant):
 
     fall.terminal = True
     t_fall = dop853(lambda t, x: plant.dynamics(x), x0, 5.0, events=fall).t_events[0][0]
-    res = simulate_batch(Params(), np.zeros(6), np.stack([x0, np.zeros(6)]), 5.0, dt=dt)
+    res = simulate_batch(Params(), AffineLaw(K=np.zeros(6)), np.stack([x0, np.zeros(6)]), 5.0, dt=dt)
     assert res.status_names() == ["fell", "completed"]
     assert t_fall < res.t_end[0] <= t_fall + dt + 1e-9
     assert max(abs(res.x_final[0, 2]), abs(res.x_final[0, 4])) > np.pi / 2
@@ -219,18 +234,22 @@ def test_falling_row_stops_at_the_fall(plant):
 
 def test_absurd_gain_diverges_at_once():
     x0 = np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.0])
-    res = simulate_batch(Params(), np.full(6, 1e9), x0, 1000.0, fall_angle=np.inf)
+    res = simulate_batch(
+        Params(), AffineLaw(K=np.full(6, 1e9)), x0, 1000.0, limits=BatchLimits(fall_angle=np.inf)
+    )
     assert res.status[0] == DIVERGED
     assert res.t_end[0] < 0.1  # stopped after a few of the 10^6 steps
     assert np.all(np.isfinite(res.x_final)) and np.isfinite(res.itse[0])
-    fell = simulate_batch(Params(), np.full(6, 1e9), x0, 1000.0)
+    fell = simulate_batch(Params(), AffineLaw(K=np.full(6, 1e9)), x0, 1000.0)
     assert fell.status[0] in (FELL, DIVERGED) and fell.t_end[0] < 0.1
 
 
 def test_track_limit_on_a_coasting_cart():
     # Upright and at rest in the pendulum's frame: the cart coasts at 1 m/s, x(t) = t exactly.
     x0 = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
-    res = simulate_batch(Params(), np.zeros(6), x0, 2.0, dt=1e-3, x_max=0.5005)
+    res = simulate_batch(
+        Params(), AffineLaw(K=np.zeros(6)), x0, 2.0, dt=1e-3, limits=BatchLimits(x_max=0.5005)
+    )
     assert res.status[0] == LEFT_TRACK
     assert res.t_end[0] == pytest.approx(0.501, abs=1e-12)  # the first step end past 0.5005 m
     assert res.x_final[0, 0] == pytest.approx(res.t_end[0], abs=1e-12)
@@ -238,9 +257,9 @@ def test_track_limit_on_a_coasting_cart():
 
 def test_saturation_caps_the_force(plant, K_lqr):
     x0 = np.array([0.0, 0.0, 0.05, 0.0, -0.03, 0.0])  # LQR asks for 11.4 N at t = 0
-    free = simulate_batch(Params(), K_lqr, x0, 2.0)
+    free = simulate_batch(Params(), AffineLaw(K=K_lqr), x0, 2.0)
     assert free.max_abs_u[0] == pytest.approx(abs(K_lqr @ x0), rel=1e-12)
-    capped = simulate_batch(Params(), K_lqr, x0, 2.0, u_max=8.0)
+    capped = simulate_batch(Params(), AffineLaw(K=K_lqr), x0, 2.0, limits=BatchLimits(u_max=8.0))
     assert capped.status[0] == COMPLETED and capped.max_abs_u[0] == 8.0
     ref, forces = numpy_rk4(plant, K_lqr, x0, [1e-3] * 2000, u_max=8.0)
     assert np.sum(np.abs(forces) == 8.0) > 10  # saturated for a while
@@ -251,29 +270,33 @@ def test_saturation_caps_the_force(plant, K_lqr):
 def test_settle_tol_stops_at_the_first_settled_step(plant, K_lqr):
     x_ref = np.array([0.05, 0, 0, 0, 0, 0])
     tol, dt = 2e-3, 1e-3
-    res = simulate_batch(Params(), K_lqr, X0, 20.0, dt=dt, x_ref=x_ref, settle_tol=tol)
+    res = simulate_batch(
+        Params(), AffineLaw(K=K_lqr, x_ref=x_ref), X0, 20.0, dt=dt, limits=BatchLimits(settle_tol=tol)
+    )
     states, _ = numpy_rk4(plant, K_lqr, X0, [dt] * round(res.t_end[0] / dt + 5), x_ref=x_ref)
     settled = (np.abs(states - x_ref).max(axis=1) < tol) & (np.abs(states[:, [1, 3, 5]]).max(axis=1) < tol)
     assert res.status[0] == COMPLETED and 1.0 < res.t_end[0] < 20.0
     assert res.t_end[0] == pytest.approx(dt * np.argmax(settled), abs=1e-9)
-    full = simulate_batch(Params(), K_lqr, X0, res.t_end[0] + 1.0, dt=dt, x_ref=x_ref)
+    full = simulate_batch(Params(), AffineLaw(K=K_lqr, x_ref=x_ref), X0, res.t_end[0] + 1.0, dt=dt)
     t_e = res.t_end[0]
     assert 0 < full.itse[0] - res.itse[0] < 3 * tol**2 * ((t_e + 1) ** 2 - t_e**2) / 2
 
 
 def test_outputs_not_requested_are_nan_and_status_names():
-    res = simulate_batch(Params(), np.zeros(6), np.zeros((3, 6)), 0.01)
+    res = simulate_batch(Params(), AffineLaw(K=np.zeros(6)), np.zeros((3, 6)), 0.01)
     assert res.status.dtype == np.int8 and res.x_final.shape == (3, 6)
     assert np.all(np.isnan(res.quadratic)) and np.all(np.isnan(res.last_outside))
     assert res.status_names() == [STATUS_NAMES[0]] * 3
-    only_r = simulate_batch(Params(), np.ones(6), np.full(6, 0.01), 0.01, r=2.0)
+    only_r = simulate_batch(
+        Params(), AffineLaw(K=np.ones(6)), np.full(6, 0.01), 0.01, costs=BatchCosts(r=2.0)
+    )
     assert only_r.quadratic[0] == pytest.approx(2.0 * only_r.effort[0], rel=1e-12)
 
 
 def test_gain_in_batched_care_layout(K_lqr):
     K = np.stack([K_lqr, 0.9 * K_lqr])
-    a = simulate_batch(Params(), K[:, None, :], X0, 0.2)
-    b = simulate_batch(Params(), K, X0, 0.2)
+    a = simulate_batch(Params(), AffineLaw(K=K[:, None, :]), X0, 0.2)
+    b = simulate_batch(Params(), AffineLaw(K=K), X0, 0.2)
     np.testing.assert_array_equal(a.x_final, b.x_final)
 
 
@@ -311,9 +334,9 @@ def test_ideal_kernel_matches_the_block_kernel(K_lqr, monkeypatch):
         u_eq=rng.uniform(-0.1, 0.1, n),
     )
     for p, u_max in ((Params(), None), (params, None), (Params(), 40.0)):
-        ideal = simulate_batch(p, K, x0, u_max=u_max, **kw)
+        ideal = simulate_batch(**batch_keywords(params=p, K=K, x0=x0, u_max=u_max, **kw))
         monkeypatch.setattr(batch_module, "IDEAL_LOOP", False)  # every row: the block kernel
-        block = simulate_batch(p, K, x0, u_max=u_max, **kw)
+        block = simulate_batch(**batch_keywords(params=p, K=K, x0=x0, u_max=u_max, **kw))
         monkeypatch.undo()
         if u_max is None:
             assert set(ideal.status_names()) == set(STATUS_NAMES)
@@ -332,16 +355,16 @@ def test_ideal_rows_refilled_and_packed_are_each_row_alone(K_lqr):
     n = 150
     K, x0 = stop_mix(K_lqr, n, 5)
     kw = dict(t_final=0.8, band=np.full(6, 0.02), settle_tol=1e-2, x_max=0.5)
-    batch = simulate_batch(Params(), K, x0, **kw)
+    batch = simulate_batch(**batch_keywords(params=Params(), K=K, x0=x0, **kw))
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        serial = simulate_batch(Params(), K, x0, **kw)
+        serial = simulate_batch(**batch_keywords(params=Params(), K=K, x0=x0, **kw))
     finally:
         numba.set_num_threads(threads)
     assert len(set(batch.t_end)) > 20 and set(batch.status_names()) == set(STATUS_NAMES)
     for i in range(n):
-        alone = simulate_batch(Params(), K[i], x0[i], **kw)
+        alone = simulate_batch(**batch_keywords(params=Params(), K=K[i], x0=x0[i], **kw))
         for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "last_outside"):
             np.testing.assert_array_equal(getattr(batch, name)[i], getattr(alone, name)[0])
             np.testing.assert_array_equal(getattr(batch, name)[i], getattr(serial, name)[i])
@@ -352,9 +375,13 @@ def test_rows_with_and_without_effects_in_one_batch(K_lqr):
     x0 = np.stack([X0, -X0, 0.5 * X0, X0])
     delay, tau = np.array([0.0, 3e-3, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 0.02])
     kw = dict(t_final=1.0, u_max=RIG_U_MAX, q_diag=RIG_Q, r=RIG_R)
-    mixed = simulate_batch(Params(), K_lqr, x0, delay=delay, actuator_tau=tau, **kw)
+    mixed = simulate_batch(
+        **batch_keywords(params=Params(), K=K_lqr, x0=x0, delay=delay, actuator_tau=tau, **kw)
+    )
     for i in range(4):
-        alone = simulate_batch(Params(), K_lqr, x0[i], delay=delay[i], actuator_tau=tau[i], **kw)
+        alone = simulate_batch(
+            **batch_keywords(params=Params(), K=K_lqr, x0=x0[i], delay=delay[i], actuator_tau=tau[i], **kw)
+        )
         for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "quadratic"):
             np.testing.assert_array_equal(getattr(mixed, name)[i], getattr(alone, name)[0])
 
@@ -396,9 +423,7 @@ def test_rows_with_and_without_effects_in_one_batch(K_lqr):
         (dict(noise=np.zeros((1000, 3))), "noise must be a finite array"),
         (dict(noise=np.full((1, 1000, 3), np.nan)), "noise must be a finite array"),
         (dict(noise=np.zeros((3, 1000, 3)), x0=np.zeros((2, 6))), "row counts differ"),
-        (dict(noise=np.zeros((1, 1000, 3)), seeds=1), "either noise"),
-        (dict(noise_std=(1e-3, 0, 0)), "noise_std and seeds go together"),
-        (dict(seeds=[1, 2]), "noise_std and seeds go together"),
+        (dict(noise=np.zeros((1, 1000, 3)), noise_std=(1e-3, 0, 0)), "either noise"),
         (dict(noise_std=(1e-3, 0, 0), seeds=1.5), "seeds must be whole numbers"),
         (dict(noise_std=(1e-3, 0, 0), seeds=-1), "seeds must be whole numbers"),
         (dict(noise_std=(-1e-3, 0, 0), seeds=1), "noise_std must be >= 0"),
@@ -409,7 +434,7 @@ def test_bad_input_raises_value_error(kwargs, match):
     call = dict(params=Params(), K=np.zeros(6), x0=np.zeros(6), t_final=1.0)
     call.update(kwargs)
     with pytest.raises(ValueError, match=match) as info:
-        simulate_batch(**call)
+        simulate_batch(**batch_keywords(**call))
     assert "\n" not in str(info.value)  # one line
 
 
@@ -417,7 +442,7 @@ def test_bad_parameter_row_is_named():
     rows = np.tile(np.array(Params().as_tuple()), (3, 1))
     rows[2, 1] = -0.5
     with pytest.raises(ParameterError, match=r"params row 2: parameter m1=-0.5"):
-        simulate_batch(rows, np.zeros(6), np.zeros(6), 1.0)
+        simulate_batch(rows, AffineLaw(K=np.zeros(6)), np.zeros(6), 1.0)
 
 
 # ------------------------------------------------------------------ rig effects
@@ -441,24 +466,16 @@ RIG_CASES = {  # name: (RigEffects keywords besides sample_time, initial cart ve
     "all": (ALL, 0.0),
     "all_leaves_track": ({**ALL, "seed": 6}, 2.5),
     "long_delay_falls": (dict(delay=0.06), 0.0),
+    "force_noise": (dict(force_noise_std=0.5, seed=4), 0.0),
+    "response": (dict(response=0.4), 0.0),
+    "pushes": (dict(pushes=((0.2, 0.3, 1, 0.4), (0.5, 0.55, 0, 3.0), (0.6, 0.7, 2, -0.2))), 0.0),
+    "velocity_filter": (dict(noise_std=NOISE_STD, seed=3, velocity_tau=0.02), 0.0),
 }
 
 
-def batch_effects(cases: list[dict]) -> dict:
-    """simulate_batch's rig keywords for rows with the RigEffects keywords ``cases``."""
-
-    def column(key):
-        return np.array([case.get(key, 0.0) for case in cases])
-
-    return dict(
-        sample_time=TS,
-        delay=column("delay"),
-        actuator_tau=column("actuator_tau"),
-        counts_per_rev=column("counts_per_rev"),
-        cart_resolution=column("cart_resolution"),
-        noise_std=np.array([case.get("noise_std", (0.0, 0.0, 0.0)) for case in cases]),
-        seeds=np.array([case.get("seed", 0) for case in cases]),
-    )
+def batch_effects(cases: list[dict], sample_time: float = TS) -> BatchEffects:
+    """The batch's effects of rows with the RigEffects keywords ``cases``, one RigEffects each."""
+    return BatchEffects.of([RigEffects(sample_time=sample_time, **case) for case in cases])
 
 
 def rig_x0(cart_velocity: float) -> np.ndarray:
@@ -469,20 +486,17 @@ def rig_x0(cart_velocity: float) -> np.ndarray:
 def rig_batch(K_lqr):
     """All RIG_CASES as the rows of one batch (mixed effects), and its keyword arguments."""
     x0 = np.stack([rig_x0(v) for _, v in RIG_CASES.values()])
-    kw = dict(
+    call = dict(
         params=Params(),
-        K=K_lqr,
+        law=AffineLaw(K=K_lqr, x_ref=RIG_REF),
         x0=x0,
         t_final=RIG_T,
         dt=1e-3,
-        x_ref=RIG_REF,
-        u_max=RIG_U_MAX,
-        x_max=RIG_X_MAX,
-        q_diag=RIG_Q,
-        r=RIG_R,
-        **batch_effects([effects for effects, _ in RIG_CASES.values()]),
+        effects=batch_effects([effects for effects, _ in RIG_CASES.values()]),
+        limits=BatchLimits(u_max=RIG_U_MAX, x_max=RIG_X_MAX),
+        costs=BatchCosts(q_diag=RIG_Q, r=RIG_R),
     )
-    return simulate_batch(**kw), kw
+    return simulate_batch(**call), call
 
 
 def assert_matches_rig(row, batch, traj):
@@ -543,24 +557,29 @@ def test_sample_time_not_a_multiple_of_dt_matches_the_rig(plant, K_lqr):
         dt=1.5e-3,
         cost_weights=(np.diag(RIG_Q), RIG_R),
     )
-    kw = {**batch_effects([effects]), "sample_time": 4e-3}
     batch = simulate_batch(
-        Params(), K_lqr, RIG_X0, RIG_T, dt=1.5e-3, x_ref=RIG_REF, u_max=RIG_U_MAX, q_diag=RIG_Q, r=RIG_R, **kw
+        Params(),
+        AffineLaw(K=K_lqr, x_ref=RIG_REF),
+        RIG_X0,
+        RIG_T,
+        dt=1.5e-3,
+        effects=batch_effects([effects], 4e-3),
+        limits=BatchLimits(u_max=RIG_U_MAX),
+        costs=BatchCosts(q_diag=RIG_Q, r=RIG_R),
     )
     assert_matches_rig(0, batch, traj)
 
 
 def test_mixed_effect_rows_are_independent(rig_batch):
-    batch, kw = rig_batch
-    per_row = ("x0", "delay", "actuator_tau", "counts_per_rev", "cart_resolution", "noise_std", "seeds")
+    batch, call = rig_batch
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        serial = simulate_batch(**kw)
+        serial = simulate_batch(**call)
     finally:
         numba.set_num_threads(threads)
-    for i in range(len(RIG_CASES)):
-        alone = simulate_batch(**{**kw, **{name: kw[name][i] for name in per_row}})
+    for i, (effects, _) in enumerate(RIG_CASES.values()):
+        alone = simulate_batch(**{**call, "x0": call["x0"][i], "effects": batch_effects([effects])})
         for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "quadratic"):
             np.testing.assert_array_equal(getattr(batch, name)[i], getattr(alone, name)[0])
             np.testing.assert_array_equal(getattr(batch, name)[i], getattr(serial, name)[i])
@@ -578,30 +597,32 @@ def test_seeded_noise_is_the_rigs_sequence_of_draws(K_lqr):
     block = np.random.default_rng(3).normal(0.0, 1.0, (n_samples, 3)) * std[0]
     np.testing.assert_array_equal(block, drawn[0])
     kw = dict(params=Params(), K=K_lqr, x0=X0, t_final=RIG_T, sample_time=TS, u_max=RIG_U_MAX)
-    from_seeds = simulate_batch(**kw, noise_std=std, seeds=seeds)
-    given = simulate_batch(**kw, noise=drawn)
+    from_seeds = simulate_batch(**batch_keywords(noise_std=std, seeds=seeds, **kw))
+    given = simulate_batch(**batch_keywords(noise=drawn, **kw))
     np.testing.assert_array_equal(from_seeds.x_final, given.x_final)
     assert not np.array_equal(from_seeds.x_final[0], from_seeds.x_final[1])
-    shared = simulate_batch(**kw, noise=drawn[:1])  # one block for every row
+    shared = simulate_batch(**batch_keywords(noise=drawn[:1], **kw))  # one block for every row
     np.testing.assert_array_equal(shared.x_final[0], given.x_final[0])
 
 
 def test_effects_switched_off_are_the_ideal_loop(K_lqr):
     x0 = np.stack([X0, -X0])
-    ideal = simulate_batch(Params(), K_lqr, x0, 1.0, u_max=RIG_U_MAX)
+    ideal = simulate_batch(Params(), AffineLaw(K=K_lqr), x0, 1.0, limits=BatchLimits(u_max=RIG_U_MAX))
     off = simulate_batch(
         Params(),
-        K_lqr,
+        AffineLaw(K=K_lqr),
         x0,
         1.0,
-        u_max=RIG_U_MAX,
-        sample_time=1e-3,
-        delay=0.0,
-        actuator_tau=[0.0, 0.0],
-        counts_per_rev=0,
-        cart_resolution=None,
-        noise_std=np.zeros(3),
-        seeds=[1, 2],
+        effects=BatchEffects(
+            sample_time=1e-3,
+            delay=0.0,
+            actuator_tau=[0.0, 0.0],
+            noise_std=np.zeros(3),
+            seed=[1, 2],
+            counts_per_rev=0,
+            cart_resolution=None,
+        ),
+        limits=BatchLimits(u_max=RIG_U_MAX),
     )
     for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse"):
         np.testing.assert_array_equal(getattr(off, name), getattr(ideal, name))
@@ -643,7 +664,7 @@ def test_time_varying_feedback_matches_simulate(swing_plan):
     x_start, tvf = swing_plan
     x0, params = perturbed_rows(x_start)
     assert np.ptp(tvf.K[:, 0, 2]) > 0.5 * abs(tvf.K[0, 0, 2]) and np.ptp(tvf.u_ff) > 10
-    res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=tvf)
+    res = simulate_batch(params, AffineLaw(feedback=tvf), x0, TV_T, dt=1e-3)
     for i in range(len(x0)):
         traj = simulate(
             DoublePendulumCart(Params(*params[i])), tvf, x0[i], TV_T, method="rk4", dt=1e-3, dt_out=1e-3
@@ -659,7 +680,15 @@ def test_time_varying_feedback_with_sampling_and_delay_matches_the_rig(swing_pla
     x_start, tvf = swing_plan
     sampled = TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, sample_time=TS)
     x0, params = perturbed_rows(x_start, 3)
-    res = simulate_batch(params, None, x0, TV_T, dt=1e-3, feedback=sampled, delay=2e-3, u_max=60.0)
+    res = simulate_batch(
+        params,
+        AffineLaw(feedback=sampled),
+        x0,
+        TV_T,
+        dt=1e-3,
+        effects=BatchEffects(delay=2e-3),
+        limits=BatchLimits(u_max=60.0),
+    )
     for i in range(len(x0)):
         traj = simulate(
             DoublePendulumCart(Params(*params[i])),
@@ -681,8 +710,8 @@ def test_constant_table_is_the_constant_law(K_lqr):
     tvf = TimeVaryingFeedback.from_state_feedback(StateFeedback(K=K_lqr[None, :], x_ref=ref))
     x0 = np.stack([X0, -X0, 0.5 * X0])
     kw = dict(t_final=2.0, band=np.full(6, 0.01), settle_tol=1e-4)
-    table = simulate_batch(Params(), None, x0, feedback=tvf, **kw)
-    gain = simulate_batch(Params(), K_lqr, x0, x_ref=ref, **kw)
+    table = simulate_batch(**batch_keywords(params=Params(), K=None, x0=x0, feedback=tvf, **kw))
+    gain = simulate_batch(**batch_keywords(params=Params(), K=K_lqr, x0=x0, x_ref=ref, **kw))
     for name in ("status", "t_end", "x_final", "max_abs_u", "effort", "itse", "last_outside"):
         np.testing.assert_array_equal(getattr(table, name), getattr(gain, name))
 
@@ -690,7 +719,7 @@ def test_constant_table_is_the_constant_law(K_lqr):
 def test_u_eq_is_applied(plant, K_lqr):
     """A constant feed-forward force against simulate of a StateFeedback with the same u_eq."""
     u_eq = np.array([0.0, 1.5, -3.0])
-    res = simulate_batch(Params(), K_lqr, X0, 1.5, u_eq=u_eq)
+    res = simulate_batch(Params(), AffineLaw(K=K_lqr, u_eq=u_eq), X0, 1.5)
     for i, u in enumerate(u_eq):
         traj = simulate(plant, StateFeedback(K=K_lqr[None, :], u_eq=float(u)), X0, 1.5, method="rk4", dt=1e-3)
         np.testing.assert_allclose(res.x_final[i], traj.x[-1], rtol=0, atol=1e-11)
@@ -709,28 +738,27 @@ def test_bad_law_raises(kwargs, match):
     call = dict(params=Params(), K=np.zeros(6), x0=np.zeros(6), t_final=1.0)
     call.update(kwargs)
     with pytest.raises(ConfigError, match=match):
-        simulate_batch(**call)
+        simulate_batch(**batch_keywords(**call))
 
 
 def test_feedback_excludes_the_constant_law(swing_plan):
     _, tvf = swing_plan
     with pytest.raises(ConfigError, match="either feedback or K"):
-        simulate_batch(Params(), np.zeros(6), np.zeros(6), 1.0, feedback=tvf)
+        simulate_batch(Params(), AffineLaw(K=np.zeros(6), feedback=tvf), np.zeros(6), 1.0)
     with pytest.raises(ConfigError, match=r"sample_time 0\.002 s differs"):
         simulate_batch(
             Params(),
-            None,
+            AffineLaw(feedback=TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, 5e-3)),
             np.zeros(6),
             1.0,
-            sample_time=2e-3,
-            feedback=TimeVaryingFeedback(tvf.t, tvf.K, tvf.u_ff, tvf.x_plan, 5e-3),
+            effects=BatchEffects(sample_time=2e-3),
         )
 
 
 # ------------------------------------------------------------------ bounds
 def test_too_much_work_is_refused_before_running():
     with pytest.raises(ConfigError, match=r"10000 rows x 1e\+08 steps|integration steps.*chunks"):
-        simulate_batch(Params(), np.zeros(6), np.zeros((10_000, 6)), 1e5, dt=1e-3)
+        simulate_batch(Params(), AffineLaw(K=np.zeros(6)), np.zeros((10_000, 6)), 1e5, dt=1e-3)
 
 
 def test_too_much_noise_memory_is_refused_before_drawing():
@@ -738,12 +766,11 @@ def test_too_much_noise_memory_is_refused_before_drawing():
     with pytest.raises(ConfigError, match=r"memory.*fewer rows per call"):
         simulate_batch(
             Params(),
-            np.zeros(6),
+            AffineLaw(K=np.zeros(6)),
             np.zeros((n, 6)),
             1e3,
             dt=1e-3,
-            noise_std=(1e-4, 1e-3, 1e-3),
-            seeds=np.arange(n),
+            effects=BatchEffects(noise_std=(1e-4, 1e-3, 1e-3), seed=np.arange(n)),
         )
 
 
@@ -790,6 +817,7 @@ def test_cache_key_covers_every_module_the_kernels_compile():
         *(f"sim/batch/{name}.py" for name in COMPILED_MODULES),
         "model/_generated.py",
         "model/plant.py:solve_symmetric3",
+        "sim/rig.py:velocity_estimate",
     }
 
 
@@ -801,6 +829,7 @@ def test_cache_key_changes_when_any_compiled_source_changes():
         assert cache_key({**sources, name: text.replace("\n", "\n ", 1)}) != key, name
     assert "def mass_matrix" in sources["model/_generated.py"]
     assert "def solve_symmetric3" in sources["model/plant.py:solve_symmetric3"]
+    assert "def velocity_estimate" in sources["sim/rig.py:velocity_estimate"]
 
 
 def test_both_kernels_close_over_the_cache_key():
@@ -815,3 +844,58 @@ def test_the_batch_codes_name_the_simulators_failures():
 
     assert ("completed", *FAILURES) == STATUS_NAMES
     assert [STATUS_NAMES[c] for c in (FELL, LEFT_TRACK, DIVERGED)] == ["fell", "left_track", "diverged"]
+
+
+# ------------------------------------------------------------------ the previous release's spellings
+TVF = TimeVaryingFeedback.from_state_feedback(StateFeedback(K=np.ones((1, 6))))
+OLD_SPELLINGS = {  # loose keyword: (its value, simulate_batch's keywords of the new spelling)
+    "K": (np.zeros(6), {"law": AffineLaw(K=np.zeros(6))}),
+    "feedback": (TVF, {"law": AffineLaw(feedback=TVF)}),
+    "x_ref": (RIG_REF, {"law": AffineLaw(K=np.zeros(6), x_ref=RIG_REF)}),
+    "u_eq": (0.5, {"law": AffineLaw(K=np.zeros(6), u_eq=0.5)}),
+    "u_max": (0.2, {"limits": BatchLimits(u_max=0.2)}),
+    "x_max": (0.001, {"limits": BatchLimits(x_max=0.001)}),
+    "fall_angle": (0.05, {"limits": BatchLimits(fall_angle=0.05)}),
+    "settle_tol": (1.0, {"limits": BatchLimits(settle_tol=1.0)}),
+    "error_weight": (np.ones(6), {"costs": BatchCosts(error_weight=np.ones(6))}),
+    "q_diag": (np.ones(6), {"costs": BatchCosts(q_diag=np.ones(6))}),
+    "r": (2.0, {"costs": BatchCosts(r=2.0)}),
+    "band": (np.full(6, 0.01), {"costs": BatchCosts(band=np.full(6, 0.01))}),
+    "sample_time": (2e-3, {"effects": BatchEffects(sample_time=2e-3)}),
+    "delay": (2e-3, {"effects": BatchEffects(delay=2e-3)}),
+    "actuator_tau": (0.01, {"effects": BatchEffects(actuator_tau=0.01)}),
+    "noise": (np.full((1, 100, 3), 1e-3), {"effects": BatchEffects(noise=np.full((1, 100, 3), 1e-3))}),
+    "noise_std": ((1e-3, 1e-3, 1e-3), {"effects": BatchEffects(noise_std=(1e-3, 1e-3, 1e-3))}),
+    "seeds": (3, {"effects": BatchEffects(seed=3)}),
+    "counts_per_rev": (512, {"effects": BatchEffects(counts_per_rev=512)}),
+    "cart_resolution": (1e-3, {"effects": BatchEffects(cart_resolution=1e-3)}),
+    "force_noise": (np.full(100, 0.5), {"effects": BatchEffects(force_noise=np.full(100, 0.5))}),
+    "response": (0.5, {"effects": BatchEffects(response=0.5)}),
+    "pushes": ([[0.01, 0.05, 1.0, 0.2]], {"effects": BatchEffects(pushes=[[0.01, 0.05, 1.0, 0.2]])}),
+}
+
+
+def test_every_loose_keyword_has_a_case():
+    assert set(OLD_SPELLINGS) == {k for names in batch_module.DEPRECATED_KEYWORDS.values() for k in names}
+
+
+@pytest.mark.parametrize("name", OLD_SPELLINGS)
+def test_a_loose_keyword_still_works_with_a_deprecation_warning(name):
+    """The previous release's keyword gives the run of the new spelling, and warns once."""
+    value, new = OLD_SPELLINGS[name]
+    gain = {} if name in ("K", "feedback") else {"K": np.zeros(6)}  # the law's other loose keyword
+    law = {"law": AffineLaw(K=np.zeros(6))} if name not in batch_module.DEPRECATED_KEYWORDS["law"] else gain
+    with pytest.warns(DeprecationWarning, match=rf"simulate_batch's (K, )?{name} is deprecated") as caught:
+        old = simulate_batch(Params(), x0=X0, t_final=0.1, **law, **{name: value})
+    assert len(caught) == 1 and caught[0].filename == __file__  # it points at the caller
+    expected = simulate_batch(Params(), new.pop("law", AffineLaw(K=np.zeros(6))), X0, 0.1, **new)
+    for field in ("status", "t_end", "x_final", "effort", "itse"):
+        np.testing.assert_array_equal(getattr(old, field), getattr(expected, field), err_msg=field)
+
+
+def test_a_gain_array_as_the_law_is_deprecated(K_lqr):
+    with pytest.warns(DeprecationWarning, match="a gain array as law is deprecated"):
+        old = simulate_batch(Params(), K_lqr, X0, 0.1)
+    np.testing.assert_array_equal(old.x_final, simulate_batch(Params(), AffineLaw(K=K_lqr), X0, 0.1).x_final)
+    with pytest.raises(ConfigError, match="give limits or its loose keywords"):
+        simulate_batch(Params(), AffineLaw(K=K_lqr), X0, 0.1, limits=BatchLimits(), u_max=1.0)

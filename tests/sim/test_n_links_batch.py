@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 import scipy.linalg
+from _helpers import batch_keywords
 from scipy.integrate import solve_ivp
 
 from dipcontrol.analysis.robustness import PERTURBED, monte_carlo, perturbed_names, sample_params
@@ -20,8 +21,19 @@ from dipcontrol.errors import ConfigError
 from dipcontrol.formats import read_toml
 from dipcontrol.model.chain import CartPendulum
 from dipcontrol.model.params import Link, Params, param_names
+from dipcontrol.sim import RigEffects
 from dipcontrol.sim import batch as batch_module
-from dipcontrol.sim.batch import COMPLETED, DIVERGED, FELL, LEFT_TRACK, block_kernel, simulate_batch
+from dipcontrol.sim.batch import (
+    COMPLETED,
+    DIVERGED,
+    FELL,
+    LEFT_TRACK,
+    AffineLaw,
+    BatchEffects,
+    BatchLimits,
+    block_kernel,
+    simulate_batch,
+)
 from dipcontrol.sim.batch.jit import physics_key
 from dipcontrol.tuning.objectives import Objective
 from dipcontrol.tuning.search import tune
@@ -82,7 +94,7 @@ def test_general_kernel_is_the_numpy_rk4_of_the_chain(n_links):
     x0[:, -1] = np.array([0.05, 0.0, -0.05]) / n_links**2
     steps = 600
     ref, u = numpy_rk4(plant, K, x0, steps, u_max=30.0)
-    res = simulate_batch(params, K, x0, steps * DT, dt=DT, u_max=30.0)
+    res = simulate_batch(params, AffineLaw(K=K), x0, steps * DT, dt=DT, limits=BatchLimits(u_max=30.0))
     assert res.x_final.shape == (3, 2 * n_links + 2)
     assert list(res.status) == [COMPLETED] * 3
     np.testing.assert_allclose(res.t_end, steps * DT, rtol=0, atol=1e-12)
@@ -91,7 +103,7 @@ def test_general_kernel_is_the_numpy_rk4_of_the_chain(n_links):
     np.testing.assert_allclose(res.effort, DT * (u**2).sum(axis=0), rtol=1e-10)  # exact for a ZOH
     # the parameters as rows of Params.as_tuple() (5 N + 3 values) give the same rows
     rows = np.tile(params.as_tuple(), (3, 1))
-    again = simulate_batch(rows, K, x0, steps * DT, dt=DT, u_max=30.0)
+    again = simulate_batch(rows, AffineLaw(K=K), x0, steps * DT, dt=DT, limits=BatchLimits(u_max=30.0))
     np.testing.assert_array_equal(again.x_final, res.x_final)
 
 
@@ -107,7 +119,9 @@ def test_statuses_of_a_triple():
     x0[2, 2::2] = 0.001
     gains = np.stack([np.zeros(8), np.zeros(8), K])
     fall, x_max = 0.6, 0.05
-    res = simulate_batch(params, gains, x0, 2.0, dt=DT, fall_angle=fall, x_max=x_max)
+    res = simulate_batch(
+        params, AffineLaw(K=gains), x0, 2.0, dt=DT, limits=BatchLimits(x_max=x_max, fall_angle=fall)
+    )
     assert list(res.status) == [FELL, LEFT_TRACK, COMPLETED]
     ref, _ = numpy_rk4(plant, np.zeros(8), x0[:2], 2000)
     angles = np.abs(ref[:, 0, 2::2])
@@ -121,7 +135,9 @@ def test_statuses_of_a_triple():
     balanced, _ = numpy_rk4(plant, K, x0[2:], 2000)
     np.testing.assert_allclose(res.x_final[2], balanced[-1, 0], rtol=0, atol=1e-12)
     assert np.abs(balanced[:, 0, 0]).max() < x_max and np.abs(res.x_final[2, 2::2]).max() < 1e-3
-    wild = simulate_batch(params, np.full(8, 1e9), x0[2], 1000.0, fall_angle=np.inf)
+    wild = simulate_batch(
+        params, AffineLaw(K=np.full(8, 1e9)), x0[2], 1000.0, limits=BatchLimits(fall_angle=np.inf)
+    )
     assert wild.status[0] == DIVERGED and wild.t_end[0] < 0.1  # after a few of the 10^6 steps
     assert np.all(np.isfinite(wild.x_final)) and np.isfinite(wild.itse[0])
 
@@ -142,13 +158,13 @@ def test_double_fast_path_equals_the_general_path(monkeypatch):
         sample_time=2e-3, delay=2e-3, actuator_tau=5e-3, noise_std=(1e-4, 1e-3, 1e-3), seeds=np.arange(n)
     )
     fast = [
-        simulate_batch(rows, K, x0, 3.0, dt=DT, **kw),
-        simulate_batch(rows, K, x0, 3.0, dt=DT, **kw, **rig),
+        simulate_batch(**batch_keywords(params=rows, K=K, x0=x0, t_final=3.0, dt=DT, **kw)),
+        simulate_batch(**batch_keywords(params=rows, K=K, x0=x0, t_final=3.0, dt=DT, **kw, **rig)),
     ]
     monkeypatch.setattr(batch_module, "CHAIN_PHYSICS", True)
     general = [
-        simulate_batch(rows, K, x0, 3.0, dt=DT, **kw),
-        simulate_batch(rows, K, x0, 3.0, dt=DT, **kw, **rig),
+        simulate_batch(**batch_keywords(params=rows, K=K, x0=x0, t_final=3.0, dt=DT, **kw)),
+        simulate_batch(**batch_keywords(params=rows, K=K, x0=x0, t_final=3.0, dt=DT, **kw, **rig)),
     ]
     for a, b in zip(fast, general, strict=True):
         assert len(set(a.status_names())) > 1  # not every row the same
@@ -167,13 +183,24 @@ def test_rig_effects_take_n_plus_one_outputs():
     K = lqr_gain(CartPendulum(params))
     x0 = tilted_states(3, [0.02, 0.04])
     std = np.array([1e-4, 1e-3, 2e-3, 3e-3])
-    seeded = simulate_batch(params, K, x0, 1.0, dt=DT, noise_std=std, seeds=[3, 4], counts_per_rev=4096)
+    seeded = simulate_batch(
+        params,
+        AffineLaw(K=K),
+        x0,
+        1.0,
+        dt=DT,
+        effects=BatchEffects(noise_std=std, seed=[3, 4], counts_per_rev=4096),
+    )
     noise = np.stack([np.random.default_rng(s).normal(0.0, 1.0, (1000, 4)) * std for s in (3, 4)])
-    drawn = simulate_batch(params, K, x0, 1.0, dt=DT, noise=noise, counts_per_rev=4096)
+    drawn = simulate_batch(
+        params, AffineLaw(K=K), x0, 1.0, dt=DT, effects=BatchEffects(noise=noise, counts_per_rev=4096)
+    )
     np.testing.assert_array_equal(seeded.x_final, drawn.x_final)
-    ideal = simulate_batch(params, K, x0, 1.0, dt=DT)
+    ideal = simulate_batch(params, AffineLaw(K=K), x0, 1.0, dt=DT)
     assert np.all(seeded.status == COMPLETED) and np.all(seeded.x_final != ideal.x_final)
-    none = simulate_batch(params, K, x0, 1.0, dt=DT, noise=np.zeros((1, 1000, 4)))
+    none = simulate_batch(
+        params, AffineLaw(K=K), x0, 1.0, dt=DT, effects=BatchEffects(noise=np.zeros((1, 1000, 4)))
+    )
     np.testing.assert_array_equal(none.x_final, ideal.x_final)
 
 
@@ -191,7 +218,7 @@ def test_bad_input_names_the_chains_sizes(kwargs, match):
     call = dict(params=Params.preset("triple"), K=np.zeros(8), x0=np.zeros(8), t_final=0.1)
     call.update(kwargs)
     with pytest.raises(ConfigError, match=match) as info:
-        simulate_batch(**call)
+        simulate_batch(**batch_keywords(**call))
     assert "\n" not in str(info.value)
 
 
@@ -295,7 +322,7 @@ def test_monte_carlo_of_a_triple_perturbs_every_link():
     lin = CartPendulum(params).linearize()
     ctrl = LQR(lin, [100.0, 1, 100, 1, 100, 1, 100, 1], 0.1, x_ref=paper_setpoint(3))
     noise = (1e-5, 1e-5, 1e-5, 1e-5)
-    mc = monte_carlo(params, ctrl, samples=8, spread=0.02, t_final=6.0, noise_std=noise)
+    mc = monte_carlo(params, ctrl, samples=8, spread=0.02, t_final=6.0, effects=RigEffects(noise_std=noise))
     assert mc.success.all() and mc.to_dict()["noise_std"] == list(noise)
     assert np.all(mc.settling_time < 6.0)
     quiet = monte_carlo(params, ctrl, samples=8, spread=0.02, t_final=6.0)

@@ -162,3 +162,65 @@ def test_controller_period_must_match_the_loop(paper_plant, paper_linear):
         simulate(paper_plant, c, PAPER_X0, 1.0, effects=RigEffects(sample_time=0.005))
     with pytest.raises(ConfigError, match="delay"):
         RigEffects(delay=True)
+
+
+def test_the_velocity_estimate_is_a_difference_through_a_first_order_low_pass():
+    """Hand values: the difference (1 - 0) / 0.1 = 10; with tau = dt the filter moves half way
+    from the previous estimate 2 to it (a = dt / (tau + dt) = 1/2); tau = 0 is the difference."""
+    from dipcontrol.sim.rig import velocity_estimate
+
+    assert velocity_estimate(2.0, 1.0, 0.0, 0.1, 0.0) == 10.0
+    assert velocity_estimate(2.0, 1.0, 0.0, 0.1, 0.1) == pytest.approx(6.0, rel=1e-15)
+    y, prev = np.array([1.0, 0.5]), np.array([0.0, 0.0])
+    np.testing.assert_allclose(velocity_estimate(np.zeros(2), y, prev, 0.1, 0.3), [2.5, 1.25], rtol=1e-15)
+
+
+def test_a_cart_push_is_the_same_plant_input_as_that_force_commanded(paper_plant):
+    """Pulses on at the samples in [t_on, t_off) (2 ms samples: 0.1 to 0.148 s), held over each:
+    on the cart the same motion as a commanded schedule of that force on those samples; the push
+    is not in the effort; a link torque moves the plant too."""
+    from dipcontrol.control.time_varying import OpenLoop
+
+    common = dict(dt=1e-3, dt_out=1e-3, fall_angle=None, method="rk4")
+    pushed = simulate(
+        paper_plant,
+        OpenLoop(),
+        PAPER_X0,
+        0.3,
+        effects=RigEffects(sample_time=2e-3, pushes=((0.1, 0.15, 0, 2.0),)),
+        **common,
+    )
+    schedule = OpenLoop(lambda t: 2.0 if 0.1 - 1e-12 <= t < 0.15 else 0.0, sample_time=2e-3)
+    commanded = simulate(paper_plant, schedule, PAPER_X0, 0.3, effects=RigEffects(sample_time=2e-3), **common)
+    np.testing.assert_allclose(pushed.x, commanded.x, rtol=0, atol=1e-13)
+    assert pushed.integrals["effort"] == 0.0 and commanded.integrals["effort"] > 0.0
+    torque = simulate(
+        paper_plant,
+        OpenLoop(),
+        PAPER_X0,
+        0.3,
+        effects=RigEffects(sample_time=2e-3, pushes=((0.1, 0.15, 2, 0.05),)),
+        **common,
+    )
+    quiet = simulate(paper_plant, OpenLoop(), PAPER_X0, 0.3, effects=RigEffects(sample_time=2e-3), **common)
+    assert np.abs(torque.x[-1] - quiet.x[-1]).max() > 1e-4
+    with pytest.raises(ConfigError, match="pushes must be"):
+        RigEffects(pushes=((0.2, 0.1, 0, 1.0),))
+    with pytest.raises(ConfigError, match="response must be > 0"):
+        RigEffects(response=0.0)
+
+
+def test_a_rig_table_is_the_effects_value():
+    """A scenario's [rig] table gives every field of RigEffects, the new ones too; to_dict leaves
+    the effects that are off out, so that an old table round-trips unchanged."""
+    from dipcontrol.io.scenario import rig_from_dict
+
+    table = {"sample_time": 0.002, "force_noise_std": 0.5, "response": 0.4, "velocity_tau": 0.01}
+    rig = rig_from_dict({**table, "pushes": [[0.1, 0.2, 0, 1.0]]})
+    assert rig == RigEffects(**table, pushes=((0.1, 0.2, 0, 1.0),))
+    assert RigEffects(sample_time=0.002).to_dict() == {
+        "sample_time": 0.002,
+        "delay": 0.0,
+        "actuator_tau": 0.0,
+        "seed": 0,
+    }

@@ -242,12 +242,6 @@ def case_setup(case: Case, params: Params, task: str) -> CaseSetup:
     return CaseSetup(plant, noise, force, k, delay, pushes)
 
 
-def force_noise_draw(seed: int, std: float, n_samples: int) -> NDArray[np.float64]:
-    """The force noise (n_samples,) N of a case: ``default_rng([seed, 1]).normal(0, std)`` per
-    sample (its own stream, apart from the sensor noise drawn from ``seed``)."""
-    return np.random.default_rng([seed, 1]).normal(0.0, 1.0, n_samples) * std
-
-
 def wrap_angle(theta: ArrayLike) -> NDArray[np.float64]:
     """Angles wrapped into ``[-pi, pi]`` (rad); an angle already there is returned unchanged
     (so that a box edge stays exact)."""

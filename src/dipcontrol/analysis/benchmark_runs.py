@@ -1,13 +1,13 @@
 """Where the benchmark's cases run: the batch kernel, the exact loop, or a Dask cluster.
 
-A controller whose :meth:`~dipcontrol.control.contract.Controller.linear_law` is an affine law
+Every case's rig is one :class:`~dipcontrol.sim.rig.RigEffects` (:func:`case_effects`: sensor
+noise with finite-difference velocities, delay, force noise, the response law, pushes). A
+controller whose :meth:`~dipcontrol.control.contract.Controller.linear_law` is an affine law
 (LQR, DLQR, a plain gain, TVLQR) runs every case on the batch kernel
-(:func:`dipcontrol.sim.batch.simulate_batch`, one call per criterion: sensor noise,
-quantisation-free finite-difference velocities, delay, force noise, the response law and pushes
-are its rig effects). Any other controller (an estimator in the loop, NMPC) runs each case on
-the exact fixed-step loop (:func:`dipcontrol.simulate`), where the force noise, the response
-law and the pushes are applied by :class:`DisturbedController` and :class:`PushedPlant`, with
-the same conventions, so that both paths give the same verdicts (a test checks a sample).
+(:func:`dipcontrol.sim.batch.simulate_batch`, one call per criterion, the cases' effects
+stacked); any other controller (an estimator in the loop, NMPC) runs each case on the exact
+fixed-step loop (:func:`dipcontrol.simulate`) with the same effects value, so that both paths
+give the same verdicts (a test checks every criterion's sample).
 
 ``scheduler`` sends the same work units (one per criterion on the batch path, one per case on
 the exact one) to a Dask distributed cluster (``distributed.Client``); every case's seed comes
@@ -16,7 +16,6 @@ from its index, so the verdicts do not depend on where it ran.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -31,16 +30,15 @@ from dipcontrol.analysis.benchmark import (
     U_MAX,
     X_MAX,
     Case,
+    CaseSetup,
     case_setup,
-    force_noise_draw,
     in_success_box,
     start_state,
 )
 from dipcontrol.control.contract import Controller
 from dipcontrol.errors import ConfigError
-from dipcontrol.model.chain import CartPendulum
 from dipcontrol.model.params import Params
-from dipcontrol.model.plant import DoublePendulumCart, plant_for
+from dipcontrol.model.plant import plant_for
 from dipcontrol.sim import RigEffects, simulate
 from dipcontrol.sim.outcome import FAILURES
 
@@ -67,60 +65,42 @@ def loop_period(controller: Controller) -> float:
     return controller.sample_time or SAMPLE_TIME
 
 
-def sample_count(Ts: float) -> int:
-    """Controller samples in a run of :data:`T_FINAL` at period ``Ts`` with steps of at most :data:`DT`."""
-    n_sub = max(1, math.ceil(Ts / DT - 1e-9))
-    n_steps = max(1, math.ceil(T_FINAL / (Ts / n_sub) - 1e-9))
-    return (n_steps + n_sub - 1) // n_sub
-
-
 def uses_batch(controller: Controller) -> bool:
     """Whether the controller's cases run on the batch kernel (it is an affine law)."""
     return controller.linear_law() is not None
 
 
+def case_effects(case: Case, setup: CaseSetup, Ts: float) -> RigEffects:
+    """The rig effects of ``case`` (its :func:`case_setup` ``setup``) at controller period Ts (s)."""
+    return RigEffects(
+        sample_time=Ts,
+        noise_std=setup.noise_std,
+        seed=case.seed,
+        delay=setup.delay,
+        force_noise_std=setup.force_noise_std,
+        response=setup.response,
+        pushes=tuple(map(tuple, setup.pushes)),
+    )
+
+
 def run_batch(controller: Controller, cases: list[Case], task: str, params: Params) -> Verdicts:
     """Run ``cases`` (one criterion or several) on the batch kernel in one call."""
-    from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES, simulate_batch
+    from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES, BatchEffects, BatchLimits, simulate_batch
 
     clock = time.perf_counter()
     law = controller.linear_law()
     if law is None:
         raise ConfigError(f"controller {controller.name!r} is no affine law; run its cases on the exact loop")
     Ts = loop_period(controller)
-    n_samples = sample_count(Ts)
     setups = [case_setup(c, params, task) for c in cases]
-    n_pulses = max(len(s.pushes) for s in setups)
-    pushes = np.zeros((len(cases), n_pulses, 4))  # padding [0, 0, 0, 0] is never on
-    for i, s in enumerate(setups):
-        pushes[i, : len(s.pushes)] = s.pushes
-    rig: dict[str, Any] = {
-        "sample_time": Ts,
-        "delay": np.array([s.delay for s in setups]),
-        "response": np.array([s.response for s in setups]),
-        "pushes": pushes if n_pulses else None,
-    }
-    if any(s.noise_std for s in setups):
-        quiet = (0.0,) * (params.n_links + 1)
-        rig["noise_std"] = np.array([s.noise_std or quiet for s in setups])
-        rig["seeds"] = np.array([c.seed for c in cases])
-    if any(s.force_noise_std for s in setups):
-        rig["force_noise"] = np.array(
-            [
-                force_noise_draw(c.seed, s.force_noise_std, n_samples)
-                for c, s in zip(cases, setups, strict=True)
-            ]
-        )
     res = simulate_batch(
         np.array([s.params.as_tuple() for s in setups]),
-        x0=start_state(task, params.n_links),
-        t_final=T_FINAL,
+        law,
+        start_state(task, params.n_links),
+        T_FINAL,
         dt=DT,
-        u_max=U_MAX,
-        x_max=X_MAX,
-        fall_angle=np.inf,
-        **law,
-        **rig,
+        effects=BatchEffects.of([case_effects(c, s, Ts) for c, s in zip(cases, setups, strict=True)]),
+        limits=BatchLimits(u_max=U_MAX, x_max=X_MAX, fall_angle=np.inf),
     )
     passed = (res.status == COMPLETED) & in_success_box(res.x_final)
     return Verdicts(
@@ -133,119 +113,18 @@ def run_batch(controller: Controller, cases: list[Case], task: str, params: Para
     )
 
 
-class PushedChain(CartPendulum):
-    """A chain of N links under held external forces ``push`` (N+1,): a cart force (N) added to
-    ``u`` and link torques (N m) on ``theta_1..theta_N`` (absolute angles: generalised forces),
-    added by superposition, ``qdd += M(q)^-1 [0, tau_1..tau_N]``. :class:`DisturbedController`
-    sets ``push``; :func:`pushed_plant` picks the class for the links."""
-
-    def __init__(self, params: Params) -> None:
-        super().__init__(params)
-        self.push = np.zeros(params.n_links + 1)
-
-    def dynamics(self, x: np.ndarray | list, u: np.ndarray | float = 0.0) -> np.ndarray:
-        """dx/dt (2N+2,) of one state x (2N+2,) under the force u (N) and the held push."""
-        out = super().dynamics(x, u + self.push[0])
-        if self.push[1:].any():
-            x = np.asarray(x, dtype=float)
-            acc = np.linalg.solve(self.mass_matrix(x[0::2]), [0.0, *self.push[1:]])
-            out[1::2] += acc
-        return out
-
-
-class PushedPlant(PushedChain, DoublePendulumCart):
-    """The double's :class:`PushedChain` on its generated model (:class:`DoublePendulumCart`)."""
-
-
-def pushed_plant(params: Params) -> PushedChain:
-    """The pushed plant of ``params``: :class:`PushedPlant` for the double, else :class:`PushedChain`."""
-    return PushedPlant(params) if params.n_links == 2 else PushedChain(params)
-
-
-class DisturbedController:
-    """A controller under the benchmark's actuator effects, for the exact loop (one run).
-
-    At each sample (one call): the inner command, plus the force noise of the sample, through the
-    response law ``u = u_prev + k (u_des - u_prev)`` (``u_prev`` the last saturated command, 0 at
-    the start), saturated to :data:`~dipcontrol.analysis.benchmark.U_MAX`; and it sets the pushes
-    on at the sample time on ``plant``: the batch kernel's order (``docs/benchmark.md``).
-    """
-
-    def __init__(
-        self,
-        inner: Controller,
-        force_noise: np.ndarray | None,
-        response: float,
-        pushes: np.ndarray,
-        plant: PushedChain | None,
-    ) -> None:
-        self.inner, self.force_noise, self.response = inner, force_noise, response
-        self.pushes, self.plant = pushes, plant
-        self.sample, self.u_prev = 0, 0.0
-
-    name = property(lambda self: self.inner.name)
-    sample_time = property(lambda self: self.inner.sample_time)
-    x_ref = property(lambda self: self.inner.x_ref)
-    u_eq = property(lambda self: self.inner.u_eq)
-    estimator = property(lambda self: self.inner.estimator)
-    weights = property(lambda self: self.inner.weights)
-
-    def __call__(self, t: float, x: np.ndarray) -> float:
-        """The disturbed, saturated command (N) at sample time t (s) for the state or estimate x."""
-        u = float(np.asarray(self.inner(t, x)).reshape(-1)[0])
-        if self.force_noise is not None:
-            u += self.force_noise[self.sample]
-        if self.response != 1.0:
-            u = self.u_prev + self.response * (u - self.u_prev)
-        u = min(max(u, -U_MAX), U_MAX)
-        if self.plant is not None:
-            push = np.zeros(len(self.plant.push))
-            for t_on, t_off, channel, size in self.pushes:
-                if t_on <= t < t_off:
-                    push[int(channel)] += size
-            self.plant.push = push
-        self.sample += 1
-        self.u_prev = u
-        return u
-
-    def closed_loop_poles(self, model: Any) -> np.ndarray:
-        """The inner controller's."""
-        return self.inner.closed_loop_poles(model)
-
-    def linear_law(self) -> None:
-        """None: a disturbed command is no affine law."""
-        return None
-
-    def with_setpoint(self, x_ref: Any) -> DisturbedController:
-        """Refused: the benchmark's set-point is fixed (upright)."""
-        raise ConfigError("a benchmark case keeps the upright set-point")
-
-    def describe(self) -> dict[str, Any]:
-        """The inner controller's description."""
-        return self.inner.describe()
-
-
 def run_exact(controller: Controller, case: Case, task: str, params: Params, dt_out: float = 0.01) -> Any:
     """Run one case on the exact fixed-step loop; returns the :class:`~dipcontrol.sim.Trajectory`."""
     s = case_setup(case, params, task)
-    Ts = loop_period(controller)
-    effects = RigEffects(sample_time=Ts, noise_std=s.noise_std, seed=case.seed, delay=s.delay)
-    plant = pushed_plant(s.params) if len(s.pushes) else plant_for(s.params)
-    law: Any = controller
-    if s.force_noise_std or s.response != 1.0 or len(s.pushes):
-        noise = (
-            force_noise_draw(case.seed, s.force_noise_std, sample_count(Ts)) if s.force_noise_std else None
-        )
-        law = DisturbedController(controller, noise, s.response, s.pushes, plant if len(s.pushes) else None)
     return simulate(
-        plant,
-        law,
+        plant_for(s.params),
+        controller,
         start_state(task, params.n_links),
         T_FINAL,
         u_max=U_MAX,
         x_max=X_MAX,
         fall_angle=None,
-        effects=effects,
+        effects=case_effects(case, s, loop_period(controller)),
         dt=DT,
         dt_out=dt_out,
         max_wall_time=EXACT_WALL_TIME,

@@ -18,6 +18,7 @@ perturbs the cart and every link.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,12 +27,13 @@ import numpy as np
 
 from dipcontrol import validation as check
 from dipcontrol.analysis.equal_tilt import max_equal_tilt
-from dipcontrol.control.contract import Controller, require_controller
+from dipcontrol.control.contract import AffineLaw, Controller, require_controller
 from dipcontrol.control.presets import paper_x0
 from dipcontrol.control.state_feedback import StateFeedback
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.params import Params, param_names
 from dipcontrol.sim.outcome import recovered, settling_bands
+from dipcontrol.sim.rig import RigEffects, effects_with_loose
 
 PERTURBED = ("M", "m1", "m2", "L1", "L2", "l1", "l2", "J1", "J2", "b0", "b1", "b2")
 """Parameters of the double perturbed by the Monte Carlo analysis (relative errors, uniform in
@@ -44,8 +46,8 @@ def perturbed_names(n_links: int = 2) -> tuple[str, ...]:
     return tuple(name for name in param_names(n_links) if name != "g")
 
 
-def batch_law(controller: Controller) -> dict[str, Any]:
-    """The keyword arguments of ``simulate_batch`` that give it ``controller``'s law.
+def batch_law(controller: Controller) -> AffineLaw:
+    """The law of ``controller`` for ``simulate_batch``.
 
     ConfigError for a controller that is no affine state-feedback law (LQG, NMPC, a schedule).
     """
@@ -128,7 +130,7 @@ def region_of_attraction(
 
     The first axis tilts link 1, the second links 2 .. N (N >= 2 links).
     """
-    from dipcontrol.sim.batch import COMPLETED, simulate_batch
+    from dipcontrol.sim.batch import COMPLETED, BatchEffects, BatchLimits, simulate_batch
 
     if params.n_links < 2:
         raise ConfigError(
@@ -149,13 +151,12 @@ def region_of_attraction(
     x0[:, 2], x0[:, 4::2] = t1.ravel(), t2.ravel()[:, None]
     res = simulate_batch(
         params,
-        x0=x0,
-        t_final=t_final,
+        batch_law(ctrl),
+        x0,
+        t_final,
         dt=dt,
-        u_max=u_max,
-        x_max=x_max,
-        sample_time=ctrl.sample_time,
-        **batch_law(ctrl),
+        effects=BatchEffects(sample_time=ctrl.sample_time),
+        limits=BatchLimits(u_max=u_max, x_max=x_max),
     )
     ok = recovered(res.x_final, res.status == COMPLETED, ref).reshape(grid, grid)
     pos = angles >= 0
@@ -261,47 +262,51 @@ def monte_carlo(
     dt: float = 1e-3,
     u_max: float | None = None,
     x_max: float | None = None,
-    sample_time: float | None = None,
-    noise_std: Any = None,
-    delay: float = 0.0,
+    *,
+    effects: RigEffects | None = None,
+    **deprecated: Any,
 ) -> MonteCarloResult:
     """Run ``controller`` (designed on the nominal ``params``) on ``samples`` perturbed plants.
 
-    Each sample also gets its own seeded sensor noise (``noise_std`` on [x, theta1, ...,
-    thetaN], m and rad; velocities then by backward differences, as :mod:`dipcontrol.sim.sampled`
-    does) and the computation ``delay`` (s), at the controller period ``sample_time`` (s; default
-    dt). ``x0`` defaults to the paper's (every link at 5 deg). Settling time: the band
-    definition of :mod:`dipcontrol.analysis.metrics` (the last time any of cart error and the
-    angles is outside :func:`~dipcontrol.sim.outcome.settling_bands`).
+    ``effects`` are the rig's (default none), at the controller period ``effects.sample_time``
+    (s; default the controller's, else dt); each sample draws its own seeded sensor and force
+    noise (velocities then by differences, :func:`~dipcontrol.sim.rig.velocity_estimate`), the
+    seeds drawn from the run's ``seed``. ``x0`` defaults to the paper's (every link at 5 deg).
+    Settling time: the band definition of :mod:`dipcontrol.analysis.metrics` (the last time any
+    of cart error and the angles is outside :func:`~dipcontrol.sim.outcome.settling_bands`).
+    The loose ``sample_time``, ``noise_std`` and ``delay`` of the previous release are
+    deprecated (a :class:`DeprecationWarning`).
     """
-    from dipcontrol.sim.batch import COMPLETED, simulate_batch
+    from dipcontrol.sim.batch import COMPLETED, BatchCosts, BatchEffects, BatchLimits, simulate_batch
 
+    effects = effects_with_loose("monte_carlo", effects, deprecated, ("sample_time", "noise_std", "delay"))
+    effects = RigEffects() if effects is None else effects
     start = time.perf_counter()
     rows = sample_params(params, samples, spread, seed)
     _check_rows(samples, t_final, dt, f"{samples} plant samples", "use fewer samples")
     x0 = paper_x0(params.n_links) if x0 is None else np.asarray(x0, dtype=float)
     ref = controller.x_ref
     band = settling_bands(x0, ref)
+    sample_time = effects.sample_time
     if controller.sample_time is not None and sample_time not in (None, controller.sample_time):
         raise ConfigError(
             f"the controller was designed for a {controller.sample_time} s period; "
             f"sample_time {sample_time} s differs"
         )
-    rig: dict[str, Any] = {"sample_time": sample_time or controller.sample_time, "delay": delay}
-    if noise_std is not None:
-        # one seed per plant sample, drawn from the run's seed: same seed, same result
-        rig["noise_std"] = noise_std
-        rig["seeds"] = np.random.default_rng([seed, 1]).integers(0, 2**63 - 1, samples)
+    # one seed per plant sample, drawn from the run's seed: same seed, same result
+    seeds = np.random.default_rng([seed, 1]).integers(0, 2**63 - 1, samples)
+    per_row = dataclasses.replace(
+        BatchEffects.of(effects), sample_time=sample_time or controller.sample_time, seed=seeds
+    )
     res = simulate_batch(
         rows,
-        x0=x0,
-        t_final=t_final,
+        batch_law(controller),
+        x0,
+        t_final,
         dt=dt,
-        u_max=u_max,
-        x_max=x_max,
-        band=band,
-        **batch_law(controller),
-        **rig,
+        effects=per_row,
+        limits=BatchLimits(u_max=u_max, x_max=x_max),
+        costs=BatchCosts(band=band),
     )
     ok = recovered(res.x_final, res.status == COMPLETED, ref)
     settle = np.where(ok, res.last_outside[:, 0::2].max(axis=1), np.nan)
@@ -317,9 +322,7 @@ def monte_carlo(
         seconds=time.perf_counter() - start,
         effects={
             "sample_time": sample_time,
-            "delay": delay,
-            "noise_std": None
-            if noise_std is None
-            else np.broadcast_to(noise_std, (params.n_links + 1,)).tolist(),
+            "delay": effects.delay,
+            "noise_std": None if effects.noise_std is None else list(effects.noise_std),
         },
     )

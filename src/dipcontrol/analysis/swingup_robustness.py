@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from dipcontrol.model.params import Params
 from dipcontrol.model.plant import plant_for
 from dipcontrol.planning.plan import Plan
 from dipcontrol.sim import RigEffects, simulate
+
+if TYPE_CHECKING:
+    from dipcontrol.sim.batch import BatchEffects
 
 EXCURSION_TOL = 5e-4
 """Resolution of the worst track excursion of a batch (bisection on the kernel's band test), m."""
@@ -124,25 +127,24 @@ def _batch_runner(
     dt: float,
     rows: np.ndarray,
     x0: np.ndarray,
-    **rig: Any,
+    effects: BatchEffects | None = None,
 ) -> Any:
     """A function of an optional cart band (m) that runs the batch of a tracked plan."""
-    from dipcontrol.sim.batch import simulate_batch
+    from dipcontrol.sim.batch import BatchCosts, BatchLimits, simulate_batch
+
+    limits = BatchLimits(u_max=plan.u_max, x_max=plan.x_max, fall_angle=np.inf)
 
     def run(cart_band: float | None = None) -> Any:
         band = None if cart_band is None else np.array([cart_band] + [np.inf] * (plan.x0.size - 1))
         return simulate_batch(
             rows,
-            None,
+            controller.linear_law(),
             x0,
             t_final,
             dt=dt,
-            u_max=plan.u_max,
-            x_max=plan.x_max,
-            fall_angle=np.inf,
-            band=band,
-            feedback=controller,
-            **rig,
+            effects=effects,
+            limits=limits,
+            costs=BatchCosts(band=band),
         )
 
     return run
@@ -275,27 +277,19 @@ def robustness_cases_batch(
     state-feedback controller. Same keys as :func:`robustness_cases` (``max_abs_x`` to
     :data:`EXCURSION_TOL`; NaN with ``excursions=False``, which skips the bisection).
     """
-    from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES
+    from dipcontrol.sim.batch import COMPLETED, STATUS_NAMES, BatchEffects
     from dipcontrol.sim.outcome import recovered
 
     ctrl = controller if controller is not None else plan.controller()
     t_final = plan.T + 3.0 if t_final is None else float(t_final)
     cases = robustness_case_list(plan.params)
-    n = plan.params.n_links
     out: dict[str, dict[str, Any]] = {}
     for sampled in (False, True):
         group = [c for c in cases if (c[3] is not None) == sampled]
         rows = np.array([c[1].as_tuple() for c in group], dtype=float)
         x0 = plan.x0 + np.array([c[2] for c in group])
-        rig: dict[str, Any] = {}
-        if sampled:
-            rig = {
-                "sample_time": 0.005,
-                "delay": np.array([c[3].delay for c in group]),
-                "noise_std": np.array([c[3].noise_std or (0.0,) * (n + 1) for c in group]),
-                "seeds": np.array([c[3].seed for c in group]),
-            }
-        run = _batch_runner(plan, ctrl, t_final, dt, rows, x0, **rig)
+        effects = BatchEffects.of([c[3] for c in group]) if sampled else None
+        run = _batch_runner(plan, ctrl, t_final, dt, rows, x0, effects)
         first = run()
         ok = recovered(first.x_final, first.status == COMPLETED, plan.x_goal)
         for i, (name, *_rest) in enumerate(group):
@@ -315,7 +309,7 @@ def robustness_cases_batch(
                 dt,
                 rows[i : i + 1],
                 x0[i : i + 1],
-                **{k: v[i : i + 1] if isinstance(v, np.ndarray) else v for k, v in rig.items()},
+                BatchEffects.of(group[i][3]) if sampled else None,
             )
             res_i = single()
             out[name] = {

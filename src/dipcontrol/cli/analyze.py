@@ -20,6 +20,7 @@ from dipcontrol.cli.common import (
     command_line,
     controller_from_args,
     dumps,
+    effects_from_args,
     params_from_args,
 )
 from dipcontrol.workflows.analysis import ANALYSES, NMPC_TILT_TOL_DEG, analysis_controllers, analyze
@@ -94,9 +95,7 @@ def run(args: argparse.Namespace) -> int:
         samples=args.samples,
         spread=args.spread,
         seed=args.seed,
-        sample_time=args.sample_time,
-        noise_std=args.noise_std,
-        delay=args.delay,
+        effects=effects_from_args(args),
     )
     if args.json:
         print(dumps(done.results if args.compare else done.results[0]))

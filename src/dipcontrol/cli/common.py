@@ -22,6 +22,7 @@ from dipcontrol.io.controller_spec import controller_table
 from dipcontrol.io.scenario import read_toml
 from dipcontrol.model.params import Params, require_double
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
+from dipcontrol.sim.rig import RigEffects
 
 __all__ = [
     "DOUBLE_ONLY_COMMANDS",
@@ -37,6 +38,7 @@ __all__ = [
     "command_line",
     "controller_from_args",
     "dumps",
+    "effects_from_args",
     "fmt_num",
     "format_matrix",
     "params_from_args",
@@ -144,6 +146,14 @@ def add_rig_arguments(
             options["help"] += f" (default {default:g})"
         group.add_argument("--" + name.replace("_", "-"), default=default, **options)
     return group
+
+
+def effects_from_args(args: argparse.Namespace) -> RigEffects:
+    """The rig effects of the parsed :data:`RIG_FLAGS` a command has, built once (unset: off)."""
+    given = {k: getattr(args, k) for k in RIG_FLAGS if getattr(args, k, None) is not None}
+    if "noise_std" in given:
+        given["noise_std"] = tuple(given["noise_std"])
+    return RigEffects(**given)
 
 
 def add_limit_arguments(

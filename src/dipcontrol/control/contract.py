@@ -12,8 +12,8 @@ Who asks what, today:
   ``with_setpoint``, ``describe`` and the call); none of them probes a controller with
   ``hasattr``.
 - The batch kernel (:func:`dipcontrol.sim.batch.simulate_batch`) takes no controller: it takes
-  a law (``K``, ``x_ref``, ``u_eq``, or a ``TimeVaryingFeedback``), which its callers get from
-  :meth:`Controller.linear_law`.
+  an :class:`AffineLaw` (``K``, ``x_ref``, ``u_eq``, or a ``TimeVaryingFeedback``), which its
+  callers get from :meth:`Controller.linear_law`.
 - The runner (:mod:`dipcontrol.workflows.run`) asks ``closed_loop_poles`` and ``describe``.
 - Two places look past the contract: :func:`dipcontrol.workflows.analysis.analyze` sends an
   :class:`~dipcontrol.control.nmpc.NMPC` (by ``isinstance``) to its own region-of-attraction
@@ -27,6 +27,7 @@ upright, force ``u`` in N; the measured outputs are ``y = [x, theta1, ..., theta
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -34,8 +35,32 @@ import numpy as np
 from dipcontrol.errors import ConfigError
 
 if TYPE_CHECKING:
+    from dipcontrol.control.time_varying import TimeVaryingFeedback
     from dipcontrol.estimation.kalman import Estimator
     from dipcontrol.model.linear import LinearModel
+
+
+@dataclass(frozen=True, eq=False)
+class AffineLaw:
+    """An affine state-feedback law, constant ``u = u_eq - K (x - x_ref)`` or time-varying.
+
+    Parameters
+    ----------
+    K : ndarray, shape (n,), (m, n) or (m, 1, n), optional
+        The constant law's gain, one shared or one per batch row (N per state unit); None with
+        ``feedback``.
+    x_ref : ndarray, shape (n,) or (m, n), optional
+        Its set-point; default zeros.
+    u_eq : float or ndarray, shape (m,), optional
+        Its feed-forward force (N); default 0.
+    feedback : TimeVaryingFeedback, optional
+        A time-varying law ``u = u_ff(t) - K(t) (x - x_ref(t))`` instead of the three above.
+    """
+
+    K: Any = None
+    x_ref: Any = None
+    u_eq: Any = None
+    feedback: TimeVaryingFeedback | None = None
 
 
 @runtime_checkable
@@ -123,16 +148,16 @@ class Controller(Protocol):
         """
         ...
 
-    def linear_law(self) -> dict[str, Any] | None:
+    def linear_law(self) -> AffineLaw | None:
         """The affine law ``u = u_ff(t) - K(t) (x - x_ref(t))`` the controller is, if any.
 
         Returns
         -------
-        dict or None
-            The keyword arguments of :func:`dipcontrol.sim.batch.simulate_batch` (``K``,
-            ``x_ref``, ``u_eq`` for a constant gain, ``feedback`` for a time-varying one), or
-            None when the controller is no such law (an estimator in the loop, an
-            optimisation per step, a schedule).
+        AffineLaw or None
+            The law :func:`dipcontrol.sim.batch.simulate_batch` runs (``K``, ``x_ref``, ``u_eq``
+            for a constant gain, ``feedback`` for a time-varying one), or None when the
+            controller is no such law (an estimator in the loop, an optimisation per step, a
+            schedule).
         """
         ...
 

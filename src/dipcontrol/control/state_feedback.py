@@ -18,6 +18,7 @@ import numpy as np
 import scipy.linalg
 
 from dipcontrol import validation as check
+from dipcontrol.control.contract import AffineLaw
 from dipcontrol.errors import DesignError
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 from dipcontrol.validation import check_weights
@@ -141,9 +142,9 @@ class StateFeedback:
         (continuous time), sorted by real part."""
         return self.poles if self.poles is not None else sorted_eigenvalues(model.A - model.B @ self.K)
 
-    def linear_law(self) -> dict[str, Any]:
-        """``simulate_batch``'s keywords for this law: ``K`` (n,), ``x_ref`` (n,), ``u_eq`` (N)."""
-        return {"K": self.K[0], "x_ref": self.x_ref, "u_eq": self.u_eq}
+    def linear_law(self) -> AffineLaw:
+        """This law for ``simulate_batch``: ``K`` (n,), ``x_ref`` (n,), ``u_eq`` (N)."""
+        return AffineLaw(K=self.K[0], x_ref=self.x_ref, u_eq=self.u_eq)
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (type, name, gain, set-point and design inputs)."""

@@ -14,6 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dipcontrol import validation as check
+from dipcontrol.control.contract import AffineLaw
 from dipcontrol.control.state_feedback import StateFeedback
 from dipcontrol.errors import DesignError
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
@@ -205,9 +206,9 @@ class TimeVaryingFeedback:
         """Eigenvalues of A - B K of the end gain on ``model`` (the catch), sorted by real part."""
         return sorted_eigenvalues(model.A - model.B @ self.K[-1])
 
-    def linear_law(self) -> dict[str, Any]:
-        """``simulate_batch``'s keywords for this law: the shared ``feedback`` (itself)."""
-        return {"K": None, "feedback": self}
+    def linear_law(self) -> AffineLaw:
+        """This law for ``simulate_batch``: the shared ``feedback`` (itself)."""
+        return AffineLaw(feedback=self)
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready summary (type, name, knots, time span, end set-point, sample time)."""

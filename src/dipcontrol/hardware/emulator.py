@@ -41,7 +41,7 @@ from dipcontrol.hardware.device import ARMED, LOCKSTEP, SATURATED, WATCHDOG, Dev
 from dipcontrol.model.integration import rk4_step
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import plant_for
-from dipcontrol.sim.rig import RigEffects
+from dipcontrol.sim.rig import RigEffects, sensor_noise
 
 
 def default_rig(n_links: int = 2) -> RigEffects:
@@ -205,6 +205,11 @@ class Emulator:
             raise ConfigError(
                 "the emulator's quantisation is the [device] table's counts; drop them from [rig]"
             )
+        if self.rig.actuator_effects:
+            raise ConfigError(
+                "the emulator applies noise, delay and actuator lag; drop force_noise_std, "
+                "response and pushes from [rig]"
+            )
         n = device.n_channels
         if self.rig.noise_std is not None and len(self.rig.noise_std) != n:
             raise ConfigError(
@@ -283,7 +288,7 @@ class Emulator:
         """``(flags, applied command, counts)`` of the encoders now (noise, then quantisation)."""
         y = self.x[0::2].copy()
         if self.rig.noise_std is not None:
-            y += self.rng.normal(0.0, 1.0, y.size) * np.asarray(self.rig.noise_std)
+            y += sensor_noise(self.rng, self.rig.noise_std)
         counts = self.device.counts(y, self.offsets)
         if self._frozen is not None:
             counts[self.faults.freeze_channel] = self._frozen[self.faults.freeze_channel]

@@ -29,7 +29,8 @@
   commands zero and disarms the device (the device's watchdog covers a killed process).
 - **estimation**: an output-feedback controller's filter (Kalman, EKF) runs on every reading
   at the loop's period; a state feedback gets the measured positions and velocities from
-  differences over the device's clock, low-passed with time constant ``velocity_tau``.
+  differences over the device's clock, low-passed with time constant ``velocity_tau``
+  (:func:`~dipcontrol.sim.rig.velocity_estimate`, the simulator's and the batch kernel's too).
 - **rates**: a controller with its own period ``k / rate`` (an NMPC) is called every k-th step
   and its force held between (its solve inside that step: a solve longer than the period
   overruns, and the timing log shows it); a continuous law is called every step.
@@ -50,6 +51,7 @@ from dipcontrol.analysis.benchmark import wrap_angle
 from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError
 from dipcontrol.hardware.device import ARMED, WATCHDOG, Device, DeviceConfig, flag_names
+from dipcontrol.sim.rig import velocity_estimate
 
 STATES = ("disabled", "armed", "waiting", "running", "fault", "stopped")
 """The loop's states, in the order a run passes them (it ends in fault or stopped)."""
@@ -431,9 +433,7 @@ class HilLoop:
                 else:
                     if y_prev is not None:
                         dt = max(reading.t_device - t_dev_prev, 1e-9)
-                        diff = (y - y_prev) / dt
-                        a = 1.0 if cfg.velocity_tau == 0 else dt / (cfg.velocity_tau + dt)
-                        vel = vel + a * (diff - vel)
+                        vel = velocity_estimate(vel, y, y_prev, dt, cfg.velocity_tau)
                     y_prev, t_dev_prev = y, reading.t_device
                     x_hat = _state(y, vel)
                 rec.x_hat[k] = x_hat

@@ -183,15 +183,24 @@ class ClosedLoop:
         """Number of plant states n = 2 N + 2 (the integrals follow them in ``z``)."""
         return self.x0.shape[0]
 
-    def rhs(self, t: float, z: np.ndarray, u: float) -> np.ndarray:
-        """d/dt of ``[x (n), int u^2, int t e'We, int e'Qe + R u^2]`` for an applied force u."""
+    def rhs(self, t: float, z: np.ndarray, u: float, push: np.ndarray | None = None) -> np.ndarray:
+        """d/dt of ``[x (n), int u^2, int t e'We, int e'Qe + R u^2]`` for an applied force u (N).
+
+        ``push`` (N+1,): a cart force (N) added to ``u`` (not to the integrals) and link torques
+        (N m) on the absolute angles, added by superposition, ``qdd += M(q)^-1 [0, tau]``.
+        """
         if time.monotonic() > self.deadline:
             raise WallTimeError
         n = self.n_states
         x = z[:n]
         e = x - self.ref
         out = np.empty(n + 3)
-        out[:n] = self.plant.dynamics(x, u)
+        if push is None:
+            out[:n] = self.plant.dynamics(x, u)
+        else:
+            out[:n] = self.plant.dynamics(x, u + push[0])
+            if push[1:].any():
+                out[1:n:2] += np.linalg.solve(self.plant.mass_matrix(x[0::2]), [0.0, *push[1:]])
         out[n] = u * u
         out[n + 1] = t * (e * self.W) @ e
         out[n + 2] = e @ self.Q @ e + self.R * u * u

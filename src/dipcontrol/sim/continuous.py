@@ -10,11 +10,11 @@ the wall-time budget runs out mid-run.
 from __future__ import annotations
 
 import itertools
-from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from dipcontrol.control.contract import AffineLaw
 from dipcontrol.sim.closed_loop import ClosedLoop, WallTimeError
 from dipcontrol.sim.trajectory import Trajectory
 
@@ -93,11 +93,11 @@ def run_continuous(loop: ClosedLoop, rtol: float = 1e-9, atol: float = 1e-11) ->
     )
 
 
-def _with_knots(bounds: np.ndarray, law: dict[str, Any] | None, tol: float) -> np.ndarray:
+def _with_knots(bounds: np.ndarray, law: AffineLaw | None, tol: float) -> np.ndarray:
     """``bounds`` (sorted, s) with the knots of a time-varying ``law`` inside them added, so that
     no DOP853 step crosses a kink of the piecewise-linear law (its error estimate assumes a
     smooth right-hand side); knots within ``tol`` of a bound are merged into it."""
-    feedback = law.get("feedback") if law else None
+    feedback = law.feedback if law is not None else None
     if feedback is None:
         return bounds
     knots = feedback.t[(feedback.t > bounds[0] + tol) & (feedback.t < bounds[-1] - tol)]

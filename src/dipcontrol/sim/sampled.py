@@ -19,9 +19,12 @@ What the controller sees at sample k (time ``k Ts``):
   extra states with ``y`` held; either starts from the true initial state and is told the
   saturated command (not the delayed or lagged force, which it does not model); a
   state-feedback controller gets the true state when there are no sensor effects, otherwise the
-  measured positions with velocities from backward differences ``(y_k - y_{k-1}) / Ts`` (what a
-  rig without an observer does);
-- its command is applied ``delay`` seconds later (rounded to a whole number of steps).
+  measured positions with velocities from backward differences ``(y_k - y_{k-1}) / Ts``,
+  low-passed with ``velocity_tau`` (:func:`~dipcontrol.sim.rig.velocity_estimate`, what a rig
+  without an observer does; 0 at the first sample);
+- its command, plus the sample's force noise, through the response law, saturated, is applied
+  ``delay`` seconds later (rounded to a whole number of steps); the pushes on at the sample are
+  held until the next one (the batch kernel's conventions, ``docs/design/batch-kernel.md``).
 
 Explicit Euler (the course report's scheme) is for comparison only: it pumps energy into the
 passive plant (measured in ``docs/design/simulation.md``).
@@ -38,7 +41,7 @@ from dipcontrol import validation as check
 from dipcontrol.errors import ConfigError
 from dipcontrol.model.integration import rk4_step
 from dipcontrol.sim.closed_loop import ClosedLoop, WallTimeError
-from dipcontrol.sim.rig import RigEffects
+from dipcontrol.sim.rig import RigEffects, force_noise_draw, velocity_estimate
 from dipcontrol.sim.trajectory import Trajectory
 
 METHODS = ("rk4", "euler")
@@ -100,6 +103,16 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method:
     tau = effects.actuator_tau
     rng = np.random.default_rng(effects.seed)
     euler = method == "euler"
+    n_samples = (n_steps + n_sub - 1) // n_sub
+    force_noise = (
+        force_noise_draw(effects.seed, effects.force_noise_std, n_samples)
+        if effects.force_noise_std
+        else np.zeros(n_samples)
+    )
+    n_links = loop.n_states // 2 - 1
+    push = np.zeros(n_links + 1) if effects.pushes else None
+    if push is not None and not hasattr(loop.plant, "mass_matrix"):
+        raise ConfigError("pushes act on the nonlinear plant (its mass matrix); not on a linear model")
 
     # s = [x (n), effort, itse, quadratic, applied force f (index n + 3), xhat (n) of a continuous filter]
     n = loop.n_states
@@ -108,13 +121,14 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method:
     queue: deque[float] = deque([0.0] * delay_steps)  # commands in flight, one per step
     u_cmd = u_in = 0.0
     y = y_prev = None
+    vel = np.zeros(n_links + 1)  # the velocity estimate of a state feedback
     x_hat = loop.x0.copy()  # an estimator starts from the true initial state (documented)
     x_pred = loop.x0.copy()
 
     def derivative(t: float, state: np.ndarray) -> np.ndarray:
         out = np.zeros_like(state)
         applied = state[f_at] if tau > 0 else u_in
-        out[:f_at] = loop.rhs(t, state[:f_at], applied)
+        out[:f_at] = loop.rhs(t, state[:f_at], applied, push)
         if tau > 0:
             out[f_at] = (u_in - state[f_at]) / tau
         if continuous_estimator:  # the analogue observer, driven by held y and the command
@@ -140,17 +154,24 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method:
         for k in range(n_steps):
             t = k * h
             if k % n_sub == 0:  # a controller sample
+                sample = k // n_sub
                 y = effects.measure(s[:n], rng)
                 if continuous_estimator:
                     x_hat = s[f_at + 1 :].copy()
-                    u_cmd = loop.force(t, x_hat)
                 elif estimator is not None:
                     x_hat = estimator.update(x_pred, y)
-                    u_cmd = loop.force(t, x_hat)
-                    x_pred = estimator.predict(x_hat, u_cmd)
+                elif effects.measured:
+                    if y_prev is not None:
+                        vel = velocity_estimate(vel, y, y_prev, Ts, effects.velocity_tau)
+                    x_hat = np.empty(n)
+                    x_hat[0::2], x_hat[1::2] = y, vel
                 else:
-                    x_hat = _measured_state(y, y_prev, Ts) if effects.sensor_effects else s[:n]
-                    u_cmd = loop.force(t, x_hat)
+                    x_hat = s[:n]
+                u_cmd = _command(loop, effects, t, x_hat, force_noise[sample], u_cmd)
+                if estimator is not None and not continuous_estimator:
+                    x_pred = estimator.predict(x_hat, u_cmd)
+                if push is not None:
+                    push = effects.pushes_at(t, n_links)
                 y_prev = y
             queue.append(u_cmd)
             u_in = queue.popleft()
@@ -176,9 +197,14 @@ def run_sampled(loop: ClosedLoop, effects: RigEffects, dt: float = 1e-3, method:
     return loop.finish(ts, zs, us, status, message, t_event, x_est=x_est, **inputs)
 
 
-def _measured_state(y: np.ndarray, y_prev: np.ndarray | None, Ts: float) -> np.ndarray:
-    """Positions from the sensors (N+1,), velocities by backward difference (0 at the first sample)."""
-    out = np.empty(2 * len(y))
-    out[0::2] = y
-    out[1::2] = 0.0 if y_prev is None else (y - y_prev) / Ts
-    return out
+def _command(
+    loop: ClosedLoop, effects: RigEffects, t: float, x_hat: np.ndarray, noise: float, u_prev: float
+) -> float:
+    """The saturated command (N) at sample time t (s): the controller's, plus the force noise
+    ``noise`` (N), through the response law from the last command ``u_prev`` (N)."""
+    if not (effects.force_noise_std or effects.response != 1.0):
+        return loop.force(t, x_hat)
+    u = float(np.asarray(loop.controller(t, x_hat)).reshape(-1)[0]) + noise
+    if effects.response != 1.0:
+        u = u_prev + effects.response * (u - u_prev)
+    return loop.saturate(u)

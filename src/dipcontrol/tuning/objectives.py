@@ -389,24 +389,33 @@ class Objective:
         row stopped unsettled; only when :attr:`needs_response`) and ``u_squared_integral``
         (``int u^2 dt``, N^2 s), and the :class:`~dipcontrol.sim.batch.BatchResult`.
         """
-        from dipcontrol.sim.batch import COMPLETED, simulate_batch  # Numba: load on first use
+        from dipcontrol.sim.batch import (  # Numba: load on first use
+            COMPLETED,
+            AffineLaw,
+            BatchCosts,
+            BatchLimits,
+            simulate_batch,
+        )
 
         quadratic = self.name == "quadratic"
         band = settling_bands(self.x0, self.x_ref) if self.needs_response else None
         res = simulate_batch(
             self.params,
-            np.asarray(K, dtype=float).reshape(-1, 1, self.n_states),
+            AffineLaw(K=np.asarray(K, dtype=float).reshape(-1, 1, self.n_states), x_ref=self.x_ref),
             self.x0,
             self.t_final,
             dt=self.dt,
-            x_ref=self.x_ref,
-            u_max=self.u_max,
-            fall_angle=OVERSHOOT_LIMIT if self.requirements else np.pi / 2,
-            error_weight=paper_error_weight(self.n_states),
-            q_diag=Q if quadratic else None,
-            r=R if quadratic else None,
-            band=band,
-            settle_tol=SETTLE_TOL,
+            limits=BatchLimits(
+                u_max=self.u_max,
+                fall_angle=OVERSHOOT_LIMIT if self.requirements else np.pi / 2,
+                settle_tol=SETTLE_TOL,
+            ),
+            costs=BatchCosts(
+                error_weight=paper_error_weight(self.n_states),
+                q_diag=Q if quadratic else None,
+                r=R if quadratic else None,
+                band=band,
+            ),
         )
         terms = {"itse": res.itse, "max_abs_u": res.max_abs_u}
         if quadratic:
@@ -548,11 +557,12 @@ def _recovers(
     settle_tol: float | None,
 ) -> NDArray[np.bool_]:
     """Row i: does gain K[i] (2N+2,) recover the equal tilt tilt[i] (rad)? One batch call."""
-    from dipcontrol.sim.batch import COMPLETED, simulate_batch  # Numba: load on first use
+    from dipcontrol.sim.batch import COMPLETED, AffineLaw, BatchLimits, simulate_batch  # Numba: on first use
 
     x0 = np.zeros((len(tilt), 2 * params.n_links + 2))
     x0[:, 2::2] = np.asarray(tilt, dtype=float)[:, None]
-    res = simulate_batch(params, K, x0, t_final, dt=dt, u_max=u_max, settle_tol=settle_tol)
+    limits = BatchLimits(u_max=u_max, settle_tol=settle_tol)
+    res = simulate_batch(params, AffineLaw(K=K), x0, t_final, dt=dt, limits=limits)
     return recovered(res.x_final, res.status == COMPLETED, np.zeros(x0.shape[1]))
 
 

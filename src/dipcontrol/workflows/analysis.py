@@ -22,6 +22,7 @@ from dipcontrol.io.controller_spec import build_controller
 from dipcontrol.io.results import check_out_dir, inputs_toml, write_results
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import plant_for
+from dipcontrol.sim.rig import RigEffects, effects_with_loose
 
 __all__ = ["ANALYSES", "NMPC_TILT_TOL_DEG", "Analysis", "analysis_controllers", "analyze", "exact_roa"]
 
@@ -132,15 +133,18 @@ def analyze(
     samples: int = 1000,
     spread: float = 5.0,
     seed: int = 0,
-    sample_time: float | None = None,
-    noise_std: Sequence[float] | None = None,
-    delay: float = 0.0,
+    effects: RigEffects | None = None,
+    **deprecated: Any,
 ) -> Analysis:
     """The region of attraction (``what = "roa"``: a ``grid`` x ``grid`` of tilts within
     +-``max_angle`` deg, ``t_final`` default 10 s) or the Monte Carlo robustness (``samples``
-    plants with errors uniform in +-``spread`` %, ``t_final`` default 5 s) of each controller;
-    written to ``out_dir`` when given. A controller with no batch law (its contract's
-    ``linear_law()`` is None: an NMPC, an LQG) goes to :func:`exact_roa`."""
+    plants with errors uniform in +-``spread`` %, ``t_final`` default 5 s, under the rig
+    ``effects``) of each controller; written to ``out_dir`` when given. A controller with no
+    batch law (its contract's ``linear_law()`` is None: an NMPC, an LQG) goes to
+    :func:`exact_roa`. The loose ``sample_time``, ``noise_std`` and ``delay`` of the previous
+    release are deprecated (a :class:`DeprecationWarning`)."""
+    effects = effects_with_loose("analyze", effects, deprecated, ("sample_time", "noise_std", "delay"))
+    effects = RigEffects() if effects is None else effects
     if controllers[0].linear_law() is None:
         return exact_roa(
             what,
@@ -164,7 +168,8 @@ def analyze(
         inputs = {"grid": grid, "max_angle": max_angle, "t_final": t_final or 10.0, **limits}
     else:
         inputs = {"samples": samples, "spread": spread, "seed": seed, "t_final": t_final or 5.0, **limits}
-        inputs.update(sample_time=sample_time, noise_std=noise_std, delay=delay)
+        noise_std = None if effects.noise_std is None else list(effects.noise_std)
+        inputs.update(sample_time=effects.sample_time, noise_std=noise_std, delay=effects.delay)
     results, figures = [], []
     for ctrl in controllers:
         if what == "roa":
@@ -180,9 +185,7 @@ def analyze(
                 spread=spread / 100,
                 seed=seed,
                 t_final=inputs["t_final"],
-                sample_time=sample_time,
-                noise_std=noise_std,
-                delay=delay,
+                effects=effects,
                 **limits,
             )
             fig = plots.plot_monte_carlo(res)

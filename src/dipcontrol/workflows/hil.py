@@ -150,7 +150,8 @@ def outcome(traj: Trajectory | None, x_goal: np.ndarray) -> dict[str, Any]:
 
 def simulate_like(scenario: HilScenario, built: HilController, t_final: float | None = None) -> Trajectory:
     """The same scenario in :func:`dipcontrol.simulate`: the rig effects of the emulator (noise,
-    the counts' quantisation, lag, delay) at the loop's period, the same controller and limits."""
+    the counts' quantisation, lag, delay) and the loop's velocity filter at the loop's period,
+    the same controller and limits."""
     from dipcontrol.sim import simulate
 
     rig, dev = scenario.rig, scenario.device
@@ -162,6 +163,7 @@ def simulate_like(scenario: HilScenario, built: HilController, t_final: float | 
         delay=rig.delay,
         actuator_tau=rig.actuator_tau,
         seed=rig.seed,
+        velocity_tau=scenario.loop.velocity_tau,
     )
     lim = scenario.limits
     t_final = scenario.loop.duration if t_final is None else t_final

@@ -16,19 +16,23 @@ The design, the integration, rig-effect and stopping conventions and the bounds 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from dipcontrol.control.time_varying import TimeVaryingFeedback
+from dipcontrol.control.contract import AffineLaw
+from dipcontrol.errors import ConfigError, warn_deprecated
 from dipcontrol.model.params import Params
 from dipcontrol.sim.batch.block_kernel import run_blocks
 from dipcontrol.sim.batch.ideal_kernel import run_ideal
 from dipcontrol.sim.batch.inputs import (
-    disturbance_rows,
+    BatchCosts,
+    BatchEffects,
+    BatchLimits,
     ideal_rows,
     kernel_inputs,
     law_inputs,
     links_of,
-    noise_rows,
     param_rows,
     row_count,
     row_inputs,
@@ -45,8 +49,21 @@ from dipcontrol.sim.batch.result import (
     BatchResult,
     empty_outputs,
 )
+from dipcontrol.sim.rig import RigEffects
 
-__all__ = ["COMPLETED", "DIVERGED", "FELL", "LEFT_TRACK", "STATUS_NAMES", "BatchResult", "simulate_batch"]
+__all__ = [
+    "COMPLETED",
+    "DIVERGED",
+    "FELL",
+    "LEFT_TRACK",
+    "STATUS_NAMES",
+    "AffineLaw",
+    "BatchCosts",
+    "BatchEffects",
+    "BatchLimits",
+    "BatchResult",
+    "simulate_batch",
+]
 
 IDEAL_LOOP = True
 """Whether rows without rig effects take the ideal-loop kernel. Set it to False to send every
@@ -61,33 +78,15 @@ compare the two."""
 
 def simulate_batch(
     params: Params | np.ndarray,
-    K: np.ndarray | None,
-    x0: np.ndarray,
-    t_final: float,
+    law: AffineLaw | None = None,
+    x0: np.ndarray | None = None,
+    t_final: float | None = None,
     dt: float = 1e-3,
-    x_ref: np.ndarray | None = None,
-    u_max: float | None = None,
-    x_max: float | None = None,
-    fall_angle: float = np.pi / 2,
-    error_weight: np.ndarray | tuple | None = None,
-    q_diag: np.ndarray | None = None,
-    r: np.ndarray | float | None = None,
-    band: np.ndarray | None = None,
-    settle_tol: float | None = None,
     *,
-    u_eq: np.ndarray | float | None = None,
-    feedback: TimeVaryingFeedback | None = None,
-    sample_time: float | None = None,
-    delay: np.ndarray | float = 0.0,
-    actuator_tau: np.ndarray | float = 0.0,
-    noise: np.ndarray | None = None,
-    noise_std: np.ndarray | None = None,
-    seeds: np.ndarray | int | None = None,
-    counts_per_rev: np.ndarray | int | None = None,
-    cart_resolution: np.ndarray | float | None = None,
-    force_noise: np.ndarray | None = None,
-    response: np.ndarray | float = 1.0,
-    pushes: np.ndarray | None = None,
+    effects: RigEffects | BatchEffects | None = None,
+    limits: BatchLimits | None = None,
+    costs: BatchCosts | None = None,
+    **deprecated: Any,
 ) -> BatchResult:
     """Simulate n closed loops ``u = sat(u_eq - K (x - x_ref))`` on the nonlinear plant at once.
 
@@ -97,76 +96,36 @@ def simulate_batch(
         One plant of N links, or rows of ``Params.as_tuple()`` values, one plant per row (all
         with the same N). The states below have ``ns = 2N+2`` entries
         ``[x, xdot, theta1, theta1dot, ..., thetaN, thetaNdot]``.
-    K : ndarray, shape (ns,), (n, ns) or (n, 1, ns), or None
-        A shared gain or one per row (the (n, 1, ns) form is that of a batched CARE); None with
-        ``feedback``.
+    law : AffineLaw
+        The law: a constant one (``K`` of shape (ns,), (n, ns) or (n, 1, ns), the last that of a
+        batched CARE; ``x_ref`` (ns,) or (n, ns), default zeros; ``u_eq`` (N), scalar or (n,),
+        default 0), or a time-varying ``feedback`` shared by every row, evaluated at each
+        controller sample as its ``__call__`` does. With ``feedback`` the errors of ``itse``,
+        ``quadratic``, ``band`` and ``settle_tol`` are measured from its end set-point
+        ``feedback.x_ref``, and its ``sample_time`` is the default period.
     x0 : ndarray, shape (ns,) or (n, ns)
         Initial states.
     t_final : float
         End time (s), > 0.
     dt : float, optional
-        RK4 step and zero-order-hold period (s), > 0, default 1e-3; with ``sample_time``, the
+        RK4 step and zero-order-hold period (s), > 0, default 1e-3; with a sample time, the
         largest step.
-    x_ref : ndarray, shape (ns,) or (n, ns), optional
-        Set-point; default zeros.
-    u_max : float, optional
-        Saturation ``|u| <= u_max`` (N); None: none.
-    x_max : float, optional
-        Track limit ``|x| <= x_max`` (m); None: none.
-    fall_angle : float, optional
-        A row falls when any ``|theta_i|`` exceeds it (rad); default pi/2, inf: never.
-    error_weight : array_like, shape (ns,), optional
-        Diagonal of ``W`` >= 0 in ``itse``; default 1 on the positions, 0 on the velocities
-        (``(1, 0, 1, 0, 1, 0)`` for the double).
-    q_diag : ndarray, shape (ns,) or (n, ns), optional
-        State weights >= 0 of ``quadratic``.
-    r : float or ndarray, shape (n,), optional
-        Force weight >= 0 of ``quadratic``. With neither ``q_diag`` nor ``r``, ``quadratic`` is
-        NaN.
-    band : ndarray, shape (ns,), optional
-        Bands >= 0 on ``|e_i|`` for ``last_outside`` (inf: component not tracked); without it
-        ``last_outside`` is NaN.
-    settle_tol : float, optional
-        Stop a row once ``max |e_i|`` and ``max |velocity|`` are below it; None: never.
-    u_eq : float or ndarray, shape (n,), optional
-        Keyword only. Feed-forward force of the constant law (N); default 0.
-    feedback : TimeVaryingFeedback, optional
-        Keyword only. A law shared by every row, ``u = u_ff(t) - K(t) (x - x_ref(t))``, evaluated
-        at each controller sample as its ``__call__`` does, instead of ``K``, ``x_ref`` and
-        ``u_eq`` (which must then be None). The errors of ``itse``, ``quadratic``, ``band`` and
-        ``settle_tol`` are measured from its end set-point ``feedback.x_ref``; its
-        ``sample_time`` is the default period.
-    sample_time : float, optional
-        Keyword only, a rig effect. Controller period ``Ts`` (s), > 0; None: ``dt``.
-    delay : float or ndarray, shape (n,), optional
-        Keyword only, a rig effect. Computation delay (s), >= 0 and < ``t_final``; default 0.
-    actuator_tau : float or ndarray, shape (n,), optional
-        Keyword only, a rig effect. Time constant of the actuator lag (s), >= 0; 0 (default):
-        none.
-    noise : ndarray, shape (n, n_samples, N+1), optional
-        Keyword only, a rig effect. Pre-drawn noise on ``[x, theta1, ..., thetaN]`` (m, rad),
-        one row per controller sample, ``n_samples = ceil(n_steps / n_sub)``.
-    noise_std : ndarray, shape (N+1,) or (n, N+1), optional
-        Keyword only, a rig effect. Standard deviations (m, rad) to draw the noise from,
-        instead of ``noise``, as :class:`dipcontrol.sim.rig.RigEffects` does.
-    seeds : int or ndarray, shape (n,), optional
-        Keyword only. Whole-number seeds of the noise drawn from ``noise_std``.
-    counts_per_rev : int or ndarray, shape (n,), optional
-        Keyword only, a rig effect. Angle encoder counts per revolution; 0 or None: exact.
-    cart_resolution : float or ndarray, shape (n,), optional
-        Keyword only, a rig effect. Cart encoder resolution (m); 0 or None: exact.
-    force_noise : ndarray, shape (n_samples,) or (n, n_samples), optional
-        Keyword only, a rig effect. Noise (N) added to the command at each controller sample,
-        before the response law and the saturation.
-    response : float or ndarray, shape (n,), optional
-        Keyword only, a rig effect. Factor ``k > 0`` of the response law ``u = u_prev + k (u_des
-        - u_prev)`` per controller sample, ``u_prev`` the last (saturated) command, 0 at the
-        start; 1 (default): none.
-    pushes : ndarray, shape (P, 4) or (n, P, 4), optional
-        Keyword only, a rig effect. Pulses ``[t_on, t_off, channel, size]``: from the first
-        controller sample at ``t >= t_on`` to the last before ``t_off`` (s), a force ``size``
-        (N) on the cart (channel 0, added to the applied force, not to ``effort``) or a torque
-        (N m) on link k (channel k = 1..N, on its absolute angle), held over each sample.
+    effects : RigEffects or BatchEffects, optional
+        Keyword only. The rig effects: one :class:`~dipcontrol.sim.rig.RigEffects` shared by
+        every row, or a :class:`BatchEffects` (each field shared or per row); default none.
+    limits : BatchLimits, optional
+        Keyword only. Saturation, track limit, fall angle and settling stop; default
+        :class:`BatchLimits` () (no saturation, no track limit, falls at pi/2).
+    costs : BatchCosts, optional
+        Keyword only. The weights of ``itse`` and ``quadratic`` and the bands of
+        ``last_outside``; default :class:`BatchCosts` ().
+    **deprecated
+        The loose keywords of the previous release (``K``, ``x_ref``, ``u_eq``, ``feedback``,
+        ``u_max``, ``x_max``, ``fall_angle``, ``settle_tol``, ``error_weight``, ``q_diag``,
+        ``r``, ``band``, and the effects ``sample_time``, ``delay``, ``actuator_tau``,
+        ``noise``, ``noise_std``, ``seeds``, ``counts_per_rev``, ``cart_resolution``,
+        ``force_noise``, ``response``, ``pushes``), and a gain array as ``law``: accepted with a
+        :class:`DeprecationWarning` for one release.
 
     Returns
     -------
@@ -181,21 +140,30 @@ def simulate_batch(
 
     Notes
     -----
-    The batch size n is the common row count of ``params``, ``K``, ``x0``, ``x_ref``, ``u_eq``,
-    ``q_diag``, ``r`` and the rig effects (an input with one row is shared).
-    ``docs/design/batch-kernel.md`` gives the conventions of the rig effects ("Rig effects"), the
-    integration and stopping rules, and the bounds on memory and work.
+    The batch size n is the common row count of ``params``, ``x0``, the law, the weights and
+    the effects (an input with one row is shared). ``docs/design/batch-kernel.md`` gives the
+    conventions of the rig effects ("Rig effects"), the integration and stopping rules, and the
+    bounds on memory and work.
     """
+    law, effects, limits, costs = _resolve(law, effects, limits, costs, deprecated)
+    if x0 is None or t_final is None:
+        raise ConfigError("simulate_batch needs x0 and t_final")
+    if isinstance(effects, RigEffects):
+        effects = BatchEffects.of(effects)
+    elif not isinstance(effects, BatchEffects):
+        raise ConfigError(f"effects must be a RigEffects or a BatchEffects, got {type(effects).__name__}")
+    q_diag, r, band = costs.q_diag, costs.r, costs.band
     rows = param_rows(params)
     n_links = links_of(rows)
-    law = law_inputs(K, x_ref, u_eq, feedback, sample_time, 2 * n_links + 2)
-    per_row = row_inputs(rows, x0, law, q_diag, r, delay, actuator_tau, counts_per_rev, cart_resolution)
-    per_row.update(disturbance_rows(force_noise, response, pushes, n_links))
-    drawn = noise_rows(noise, noise_std, seeds, n_links)
+    checked = law_inputs(law, effects.sample_time, 2 * n_links + 2)
+    per_row = row_inputs(rows, x0, checked, q_diag, r)
+    rig_rows, drawn = effects.rows(n_links)
+    per_row.update(rig_rows)
     n = row_count(per_row, drawn)
-    grid = step_grid(n, t_final, dt, law.sample_time, drawn)
-    loop, rig = kernel_inputs(n, per_row, drawn, law, grid)
-    rules = step_rules(grid, u_max, x_max, fall_angle, settle_tol, error_weight, band, n_links)
+    grid = step_grid(n, t_final, dt, checked.sample_time, drawn)
+    loop, rig = kernel_inputs(n, per_row, drawn, checked, grid)
+    stops = (limits.u_max, limits.x_max, limits.fall_angle, limits.settle_tol)
+    rules = step_rules(grid, *stops, costs.error_weight, band, n_links)
     out = empty_outputs(n, 2 * n_links + 2)
     chain = n_links if n_links != 2 or CHAIN_PHYSICS else None  # None: the generated double
     ideal = ideal_rows(rig) if IDEAL_LOOP and chain is None else np.zeros(n, dtype=bool)
@@ -216,3 +184,51 @@ def simulate_batch(
     if band is None:
         out.last_outside[:] = np.nan
     return BatchResult(*out)
+
+
+DEPRECATED_KEYWORDS = {
+    "law": ("K", "x_ref", "u_eq", "feedback"),
+    "limits": ("u_max", "x_max", "fall_angle", "settle_tol"),
+    "costs": ("error_weight", "q_diag", "r", "band"),
+    "effects": (
+        *("sample_time", "delay", "actuator_tau", "noise", "noise_std", "seeds", "counts_per_rev"),
+        *("cart_resolution", "force_noise", "response", "pushes"),
+    ),
+}
+"""The loose keywords of ``simulate_batch`` kept for one release, by the value they go into
+(each the field of the same name; ``seeds`` is :class:`BatchEffects`' ``seed``)."""
+
+
+def _resolve(
+    law: Any, effects: Any, limits: Any, costs: Any, deprecated: dict[str, Any]
+) -> tuple[AffineLaw, RigEffects | BatchEffects, BatchLimits, BatchCosts]:
+    """The four values of a call, the deprecated loose keywords (with one warning) folded in."""
+    given = {"law": {}, "limits": {}, "costs": {}, "effects": {}}
+    unknown = sorted(set(deprecated) - {k for names in DEPRECATED_KEYWORDS.values() for k in names})
+    if unknown:
+        raise TypeError(f"simulate_batch() got unexpected keyword argument(s) {', '.join(unknown)}")
+    for value, names in DEPRECATED_KEYWORDS.items():
+        for old in names:
+            if old in deprecated:
+                given[value]["seed" if old == "seeds" else old] = deprecated[old]
+    old_gain = law is not None and not isinstance(law, AffineLaw)
+    if old_gain:  # a gain array in the place of the law
+        given["law"]["K"] = law
+        law = None
+    current = {"law": law, "effects": effects, "limits": limits, "costs": costs}
+    for value, fields in given.items():
+        if fields and current[value] is not None:
+            raise ConfigError(f"give {value} or its loose keywords ({', '.join(fields)}), not both")
+    names = sorted(deprecated) + (["a gain array as law"] if old_gain else [])
+    if names:
+        warn_deprecated(
+            f"simulate_batch's {', '.join(names)}",
+            "pass law=AffineLaw(...), effects=RigEffects or BatchEffects(...), "
+            "limits=BatchLimits(...), costs=BatchCosts(...)",
+            stacklevel=4,
+        )
+    law = AffineLaw(**given["law"]) if law is None else law
+    effects = BatchEffects(**given["effects"]) if effects is None else effects
+    limits = BatchLimits(**given["limits"]) if limits is None else limits
+    costs = BatchCosts(**given["costs"]) if costs is None else costs
+    return law, effects, limits, costs

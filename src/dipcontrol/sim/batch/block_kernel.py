@@ -2,7 +2,8 @@
 
 It steps ``BLOCK = 32`` rows together as structure-of-arrays lanes (state ``(6, BLOCK)``, each
 RK4 stage one loop over the lanes that LLVM vectorises), with sensors (noise, quantisation,
-finite-difference velocities), delay, actuator lag and a time-varying law; blocks are dealt
+velocities from :func:`~dipcontrol.sim.rig.velocity_estimate`), delay, actuator lag and a
+time-varying law; blocks are dealt
 round-robin to the threads. Force noise, the first-order response law and pushes (pulses of
 force on the cart or torque on a link) act on the command or the plant as the benchmark's
 suite defines them (:mod:`dipcontrol.analysis.benchmark`). The conventions are in
@@ -22,6 +23,7 @@ from dipcontrol.sim.batch.chain_physics import chain_derivatives, chain_link_tor
 from dipcontrol.sim.batch.jit import FASTMATH, compile_kernel, physics_key, rebind, rebound
 from dipcontrol.sim.batch.physics import Angle, column_params, column_state, mass_matrix, rhs, sincos, solve3
 from dipcontrol.sim.batch.result import COMPLETED, DIVERGED, FELL, LEFT_TRACK
+from dipcontrol.sim.rig import velocity_estimate
 
 if TYPE_CHECKING:
     from dipcontrol.sim.batch.inputs import RigInputs, RowInputs, StepRules
@@ -83,6 +85,9 @@ def _fallen(Z, i, fall_angle):
     for j in range(4, NS, 2):
         fell = fell | (abs(Z[j, i]) > fall_angle)
     return fell
+
+
+_velocity = numba.njit(inline="always")(velocity_estimate)  # the one estimate of every loop
 
 
 @numba.njit(inline="always")
@@ -153,7 +158,7 @@ def _simulate_block(b, loop, rules, rig, out):
     """
     P, K, X0, XR, UEQ, QD, R = loop
     w, band, dt, n_steps, t_final, u_max, x_max, fall_angle, settle_tol = rules
-    TT, TK, TU, TX, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise, FNOISE, RESPONSE, PUSH = rig
+    TT, TK, TU, TX, n_sub, Ts, DELAY, TAU, QUANTUM, SENSOR, noise, FNOISE, RESPONSE, PUSH, VTAU = rig
     status, t_end, x_final, max_abs_u, effort, itse, quadratic, last_outside = out
     n = P.shape[0]
     first = b * BLOCK
@@ -176,6 +181,7 @@ def _simulate_block(b, loop, rules, rig, out):
     HEAD = np.zeros(BLOCK, dtype=np.int64)
     NOISE_ROW = np.zeros(BLOCK, dtype=np.int64)
     SENS = np.zeros(BLOCK, dtype=np.bool_)
+    VTB = np.zeros(BLOCK)  # the velocity filter's time constant by lane
     ACTIVE = np.zeros(BLOCK, dtype=np.bool_)
     TAKE = np.zeros(BLOCK, dtype=np.bool_)  # lanes whose step is taken
     CODE = np.zeros(BLOCK, dtype=np.int8)
@@ -192,6 +198,7 @@ def _simulate_block(b, loop, rules, rig, out):
         LU[i], RB[i], TAUB[i] = UEQ[row], R[row], TAU[row]
         CQ[i], AQ[i], SENS[i], DEL[i] = QUANTUM[row, 0], QUANTUM[row, 1], SENSOR[row], DELAY[row]
         NOISE_ROW[i] = row if noise.shape[0] > 1 else 0
+        VTB[i] = VTAU[row]
         if _fallen(Z, i, fall_angle):
             CODE[i] = FELL
         elif abs(Z[0, i]) > x_max:
@@ -234,13 +241,13 @@ def _simulate_block(b, loop, rules, rig, out):
                         for j in range(NS):
                             XS[j, i] = Z[j, i]
                         continue
-                    for j in range(NY):  # y = [x, theta1, ..., thetaN] and its differences
+                    for j in range(NY):  # y = [x, theta1, ..., thetaN] and the velocity estimate
                         y = Z[2 * j, i]
                         if noisy:
                             y += noise[NOISE_ROW[i], sample, j]
                         y = _quantised(y, CQ[i] if j == 0 else AQ[i])
-                        XS[2 * j, i] = y
-                        XS[2 * j + 1, i] = 0.0 if sample == 0 else (y - YOLD[j, i]) / Ts
+                        v = 0.0 if sample == 0 else _velocity(XS[2 * j + 1, i], y, YOLD[j, i], Ts, VTB[i])
+                        XS[2 * j, i], XS[2 * j + 1, i] = y, v
                         YOLD[j, i] = y
             n_active = 0
             for i in range(BLOCK):  # u = u_eq - K (x - x_ref), the order of TimeVaryingFeedback

@@ -3,20 +3,27 @@
 Every input becomes checked per-row arrays (one row is shared by all n rows), the time grid is
 checked against the work and memory bounds before anything large is allocated, and the result
 is bundled in the named tuples the kernels take: :class:`RowInputs`, :class:`StepRules` and
-:class:`RigInputs`. Bad input raises one line of :class:`~dipcontrol.errors.ConfigError`.
+:class:`RigInputs`. The caller's values are :class:`BatchEffects` (the per-row form of
+:class:`~dipcontrol.sim.rig.RigEffects`, checked in :meth:`BatchEffects.rows`),
+:class:`BatchLimits` and :class:`BatchCosts`. Bad input raises one line of
+:class:`~dipcontrol.errors.ConfigError`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from dipcontrol.control.contract import AffineLaw
 from dipcontrol.control.time_varying import TimeVaryingFeedback
 from dipcontrol.errors import ConfigError, ParameterError
 from dipcontrol.model.params import Params
+from dipcontrol.sim.rig import RigEffects, force_noise_draw
 from dipcontrol.validation import (
     check_memory,
     check_steps,
@@ -79,10 +86,186 @@ class RigInputs(NamedTuple):
     FNOISE: np.ndarray  #: (m, n_samples) force noise added to the command, N, m = 0 or n
     RESPONSE: np.ndarray  #: (n,) factor k of the response law u = u_prev + k (u_des - u_prev) (1: none)
     PUSH: np.ndarray  #: (n, P, 4) pulses [t_on, t_off (s), channel 0 cart / k link k, size N or N m]
+    VTAU: np.ndarray  #: (n,) time constant of the velocity estimate's low-pass, s (0: differences)
+
+
+@dataclass(frozen=True)
+class BatchLimits:
+    """The limits and stop rules of a batch (SI units).
+
+    Parameters
+    ----------
+    u_max : float, optional
+        Saturation ``|u| <= u_max`` (N); None: none.
+    x_max : float, optional
+        Track limit ``|x| <= x_max`` (m); None: none.
+    fall_angle : float, optional
+        A row falls when any ``|theta_i|`` exceeds it (rad); default pi/2, inf: never.
+    settle_tol : float, optional
+        Stop a row once ``max |e_i|`` and ``max |velocity|`` are below it; None: never.
+    """
+
+    u_max: float | None = None
+    x_max: float | None = None
+    fall_angle: float = np.pi / 2
+    settle_tol: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class BatchCosts:
+    """The integrals a batch measures besides the effort.
+
+    Parameters
+    ----------
+    error_weight : array_like, shape (2N+2,), optional
+        Diagonal of ``W`` >= 0 in ``itse``; default 1 on the positions, 0 on the velocities.
+    q_diag : ndarray, shape (2N+2,) or (n, 2N+2), optional
+        State weights >= 0 of ``quadratic``.
+    r : float or ndarray, shape (n,), optional
+        Force weight >= 0 of ``quadratic``. With neither ``q_diag`` nor ``r``, ``quadratic`` is
+        NaN.
+    band : ndarray, shape (2N+2,), optional
+        Bands >= 0 on ``|e_i|`` for ``last_outside`` (inf: component not tracked); without it
+        ``last_outside`` is NaN.
+    """
+
+    error_weight: Any = None
+    q_diag: Any = None
+    r: Any = None
+    band: Any = None
+
+
+@dataclass(frozen=True, eq=False)
+class BatchEffects:
+    """The rig effects of a batch: the fields of :class:`~dipcontrol.sim.rig.RigEffects`, each
+    one value shared by every row or one per row (SI units; checked by :meth:`rows`).
+
+    Parameters
+    ----------
+    sample_time : float, optional
+        Controller period ``Ts`` (s), > 0, shared; None: the law's, else ``dt``.
+    noise_std : array_like, shape (N+1,) or (n, N+1), optional
+        Standard deviations (m, rad) of the noise on ``[x, theta1, ..., thetaN]``; row i's noise
+        is ``default_rng(seed_i).normal(0, 1, (n_samples, N+1)) * noise_std_i``, the successive
+        draws of :func:`~dipcontrol.sim.rig.sensor_noise`.
+    counts_per_rev : int or array_like, shape (n,), optional
+        Angle encoder counts per revolution; 0 or None: exact.
+    cart_resolution : float or array_like, shape (n,), optional
+        Cart encoder resolution (m); 0 or None: exact.
+    delay : float or array_like, shape (n,), optional
+        Computation delay (s), >= 0 and < ``t_final``; default 0.
+    actuator_tau : float or array_like, shape (n,), optional
+        Time constant of the actuator lag (s), >= 0; default 0: none.
+    seed : int or array_like, shape (n,), optional
+        Whole-number seeds of the sensor noise and the force noise; default 0.
+    force_noise_std : float or array_like, shape (n,), optional
+        Standard deviation (N) of the noise added to the command at each controller sample,
+        before the response law and the saturation, drawn by
+        :func:`~dipcontrol.sim.rig.force_noise_draw`; default 0.
+    response : float or array_like, shape (n,), optional
+        Factor ``k > 0`` of the response law ``u = u_prev + k (u_des - u_prev)``; 1: none.
+    pushes : array_like, shape (P, 4) or (n, P, 4), optional
+        Pulses ``[t_on, t_off, channel, size]`` (:data:`~dipcontrol.sim.rig.Push`).
+    velocity_tau : float or array_like, shape (n,), optional
+        Low-pass time constant of the differenced velocities (s), >= 0; default 0
+        (:func:`~dipcontrol.sim.rig.velocity_estimate`).
+    noise : ndarray, shape (n, n_samples, N+1), optional
+        Pre-drawn sensor noise (m, rad), one row per controller sample, instead of ``noise_std``.
+    force_noise : ndarray, shape (n_samples,) or (n, n_samples), optional
+        Pre-drawn force noise (N), instead of ``force_noise_std``.
+    """
+
+    sample_time: float | None = None
+    noise_std: Any = None
+    counts_per_rev: Any = None
+    cart_resolution: Any = None
+    delay: Any = 0.0
+    actuator_tau: Any = 0.0
+    seed: Any = 0
+    force_noise_std: Any = 0.0
+    response: Any = 1.0
+    pushes: Any = None
+    velocity_tau: Any = 0.0
+    noise: Any = None
+    force_noise: Any = None
+
+    @classmethod
+    def of(cls, effects: RigEffects | Sequence[RigEffects]) -> BatchEffects:
+        """One :class:`~dipcontrol.sim.rig.RigEffects` shared by every row, or one per row.
+
+        The rows must share the sample time; rows without noise get zeros, rows with fewer
+        pulses are padded with pulses that are never on.
+        """
+        rows = [effects] if isinstance(effects, RigEffects) else list(effects)
+        if not rows or not all(isinstance(e, RigEffects) for e in rows):
+            raise ConfigError("BatchEffects.of takes a RigEffects or a non-empty sequence of them")
+        periods = {e.sample_time for e in rows}
+        if len(periods) > 1:
+            raise ConfigError(f"the rows of a batch share one sample_time, got {sorted(map(str, periods))}")
+        noisy = [e.noise_std for e in rows if e.noise_std is not None]
+        noise_std = None
+        if noisy:
+            quiet = (0.0,) * len(noisy[0])
+            noise_std = [quiet if e.noise_std is None else e.noise_std for e in rows]
+        n_pulses = max(len(e.pushes) for e in rows)
+        pushes = None
+        if n_pulses:
+            pushes = np.zeros((len(rows), n_pulses, 4))  # padding [0, 0, 0, 0] is never on
+            for i, e in enumerate(rows):
+                if e.pushes:
+                    pushes[i, : len(e.pushes)] = e.pushes
+
+        def column(name: str, off: Any = None) -> Any:
+            values = [getattr(e, name) for e in rows]
+            return [off if v is None else v for v in values] if len(rows) > 1 else values[0]
+
+        return cls(
+            sample_time=rows[0].sample_time,
+            noise_std=noise_std[0] if noise_std and len(rows) == 1 else noise_std,
+            counts_per_rev=column("counts_per_rev", 0),
+            cart_resolution=column("cart_resolution", 0.0),
+            delay=column("delay"),
+            actuator_tau=column("actuator_tau"),
+            seed=column("seed"),
+            force_noise_std=column("force_noise_std"),
+            response=column("response"),
+            pushes=pushes,
+            velocity_tau=column("velocity_tau"),
+        )
+
+    def rows(self, n_links: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The checked per-row arrays (m rows each, m = 1 or n), and the noise inputs.
+
+        Returns ``(per_row, drawn)``: ``per_row`` the effects by name, ``drawn`` the pre-drawn
+        ``noise``, or ``noise_std`` and ``seeds``, or nothing (see :func:`noise_rows`).
+        """
+        per_row = {
+            "delay": _effect_rows("delay", self.delay, ">= 0 s (0: none)"),
+            "actuator_tau": _effect_rows("actuator_tau", self.actuator_tau, ">= 0 s (0: no lag)"),
+            "counts_per_rev": _effect_rows(
+                "counts_per_rev",
+                0 if self.counts_per_rev is None else self.counts_per_rev,
+                "a whole number >= 0 (0: exact angles)",
+                whole=True,
+            ),
+            "cart_resolution": _effect_rows(
+                "cart_resolution",
+                0 if self.cart_resolution is None else self.cart_resolution,
+                ">= 0 m (0: exact cart position)",
+            ),
+            "velocity_tau": _effect_rows("velocity_tau", self.velocity_tau, ">= 0 s (0: plain differences)"),
+            "force_noise_std": _effect_rows("force_noise_std", self.force_noise_std, ">= 0 N"),
+        }
+        per_row.update(disturbance_rows(self.force_noise, self.response, self.pushes, n_links))
+        if self.force_noise is not None and np.any(per_row["force_noise_std"] > 0):
+            raise ConfigError("give either force_noise (pre-drawn) or force_noise_std, not both")
+        if np.any(per_row["force_noise_std"] > 0):
+            per_row["seeds"] = _seed_rows(self.seed)
+        return per_row, noise_rows(self.noise, self.noise_std, self.seed, n_links)
 
 
 class Law(NamedTuple):
-    """The control law of a batch: a constant law per row, or one tabulated law for all."""
+    """The checked control law of a batch: a constant law per row, or one tabulated law for all."""
 
     K: np.ndarray | None
     x_ref: np.ndarray | None
@@ -106,15 +289,14 @@ def _no_table(n_states: int) -> tuple[np.ndarray, ...]:
     return (np.zeros(0), np.zeros((0, n_states)), np.zeros(0), np.zeros((0, n_states)))
 
 
-def law_inputs(
-    K: ArrayLike | None,
-    x_ref: ArrayLike | None,
-    u_eq: ArrayLike | None,
-    feedback: TimeVaryingFeedback | None,
-    sample_time: float | None,
-    n_states: int = 6,
-) -> Law:
+def law_inputs(law: AffineLaw, sample_time: float | None, n_states: int = 6) -> Law:
     """The constant law ``K, x_ref, u_eq``, or ``feedback`` as a table (one knot: constant)."""
+    if not isinstance(law, AffineLaw):
+        raise ConfigError(
+            f"law must be an AffineLaw (K, x_ref, u_eq, or feedback), got {type(law).__name__}; "
+            "a controller gives it with linear_law()"
+        )
+    K, x_ref, u_eq, feedback = law.K, law.x_ref, law.u_eq, law.feedback
     if feedback is None:
         if K is None:
             raise ConfigError("give K (a gain per row or one shared) or feedback")
@@ -149,12 +331,8 @@ def row_inputs(
     law: Law,
     q_diag: ArrayLike | None,
     r: ArrayLike | None,
-    delay: ArrayLike,
-    actuator_tau: ArrayLike,
-    counts_per_rev: ArrayLike | None,
-    cart_resolution: ArrayLike | None,
 ) -> dict[str, np.ndarray]:
-    """Checked per-row arrays (m rows each, m = 1 or n) of every per-row input.
+    """Checked per-row arrays (m rows each, m = 1 or n) of the law, the start and the weights.
 
     ``params`` (already checked by :func:`param_rows`) sets the state size 2N+2 of the others.
     """
@@ -168,19 +346,6 @@ def row_inputs(
         "u_eq": float_rows("u_eq", 0.0 if law.u_eq is None else law.u_eq, None, "scalar or (n,) (N)"),
         "q_diag": _weight_rows("q_diag", np.zeros(ns) if q_diag is None else q_diag, ns, rows),
         "r": _weight_rows("r", 0.0 if r is None else r, None, "scalar or (n,)"),
-        "delay": _effect_rows("delay", delay, ">= 0 s (0: none)"),
-        "actuator_tau": _effect_rows("actuator_tau", actuator_tau, ">= 0 s (0: no lag)"),
-        "counts_per_rev": _effect_rows(
-            "counts_per_rev",
-            0 if counts_per_rev is None else counts_per_rev,
-            "a whole number >= 0 (0: exact angles)",
-            whole=True,
-        ),
-        "cart_resolution": _effect_rows(
-            "cart_resolution",
-            0 if cart_resolution is None else cart_resolution,
-            ">= 0 m (0: exact cart position)",
-        ),
     }
 
 
@@ -219,9 +384,10 @@ def disturbance_rows(
 def noise_rows(
     noise: ArrayLike | None, noise_std: ArrayLike | None, seeds: ArrayLike | None, n_links: int = 2
 ) -> dict[str, np.ndarray]:
-    """The noise inputs that take part in the row count: the array, or its std and seeds."""
-    if noise is not None and (noise_std is not None or seeds is not None):
-        raise ConfigError("give either noise (pre-drawn) or noise_std and seeds, not both")
+    """The noise inputs that take part in the row count: the array, or its std and seeds
+    (whole numbers >= 0, one shared or one per row)."""
+    if noise is not None and noise_std is not None:
+        raise ConfigError("give either noise (pre-drawn) or noise_std, not both")
     ny = n_links + 1
     outputs = ", ".join(["x", *(f"theta{i}" for i in range(1, ny))])
     if noise is not None:
@@ -232,8 +398,6 @@ def noise_rows(
                 f"[{outputs}], got shape {arr.shape}"
             )
         return {"noise": arr}
-    if (noise_std is None) != (seeds is None):
-        raise ConfigError("noise_std and seeds go together: give both (or pass noise)")
     if noise_std is None:
         return {}
     units = ", ".join(["m", *["rad"] * n_links])
@@ -300,6 +464,13 @@ def kernel_inputs(
         )
     noise_arr = _noise(drawn, grid.n_samples, links_of(rows["params"]) + 1)
     force_noise = rows.get("force_noise", np.zeros((0, grid.n_samples)))
+    if "seeds" in rows:  # drawn from force_noise_std, one stream per row
+        force_noise = np.array(
+            [
+                force_noise_draw(int(seed), std, grid.n_samples)
+                for seed, std in zip(rows["seeds"], rows["force_noise_std"], strict=True)
+            ]
+        )
     if force_noise.shape[1] != grid.n_samples:
         raise ConfigError(
             f"force_noise must have {grid.n_samples} columns (one per controller sample), "
@@ -314,7 +485,8 @@ def kernel_inputs(
         if len(noise_arr)
         else np.zeros(n, dtype=bool)
     )
-    sensor = noisy | np.any(quantum > 0, axis=1)  # without sensor effects: the true state
+    # without sensor effects or a velocity filter: the true state
+    sensor = noisy | np.any(quantum > 0, axis=1) | (rows["velocity_tau"] > 0)
     loop = RowInputs(
         rows["params"], rows["K"], rows["x0"], rows["x_ref"], rows["u_eq"], rows["q_diag"], rows["r"]
     )
@@ -330,6 +502,7 @@ def kernel_inputs(
         FNOISE=force_noise,
         RESPONSE=response,
         PUSH=rows.get("pushes", np.zeros((n, 0, 4))),
+        VTAU=rows["velocity_tau"],
     )
     return loop, rig
 
@@ -378,7 +551,7 @@ def select(rows: RowInputs, rig: RigInputs, index: np.ndarray) -> tuple[RowInput
     taken = RowInputs(*(np.ascontiguousarray(a[index]) for a in rows))
     per_row = {
         name: np.ascontiguousarray(getattr(rig, name)[index])
-        for name in ("DELAY", "TAU", "QUANTUM", "SENSOR", "RESPONSE", "PUSH")
+        for name in ("DELAY", "TAU", "QUANTUM", "SENSOR", "RESPONSE", "PUSH", "VTAU")
     }
     noise = rig.noise if len(rig.noise) <= 1 else np.ascontiguousarray(rig.noise[index])
     force_noise = rig.FNOISE if len(rig.FNOISE) == 0 else np.ascontiguousarray(rig.FNOISE[index])

@@ -19,6 +19,7 @@ import numba
 
 from dipcontrol.model import _generated as gen
 from dipcontrol.model.plant import solve_symmetric3
+from dipcontrol.sim.rig import velocity_estimate
 
 FASTMATH = {"contract", "nsz", "arcp", "afn"}
 """LLVM fast-math flags of the kernels: fused multiply-add, no signed zeros, reciprocals. Not
@@ -34,7 +35,8 @@ def compiled_sources() -> dict[str, str]:
     """The source texts the kernels compile, by file (or function) name.
 
     The files of :data:`COMPILED_MODULES`, the generated model module (``mass_matrix`` and
-    ``forcing``) and :func:`dipcontrol.model.plant.solve_symmetric3`.
+    ``forcing``), :func:`dipcontrol.model.plant.solve_symmetric3` and
+    :func:`dipcontrol.sim.rig.velocity_estimate`.
     """
     here = Path(__file__).parent
     texts = {
@@ -42,6 +44,7 @@ def compiled_sources() -> dict[str, str]:
     }
     texts["model/_generated.py"] = inspect.getsource(gen)
     texts["model/plant.py:solve_symmetric3"] = inspect.getsource(solve_symmetric3)
+    texts["sim/rig.py:velocity_estimate"] = inspect.getsource(velocity_estimate)
     return texts
 
 
