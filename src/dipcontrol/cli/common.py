@@ -20,12 +20,11 @@ from dipcontrol.control.presets import CONTROLLER_PRESETS
 from dipcontrol.formats import dumps
 from dipcontrol.io.controller_spec import controller_table
 from dipcontrol.io.scenario import read_toml
-from dipcontrol.model.params import Params, require_double
+from dipcontrol.model.params import Params
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
 from dipcontrol.sim.rig import RigEffects
 
 __all__ = [
-    "DOUBLE_ONLY_COMMANDS",
     "FIGURE_FORMATS",
     "NMPC_NAME",
     "RIG_FLAGS",
@@ -46,9 +45,6 @@ __all__ = [
     "signal_table",
 ]
 
-DOUBLE_ONLY_COMMANDS: tuple[str, ...] = ()
-"""Commands whose stage takes the double only so far and does not say so itself: they refuse
-other N in :func:`params_from_args`, in one line (the other stages refuse themselves)."""
 FIGURE_FORMATS = ("png", "svg")
 """Image formats of ``--format``."""
 NMPC_NAME = "nmpc"
@@ -76,21 +72,16 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
 def params_from_args(args: argparse.Namespace) -> Params:
     """The Params that ``--preset``, ``--params`` or ``--mjcf`` select (default habib-ayankoso).
 
-    Any number of links; a stage that handles the double only refuses others in one line
-    (itself, or here for the :data:`DOUBLE_ONLY_COMMANDS`).
+    Any number of links; a stage that handles the double only refuses others itself, in one
+    line.
     """
     if getattr(args, "mjcf", None):
         from dipcontrol.interop.mujoco import params_from_file
 
         return params_from_file(args.mjcf)
     if getattr(args, "params", None):
-        params = Params.from_toml(args.params)
-    else:
-        params = Params.preset(args.preset or "habib-ayankoso")
-    command = getattr(args, "command", None)
-    if command in DOUBLE_ONLY_COMMANDS:
-        require_double(params, f"dipcontrol {command}")
-    return params
+        return Params.from_toml(args.params)
+    return Params.preset(args.preset or "habib-ayankoso")
 
 
 def plant_flags(args: argparse.Namespace) -> list[str]:
