@@ -9,7 +9,7 @@ import scipy.linalg
 
 from dipcontrol import LinearModel
 from dipcontrol.control.presets import CONTROLLER_PRESETS, PAPER_POLES, controller_preset
-from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement, StateFeedback, zoh
+from dipcontrol.control.state_feedback import DLQR, LQR, PolePlacement, StateFeedback
 from dipcontrol.errors import DesignError
 
 
@@ -56,7 +56,7 @@ def test_lqr_on_paper_model(paper_linear):
 def test_dlqr_matches_python_control(paper_linear):
     dt = 0.01
     c = DLQR(paper_linear, np.eye(6), 1.0, dt)
-    Ad, Bd = zoh(paper_linear.A, paper_linear.B, dt)
+    Ad, Bd = paper_linear.discretize(dt)
     sysd = control.c2d(paper_linear.to_statespace(), dt, method="zoh")
     np.testing.assert_allclose(Ad, sysd.A, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(Bd, sysd.B, rtol=1e-10, atol=1e-12)
@@ -155,3 +155,23 @@ def test_state_feedback_validation():
         StateFeedback(K=[[np.nan] * 6])
     with pytest.raises(DesignError, match="sample_time"):
         StateFeedback(K=np.zeros(6), sample_time=0.0)
+
+
+@pytest.mark.parametrize("name", ["zoh", "psd_sqrt", "unreached_unstable_modes", "format_modes"])
+def test_the_moved_helpers_still_import_from_state_feedback_with_a_warning(paper_linear, name):
+    """The previous release's home of the linear-algebra helpers warns and gives the same values."""
+    from dipcontrol.control import state_feedback
+    from dipcontrol.model import linear
+
+    with pytest.warns(DeprecationWarning, match=f"state_feedback.{name} is deprecated"):
+        old = getattr(state_feedback, name)
+    A, B = paper_linear.A, paper_linear.B
+    if name == "zoh":
+        for got, want in zip(old(A, B, 0.01), paper_linear.discretize(0.01), strict=True):
+            np.testing.assert_array_equal(got, want)
+    elif name == "psd_sqrt":
+        np.testing.assert_array_equal(old(np.diag([4.0, 9.0])), linear.psd_sqrt(np.diag([4.0, 9.0])))
+    elif name == "unreached_unstable_modes":
+        assert old(A, B, stacked_rows=False, continuous=True) == []
+    else:
+        assert old([1 + 2j, 0.5]) == "1+2j, 0.5"

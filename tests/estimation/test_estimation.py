@@ -14,7 +14,7 @@ from scipy.optimize import linear_sum_assignment
 
 from dipcontrol import LinearModel
 from dipcontrol.control.contract import Controller
-from dipcontrol.control.state_feedback import DLQR, LQR, StateFeedback, zoh
+from dipcontrol.control.state_feedback import DLQR, LQR, StateFeedback
 from dipcontrol.errors import DesignError
 from dipcontrol.estimation.kalman import (
     DiscreteKalmanFilter,
@@ -140,7 +140,7 @@ def _check_discrete(kf, Ad, C, W, V):
 def test_discrete_matches_dlqe_on_dip(paper_linear):
     for dt in (DT, 0.002):
         kf = DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, dt)
-        Ad, _Bd = zoh(paper_linear.A, paper_linear.B, dt)
+        Ad, _Bd = paper_linear.discretize(dt)
         sysd = control.c2d(paper_linear.to_statespace(), dt, method="zoh")
         np.testing.assert_allclose(kf.Ad, sysd.A, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(kf.Bd, sysd.B, rtol=1e-10, atol=1e-12)
@@ -152,7 +152,7 @@ def test_discrete_matches_dlqe_on_random_systems(rng):
     for _ in range(10):
         model, W, V = _random_system(rng)
         kf = DiscreteKalmanFilter(model, W, V, 0.1)
-        _check_discrete(kf, zoh(model.A, model.B, 0.1)[0], model.C, W, V)
+        _check_discrete(kf, model.discretize(0.1)[0], model.C, W, V)
 
 
 # ---------------------------------------------------------------- LQG and separation
@@ -172,7 +172,7 @@ def test_separation_discrete(paper_linear):
     lqg = LQG(
         DLQR(paper_linear, Q_REPORT, R_REPORT, DT), DiscreteKalmanFilter(paper_linear, W_STEP, V_DIP, DT)
     )
-    Ad, Bd = zoh(paper_linear.A, paper_linear.B, DT)
+    Ad, Bd = paper_linear.discretize(DT)
     _, _, E_ctrl = control.dlqr(Ad, Bd, Q_REPORT, R_REPORT)
     _, _, E_est = control.dlqe(Ad, np.eye(6), paper_linear.C, np.diag(W_STEP), np.diag(V_DIP))
     _assert_same_eigenvalues(lqg.poles, np.concatenate([E_ctrl, E_est]), 1e-8)
@@ -225,7 +225,7 @@ def _run_loop(lqg, Ad, Bd, C, x0, xhat0, n_steps, w=None, v=None):
 
 def test_discrete_lqg_equals_dlqr_without_noise(paper_linear):
     lqg = _discrete_lqg(paper_linear)
-    Ad, Bd = zoh(paper_linear.A, paper_linear.B, DT)
+    Ad, Bd = paper_linear.discretize(DT)
     K, _, _ = control.dlqr(Ad, Bd, Q_REPORT, R_REPORT)
     x0 = np.array([0.0, 0, 0.05, 0, -0.03, 0])
     xs, _, _ = _run_loop(lqg, Ad, Bd, paper_linear.C, x0, x0, 500)
@@ -237,7 +237,7 @@ def test_discrete_lqg_equals_dlqr_without_noise(paper_linear):
 
 def test_discrete_estimation_error_decays_at_estimator_rate(paper_linear):
     lqg = _discrete_lqg(paper_linear)
-    Ad, Bd, C = *zoh(paper_linear.A, paper_linear.B, DT), paper_linear.C
+    Ad, Bd, C = *paper_linear.discretize(DT), paper_linear.C
     L, _, E = control.dlqe(Ad, np.eye(6), C, np.diag(W_STEP), np.diag(V_DIP))
     x0, e0 = np.array([0.0, 0, 0.05, 0, -0.03, 0]), np.array([0.02, 0.1, -0.01, 0.3, 0.01, -0.2])
     n = 150  # 0.878^150 ~ 3e-9: the error stays well above round-off
@@ -270,7 +270,7 @@ def test_monte_carlo_covariances_match_the_filter(paper_linear):
     """
     rng = np.random.default_rng(20240611)
     lqg = _discrete_lqg(paper_linear)
-    Ad, Bd, C = *zoh(paper_linear.A, paper_linear.B, DT), paper_linear.C
+    Ad, Bd, C = *paper_linear.discretize(DT), paper_linear.C
     W, V = np.diag(W_STEP), np.diag(V_DIP)
     _, P_ref, _ = control.dlqe(Ad, np.eye(6), C, W, V)
     M_ref = P_ref @ C.T @ np.linalg.inv(C @ P_ref @ C.T + V)

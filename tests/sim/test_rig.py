@@ -143,11 +143,11 @@ def test_lqg_sample_time_mismatch(paper_plant, paper_linear):
 
 def test_linear_plant_sampled_loop_equals_exact_discretisation(paper_linear):
     """Closed form: on the linear plant a 10 ms ZOH loop is x+ = (Ad - Bd K) x exactly."""
-    from dipcontrol.control.state_feedback import DLQR, zoh
+    from dipcontrol.control.state_feedback import DLQR
 
     c = DLQR(paper_linear, [1e4, 1, 1, 1, 1, 1], 1.0, 0.01, x_ref=REF)
     traj = simulate(paper_linear, c, PAPER_X0, 1.0, dt_out=0.01, effects=RigEffects(sample_time=0.01))
-    Ad, Bd = zoh(paper_linear.A, paper_linear.B, 0.01)
+    Ad, Bd = paper_linear.discretize(0.01)
     z = PAPER_X0 - REF
     for k in range(101):
         np.testing.assert_allclose(traj.x[k], z + REF, atol=1e-9)

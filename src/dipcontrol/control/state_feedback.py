@@ -19,53 +19,28 @@ import scipy.linalg
 
 from dipcontrol import validation as check
 from dipcontrol.control.contract import AffineLaw
-from dipcontrol.errors import DesignError
+from dipcontrol.errors import DesignError, warn_deprecated
+from dipcontrol.model import linear
 from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 from dipcontrol.validation import check_weights
-
-
-def unreached_unstable_modes(
-    A: np.ndarray, other: np.ndarray, stacked_rows: bool, continuous: bool
-) -> list[complex]:
-    """PBH test: eigenvalues of A in the closed unstable region that ``other`` does not reach."""
-    n = A.shape[0]
-    eig = np.linalg.eigvals(A)
-    unstable = eig[eig.real >= -1e-9] if continuous else eig[np.abs(eig) >= 1 - 1e-9]
-    bad = []
-    for lam in unstable:
-        pencil = A - lam * np.eye(n)
-        test = np.vstack([pencil, other]) if stacked_rows else np.hstack([pencil, other])
-        if np.linalg.matrix_rank(test, tol=1e-9 * max(1.0, np.abs(test).max())) < n:
-            bad.append(complex(lam))
-    return bad
-
-
-def psd_sqrt(M: np.ndarray) -> np.ndarray:
-    """Symmetric square root of a symmetric positive semidefinite matrix (negative noise clipped)."""
-    w, v = np.linalg.eigh(M)
-    return (v * np.sqrt(np.clip(w, 0, None))) @ v.T
 
 
 def check_stabilizable_detectable(
     A: np.ndarray, B: np.ndarray, Q: np.ndarray, continuous: bool = True
 ) -> None:
     """Raise DesignError unless (A, B) is stabilisable and (Q^1/2, A) detectable (PBH tests)."""
-    bad = unreached_unstable_modes(A, B, stacked_rows=False, continuous=continuous)
+    bad = linear.unreached_unstable_modes(A, B, stacked_rows=False, continuous=continuous)
     if bad:
         raise DesignError(
-            f"(A, B) is not stabilisable: unstable mode(s) {format_modes(bad)} cannot be moved by the input"
+            f"(A, B) is not stabilisable: unstable mode(s) {linear.format_modes(bad)} cannot be "
+            "moved by the input"
         )
-    bad = unreached_unstable_modes(A, psd_sqrt(Q), stacked_rows=True, continuous=continuous)
+    bad = linear.unreached_unstable_modes(A, linear.psd_sqrt(Q), stacked_rows=True, continuous=continuous)
     if bad:
         raise DesignError(
-            f"(Q^1/2, A) is not detectable: unstable mode(s) {format_modes(bad)} are not "
+            f"(Q^1/2, A) is not detectable: unstable mode(s) {linear.format_modes(bad)} are not "
             "weighted by Q; give those states a positive weight"
         )
-
-
-def format_modes(values: list[complex]) -> str:
-    """Complex values as text, ``"re+imj"`` (4 significant digits), comma-separated."""
-    return ", ".join(f"{v.real:.4g}{v.imag:+.4g}j" if abs(v.imag) > 0 else f"{v.real:.4g}" for v in values)
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,7 +245,7 @@ class DLQR(StateFeedback):
         check.positive("sample time dt", dt, unit="s", error=DesignError)
         n, m = model.B.shape
         Qm, Rm = check_weights(Q, R, n, m)
-        Ad, Bd = zoh(model.A, model.B, dt)
+        Ad, Bd = model.discretize(dt)
         check_stabilizable_detectable(Ad, Bd, Qm, continuous=False)
         S = scipy.linalg.solve_discrete_are(Ad, Bd, Qm, Rm)
         K = np.linalg.solve(Rm + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
@@ -424,10 +399,24 @@ def _check_riccati_residual(residual: np.ndarray, S: np.ndarray) -> None:
         )
 
 
-def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation: Ad = e^(A dt), Bd = integral_0^dt e^(A s) ds B."""
-    n, m = B.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A * dt, B * dt
-    e = scipy.linalg.expm(block)
-    return e[:n, :n], e[:n, n:]
+_MOVED = {
+    "psd_sqrt": "dipcontrol.model.linear.psd_sqrt",
+    "unreached_unstable_modes": "dipcontrol.model.linear.unreached_unstable_modes",
+    "format_modes": "dipcontrol.model.linear.format_modes",
+    "zoh": "LinearModel(A, B, C, D).discretize(dt)",
+}
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(Ad, Bd)`` of the previous release's ``zoh(A, B, dt)``: :meth:`LinearModel.discretize`."""
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    return LinearModel(A, B, np.eye(A.shape[0]), np.zeros((A.shape[0], B.shape[1]))).discretize(dt)
+
+
+def __getattr__(name: str) -> Any:
+    """The helpers that moved to :mod:`dipcontrol.model.linear`, kept for one release with a
+    :class:`DeprecationWarning`."""
+    if name not in _MOVED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    warn_deprecated(f"dipcontrol.control.state_feedback.{name}", f"use {_MOVED[name]}", stacklevel=3)
+    return _zoh if name == "zoh" else getattr(linear, name)

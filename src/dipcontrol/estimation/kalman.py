@@ -26,14 +26,14 @@ import numpy as np
 import scipy.linalg
 
 from dipcontrol import validation as check
-from dipcontrol.control.state_feedback import (
+from dipcontrol.errors import DesignError
+from dipcontrol.model.linear import (
+    LinearModel,
     format_modes,
     psd_sqrt,
+    sorted_eigenvalues,
     unreached_unstable_modes,
-    zoh,
 )
-from dipcontrol.errors import DesignError
-from dipcontrol.model.linear import LinearModel, sorted_eigenvalues
 
 RICCATI_RTOL = 1e-6
 """Largest Riccati residual accepted, relative to the largest term of the equation."""
@@ -189,7 +189,7 @@ class DiscreteKalmanFilter(_SteadyStateFilter):
         check.positive("sample time dt", dt, unit="s", error=DesignError)
         C = _output_matrix(model)
         Wm, Vm = check.check_noise(W, V, *C.shape[::-1])
-        Ad, Bd = zoh(model.A, model.B, dt)
+        Ad, Bd = model.discretize(dt)
         check_detectable_stabilizable(Ad, C, Wm, continuous=False)
         P = _solve_riccati(scipy.linalg.solve_discrete_are, Ad, C, Wm, Vm)
         innovation_cov = C @ P @ C.T + Vm

@@ -1,4 +1,7 @@
-"""Linear state-space model ``dx/dt = A (x - x_eq) + B (u - u_eq)``, ``y = C x + D u``."""
+"""Linear state-space model ``dx/dt = A (x - x_eq) + B (u - u_eq)``, ``y = C x + D u``, its
+zero-order-hold discretisation (:meth:`LinearModel.discretize`) and the linear-algebra helpers of
+the designs: the PBH test (:func:`unreached_unstable_modes`), :func:`psd_sqrt`,
+:func:`format_modes`."""
 
 from __future__ import annotations
 
@@ -6,6 +9,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import scipy.linalg
 
 from dipcontrol.errors import DipcontrolError
 
@@ -56,6 +60,15 @@ class LinearModel:
     @property
     def n_states(self) -> int:
         return self.A.shape[0]
+
+    def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The zero-order-hold discretisation at period ``dt`` (s): ``Ad = e^(A dt)`` (n, n) and
+        ``Bd = integral_0^dt e^(A s) ds B`` (n, m), from the exponential of ``[[A, B], [0, 0]] dt``."""
+        n, m = self.B.shape
+        block = np.zeros((n + m, n + m))
+        block[:n, :n], block[:n, n:] = self.A * dt, self.B * dt
+        e = scipy.linalg.expm(block)
+        return e[:n, :n], e[:n, n:]
 
     def dynamics(self, x: np.ndarray, u: np.ndarray | float = 0.0) -> np.ndarray:
         """dx/dt for states (n,) or (N, n) and scalar inputs (scalar or (N,))."""
@@ -125,3 +138,31 @@ def sorted_eigenvalues(matrix: np.ndarray) -> np.ndarray:
     """Eigenvalues of a square matrix, sorted by real part, then by imaginary part."""
     eig = np.linalg.eigvals(matrix)
     return eig[np.lexsort((eig.imag, eig.real))]
+
+
+def unreached_unstable_modes(
+    A: np.ndarray, other: np.ndarray, stacked_rows: bool, continuous: bool
+) -> list[complex]:
+    """PBH test: eigenvalues of A (n, n) in the closed unstable region that ``other`` does not
+    reach (``[A - lam I; other]`` stacked by rows, else ``[A - lam I, other]``, of rank < n)."""
+    n = A.shape[0]
+    eig = np.linalg.eigvals(A)
+    unstable = eig[eig.real >= -1e-9] if continuous else eig[np.abs(eig) >= 1 - 1e-9]
+    bad = []
+    for lam in unstable:
+        pencil = A - lam * np.eye(n)
+        test = np.vstack([pencil, other]) if stacked_rows else np.hstack([pencil, other])
+        if np.linalg.matrix_rank(test, tol=1e-9 * max(1.0, np.abs(test).max())) < n:
+            bad.append(complex(lam))
+    return bad
+
+
+def psd_sqrt(M: np.ndarray) -> np.ndarray:
+    """Symmetric square root of a symmetric positive semidefinite matrix (negative noise clipped)."""
+    w, v = np.linalg.eigh(M)
+    return (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+
+
+def format_modes(values: list[complex]) -> str:
+    """Complex values as text, ``"re+imj"`` (4 significant digits), comma-separated."""
+    return ", ".join(f"{v.real:.4g}{v.imag:+.4g}j" if abs(v.imag) > 0 else f"{v.real:.4g}" for v in values)
