@@ -99,8 +99,9 @@ def test_termination_and_reward_terms():
     env.reset(options={"x0": [0.95, 3.0, 0, 0, 0, 0]})
     *_, terminated, _, info = env.step(np.array([10.0], np.float32))
     assert terminated and info["status"] == "left_track"
-    with pytest.raises(ConfigError, match="sensor effects only"):
-        DoublePendulumCartEnv(rig=RigEffects(delay=0.01))
+    for effect in ({"delay": 0.01}, {"force_noise_std": 0.5}, {"pushes": ((0.1, 0.2, 0, 1.0),)}):
+        with pytest.raises(ConfigError, match="sensor effects only"):
+            DoublePendulumCartEnv(rig=RigEffects(**effect))
     with pytest.raises(ConfigError, match=r"designed for a 0\.01 s period"):
         ControllerPolicy(DLQR(DoublePendulumCart().linearize(), [1] * 6, 1, 0.01), StateObservation(), 0.02)
 

@@ -187,10 +187,11 @@ class DoublePendulumCartEnv(gymnasium.Env):
         self.x_ref[0] = float(setpoint)
         if observation not in ("state", "output"):
             raise ConfigError(f"observation must be 'state' or 'output', got {observation!r}")
-        if rig is not None and (rig.delay or rig.actuator_tau):
+        if rig is not None and (rig.delay or rig.actuator_tau or rig.actuator_effects or rig.velocity_tau):
             raise ConfigError(
-                "the environment applies a rig's sensor effects only (noise, "
-                "quantisation); delay and actuator lag need dipcontrol.simulate"
+                "the environment applies a rig's sensor effects only (noise, quantisation); delay, "
+                "actuator lag, force noise, a response law, pushes and a velocity filter need "
+                "dipcontrol.simulate"
             )
         self.observation, self.rig = observation, rig or RigEffects()
         if render_mode not in (None, "rgb_array"):
