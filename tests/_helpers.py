@@ -86,3 +86,22 @@ def mkdocs_build(config: Path, out: Path, *options: str) -> subprocess.Completed
         text=True,
         timeout=1800,
     )
+
+
+def batch_keywords(**loose) -> dict:
+    """``simulate_batch``'s keywords for a table of cases written with flat names: each of
+    ``K, x_ref, u_eq, feedback``, the limits, the costs and the effects (``seeds``: ``seed``) goes
+    into its value (``law``, ``limits``, ``costs``, ``effects``), the rest is passed on."""
+    from dipcontrol.sim.batch import DEPRECATED_KEYWORDS, AffineLaw, BatchCosts, BatchEffects, BatchLimits
+
+    kinds = {"law": AffineLaw, "limits": BatchLimits, "costs": BatchCosts, "effects": BatchEffects}
+    out = {
+        name: value
+        for name, value in loose.items()
+        if not any(name in v for v in DEPRECATED_KEYWORDS.values())
+    }
+    for value, names in DEPRECATED_KEYWORDS.items():
+        fields = {"seed" if n == "seeds" else n: loose[n] for n in names if n in loose}
+        if fields or (value == "law" and "law" not in out):
+            out[value] = kinds[value](**fields)
+    return out

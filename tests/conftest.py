@@ -30,13 +30,14 @@ def warm_batch_kernel(n_links: int, chain_physics: bool, effects: bool, per_row:
     """Compile (or load from Numba's on-disk cache) one batch kernel by one tiny run of it."""
     from dipcontrol.model.params import Link
     from dipcontrol.sim import batch
+    from dipcontrol.sim.batch import AffineLaw, BatchEffects
 
     params = Params(links=tuple(Link.uniform_rod(0.1, 0.4) for _ in range(n_links)))
     plants = np.tile(params.as_tuple(), (2, 1)) if per_row else params
     x0 = np.zeros((2, 2 * n_links + 2))
     batch.CHAIN_PHYSICS = chain_physics  # a process of its own: nothing to restore
-    rig = {"sample_time": 2e-3} if effects else {}
-    batch.simulate_batch(plants, np.zeros(x0.shape[1]), x0, 4e-3, **rig)
+    rig = BatchEffects(sample_time=2e-3) if effects else None
+    batch.simulate_batch(plants, AffineLaw(K=np.zeros(x0.shape[1])), x0, 4e-3, effects=rig)
 
 
 def warm_batch_kernels(processes: int) -> None:

@@ -20,11 +20,11 @@ from dipcontrol.control.presets import CONTROLLER_PRESETS
 from dipcontrol.formats import dumps
 from dipcontrol.io.controller_spec import controller_table
 from dipcontrol.io.scenario import read_toml
-from dipcontrol.model.params import Params, require_double
+from dipcontrol.model.params import Params
 from dipcontrol.sim.outcome import SETTLING_DEFINITIONS
+from dipcontrol.sim.rig import RigEffects
 
 __all__ = [
-    "DOUBLE_ONLY_COMMANDS",
     "FIGURE_FORMATS",
     "NMPC_NAME",
     "RIG_FLAGS",
@@ -37,6 +37,7 @@ __all__ = [
     "command_line",
     "controller_from_args",
     "dumps",
+    "effects_from_args",
     "fmt_num",
     "format_matrix",
     "params_from_args",
@@ -44,9 +45,6 @@ __all__ = [
     "signal_table",
 ]
 
-DOUBLE_ONLY_COMMANDS: tuple[str, ...] = ()
-"""Commands whose stage takes the double only so far and does not say so itself: they refuse
-other N in :func:`params_from_args`, in one line (the other stages refuse themselves)."""
 FIGURE_FORMATS = ("png", "svg")
 """Image formats of ``--format``."""
 NMPC_NAME = "nmpc"
@@ -74,21 +72,16 @@ def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
 def params_from_args(args: argparse.Namespace) -> Params:
     """The Params that ``--preset``, ``--params`` or ``--mjcf`` select (default habib-ayankoso).
 
-    Any number of links; a stage that handles the double only refuses others in one line
-    (itself, or here for the :data:`DOUBLE_ONLY_COMMANDS`).
+    Any number of links; a stage that handles the double only refuses others itself, in one
+    line.
     """
     if getattr(args, "mjcf", None):
         from dipcontrol.interop.mujoco import params_from_file
 
         return params_from_file(args.mjcf)
     if getattr(args, "params", None):
-        params = Params.from_toml(args.params)
-    else:
-        params = Params.preset(args.preset or "habib-ayankoso")
-    command = getattr(args, "command", None)
-    if command in DOUBLE_ONLY_COMMANDS:
-        require_double(params, f"dipcontrol {command}")
-    return params
+        return Params.from_toml(args.params)
+    return Params.preset(args.preset or "habib-ayankoso")
 
 
 def plant_flags(args: argparse.Namespace) -> list[str]:
@@ -144,6 +137,14 @@ def add_rig_arguments(
             options["help"] += f" (default {default:g})"
         group.add_argument("--" + name.replace("_", "-"), default=default, **options)
     return group
+
+
+def effects_from_args(args: argparse.Namespace) -> RigEffects:
+    """The rig effects of the parsed :data:`RIG_FLAGS` a command has, built once (unset: off)."""
+    given = {k: getattr(args, k) for k in RIG_FLAGS if getattr(args, k, None) is not None}
+    if "noise_std" in given:
+        given["noise_std"] = tuple(given["noise_std"])
+    return RigEffects(**given)
 
 
 def add_limit_arguments(
