@@ -114,6 +114,7 @@ def _cycles() -> list[list[str]]:
 LAYERS: list[tuple[str, ...]] = [
     (
         "dipcontrol.errors",
+        "dipcontrol.interrupts",
         "dipcontrol.validation",
         "dipcontrol.formats",
         "dipcontrol.lazy",

@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="dipcontrol",
         description="Model, simulate and balance a double inverted pendulum on a cart.",
         epilog="exit codes: 0 success, 1 internal error (a bug; rerun with --debug), "
-        "2 bad input, 130 interrupted",
+        "2 bad input, 130 interrupted (143: hil got SIGTERM)",
     )
     parser.add_argument("--version", action="version", version=f"dipcontrol {__version__}")
     parser.add_argument(
@@ -97,7 +97,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         - 2, bad input: a bad flag, value or file, an output folder that is not empty, an input
           that would need more memory or time than the machine has, or a file that cannot be
           written. One line ``error: <what to fix>``; nothing is written.
-        - 130, interrupted (Ctrl-C); nothing half-written is left behind.
+        - 130, interrupted (Ctrl-C); nothing half-written is left behind. ``hil`` also ends
+          with 143 on SIGTERM (128 + the signal), and writes its folder when the signal came
+          after arming.
 
     Notes
     -----
@@ -110,9 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         debug = args.debug
         args.argv = argv
         return int(args.handler(args) or EXIT_OK)
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:  # a signal (SIGINT, or SIGTERM where a command turns it into one)
+        print(f"error: {_one_line(exc) or 'interrupted'}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", EXIT_INTERRUPTED))
     except (DipcontrolError, OSError) as exc:
         if debug and not isinstance(exc, UsageError):  # argparse's own frames help nobody
             traceback.print_exc()

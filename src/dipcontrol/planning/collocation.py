@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from dipcontrol.interrupts import raise_pending
 from dipcontrol.model.chain import CartPendulum
 from dipcontrol.model.params import Params
 from dipcontrol.model.plant import plant_for
@@ -287,6 +288,14 @@ class CollocationProblem:
     max_iter: int
 
 
+def _checked_stats(solver: Any) -> dict[str, Any]:
+    """The solver's stats after a solve, unless a signal came during it: IPOPT catches the
+    exception of a Ctrl-C inside a solve and returns, so the signal guard of the process
+    (:func:`dipcontrol.interrupts.raise_pending`) raises it here."""
+    raise_pending()
+    return solver.stats()
+
+
 def solve_collocation(
     req: CollocationProblem, xg: np.ndarray, T: float, guess: tuple[np.ndarray, ...]
 ) -> CollocationSolve:
@@ -297,7 +306,7 @@ def solve_collocation(
     w0 = np.clip(_pack(*guess, req.u_scale), lbx, ubx)
     P = np.concatenate([req.params.as_tuple(), req.x0, xg, [T, req.u_scale]])
     sol = solver(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-    st = solver.stats()
+    st = _checked_stats(solver)
     status = str(st.get("return_status", "unknown"))
     w = np.asarray(sol["x"], dtype=float).ravel()
     viol = float(np.abs(np.asarray(sol["g"], dtype=float)).max())
@@ -322,7 +331,7 @@ def solve_min_time(
     w0 = np.clip(np.append(_pack(*guess, req.u_scale), 1.0), lbx, ubx)
     P = np.concatenate([req.params.as_tuple(), req.x0, xg, [T, req.u_scale]])
     sol = solver(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-    st = solver.stats()
+    st = _checked_stats(solver)
     w = np.asarray(sol["x"], dtype=float).ravel()
     viol = float(np.abs(np.asarray(sol["g"], dtype=float)).max())
     ok = bool(st.get("success", False)) and viol <= 10 * req.tol and np.all(np.isfinite(w))
