@@ -19,8 +19,10 @@ QUIET = RigEffects()  # no noise, no lag, no delay
 
 
 def _emulator(**config):
+    """An emulator whose plant moves from its start (no hand holding it)."""
     rig = config.pop("rig", QUIET)
     x0 = config.pop("x0", None)
+    config.setdefault("hold", False)
     return Emulator(Params(), DeviceConfig(), EmulatorConfig(**config), rig, x0)
 
 
@@ -49,7 +51,9 @@ def test_an_undamped_end_stop_is_elastic():
     params = Params()
     plant = DoublePendulumCart(params)
     x0 = np.array([0.55, 0.5, math.pi, 0.0, math.pi, 0.0])
-    em = Emulator(params, DeviceConfig(), EmulatorConfig(stop_damping=0.0, substep=1e-4), QUIET, x0)
+    em = Emulator(
+        params, DeviceConfig(), EmulatorConfig(stop_damping=0.0, substep=1e-4, hold=False), QUIET, x0
+    )
     e0 = plant.energy(x0).total
     deepest = 0.0
     while deepest == 0.0 or em.x[0] > 0.6:

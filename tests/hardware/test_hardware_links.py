@@ -82,7 +82,9 @@ def test_a_table_of_another_length_is_a_one_line_error():
 @pytest.mark.parametrize("n_links", [1, 3])
 def test_the_scenario_sizes_itself_from_the_params(n_links):
     scenario = HilScenario.from_dict({"params": {"preset": PRESETS[n_links]}, "setpoint": 0.1})
-    assert scenario.x0 == (0.0, 0.0) + (math.pi, 0.0) * n_links
+    assert scenario.x0 == (0.0,) * (2 * n_links + 2)  # the pose the loop waits for: upright
+    swingup = HilScenario.from_dict({"params": {"preset": PRESETS[n_links]}, "swingup": {}})
+    assert swingup.x0 == (0.0, 0.0) + (math.pi, 0.0) * n_links and swingup.device.pose == "hanging"
     assert scenario.device.n_channels == n_links + 1 and len(scenario.rig.noise_std) == n_links + 1
     assert np.array_equal(scenario.x_ref, [0.1] + [0.0] * (2 * n_links + 1))
 
@@ -94,7 +96,9 @@ def test_the_emulated_chain_between_the_stops_is_the_model(n_links):
     DOP853 on the same dynamics; a push steps every link's speed."""
     params = Params.preset(PRESETS[n_links])
     x0 = np.array([0.0, 0.1] + [math.pi + 0.2, 0.3] * n_links)
-    em = Emulator(params, DeviceConfig.for_links(n_links), EmulatorConfig(watchdog=10.0), RigEffects(), x0)
+    em = Emulator(
+        params, DeviceConfig.for_links(n_links), EmulatorConfig(watchdog=10.0, hold=False), RigEffects(), x0
+    )
     em.arm()
     em.command(0.5)
     em.advance(0.5)

@@ -20,9 +20,16 @@ chain otherwise) with :func:`~dipcontrol.model.integration.rk4_step` in fixed su
 - a command watchdog (moteus's ``servo.default_timeout_s``): armed and no command for
   ``watchdog`` seconds, the drive zeroes its force, disarms and latches ``WATCHDOG``; only a
   disarm (stop) clears it, and arming is refused while it is latched;
+- a hand that holds the links (``hold``, default on): until the drive is armed and takes its
+  first command, the plant stays at its start pose ``x0`` at rest (zero velocity), as a rig's
+  owner holds it while the loop starts; then it lets go. ``hold = false``: the plant moves
+  from the emulator's start;
+- the board's 32-bit encoder counters, which wrap around (``raw_offsets`` near ``2**31``
+  shows it) and start over at zero when the board reboots;
 - fault injection on the device's side (:class:`Faults`): pushing the links (a step in the link
-  velocities), freezing a sensor channel, rebooting (the board's clock and arming start over
-  while the plant keeps moving); the frame faults are the server's.
+  velocities), freezing a sensor channel, a jump of the counts, a STATE whose applied command
+  is NaN, rebooting (the board's clock, arming and counters start over while the plant keeps
+  moving); the frame faults are the server's.
 """
 
 from __future__ import annotations
@@ -80,7 +87,13 @@ class Faults:
         At ``push_at`` the link velocities jump by ``push`` (rad/s per link, repeated or cut
         to the plant's N links).
     reboot_at : float, optional
-        At this time the board reboots: its clock restarts at 0, it is disarmed, the command is 0.
+        At this time the board reboots: its clock restarts at 0, it is disarmed, the command is
+        0, its counters start over at zero.
+    jump_at, jump : float, tuple of int
+        From ``jump_at`` on, the counts read ``jump`` more (counts per channel: cart, links), as
+        a slipped encoder or a glitch.
+    nan_at : float, optional
+        From this time on the STATE's applied command reads NaN.
     seed : int
         Seed of the fault draws; default 0.
     """
@@ -96,6 +109,9 @@ class Faults:
     push_at: float | None = None
     push: tuple[float, ...] = (0.0, 0.0)
     reboot_at: float | None = None
+    jump_at: float | None = None
+    jump: tuple[int, ...] = (0,)
+    nan_at: float | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -104,9 +120,10 @@ class Faults:
             if not (check.is_number(value) and 0 <= value <= 1):
                 raise ConfigError(f"fault {name} must be a probability in [0, 1], got {value!r}")
         check.positive("fault reply_delay", self.reply_delay, allow_zero=True, unit="s")
-        for name in ("silent_at", "freeze_at", "push_at", "reboot_at"):
+        for name in ("silent_at", "freeze_at", "push_at", "reboot_at", "jump_at", "nan_at"):
             check.positive(f"fault {name}", getattr(self, name), allow_zero=True, allow_none=True, unit="s")
         object.__setattr__(self, "push", tuple(float(v) for v in np.atleast_1d(self.push)))
+        object.__setattr__(self, "jump", tuple(int(v) for v in np.atleast_1d(self.jump)))
 
     @property
     def frame_faults(self) -> bool:
@@ -134,6 +151,9 @@ class EmulatorConfig:
         Step one ``period`` per read on a simulated clock instead of the wall clock.
     period : float
         The lock-step period (s), > 0; default 2 ms.
+    hold : bool
+        Hold the plant at its start pose, at rest, until the drive is armed and takes its first
+        command; default True (False: it moves from the start).
     faults : Faults
         Faults to inject; default none.
     """
@@ -146,6 +166,7 @@ class EmulatorConfig:
     raw_offsets: tuple[int, ...] | None = None
     lockstep: bool = False
     period: float = 0.002
+    hold: bool = True
     faults: Faults = field(default_factory=Faults)
 
     def __post_init__(self) -> None:
@@ -155,6 +176,9 @@ class EmulatorConfig:
         check.positive("emulator stop_damping", self.stop_damping, allow_zero=True, unit="N s/m")
         if self.raw_offsets is not None:
             object.__setattr__(self, "raw_offsets", tuple(int(v) for v in self.raw_offsets))
+        for name in ("lockstep", "hold"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"emulator {name} must be true or false, got {getattr(self, name)!r}")
 
     @classmethod
     def from_dict(cls, data: Any) -> EmulatorConfig:
@@ -215,6 +239,9 @@ class Emulator:
         if self.offsets.shape != (n,):
             raise ConfigError(f"emulator raw_offsets need {n} entries (cart, links), got {self.offsets.size}")
         self.x = check.state("x0", hanging(self.n_links) if x0 is None else x0, 2 * n)  # (2N+2,)
+        self.held = self.config.hold  # the hand holds the links at x0 until the first command
+        if self.held:
+            self.x[1::2] = 0.0
         self.f = 0.0  # the force the actuator applies (N)
         self.t = 0.0  # simulated time since start (s)
         self.t_boot = 0.0  # simulated time of the last (re)boot: the board's clock is t - t_boot
@@ -277,6 +304,7 @@ class Emulator:
         self._pending.append((at + self.rig.delay, self.device.force(self.command_value)))
         self.t_command = at - self.t_boot
         self.commands += 1
+        self.held = False  # the loop has the rig: the hand lets go
         return True
 
     def sample(self) -> tuple[int, float, list[int]]:
@@ -289,7 +317,12 @@ class Emulator:
             counts[self.faults.freeze_channel] = self._frozen[self.faults.freeze_channel]
         elif self._due("freeze_at"):
             self._frozen = counts.copy()
-        return self.flags, self.command_value, [int(c) for c in counts]
+        f = self.faults
+        if f.jump_at is not None and self.t >= f.jump_at:
+            counts = counts + np.resize(np.asarray(f.jump, dtype=np.int64), counts.size)
+        applied = math.nan if f.nan_at is not None and self.t >= f.nan_at else self.command_value
+        half = 1 << 31  # the board's 32-bit counters wrap around
+        return self.flags, applied, [int((c + half) % (1 << 32) - half) for c in counts]
 
     # ------------------------------------------------------------------ the physics
     def end_stop_force(self, x: np.ndarray) -> float:
@@ -314,8 +347,9 @@ class Emulator:
         steps = 0
         while self.t + h <= t_end + 1e-12:
             self._events()
-            z = rk4_step(self._rhs, self.t, np.append(self.x, self.f), h)
-            self.x, self.f = z[:-1], float(z[-1]) if self.rig.actuator_tau > 0 else self.u
+            if not self.held:  # held: the links stay at the start pose, at rest
+                z = rk4_step(self._rhs, self.t, np.append(self.x, self.f), h)
+                self.x, self.f = z[:-1], float(z[-1]) if self.rig.actuator_tau > 0 else self.u
             self.t += h
             steps += 1
         self._events()
@@ -337,6 +371,8 @@ class Emulator:
             self.t_boot = self.t
             self.armed = self.watchdog_latched = False
             self.t_command = self.t_trip = 0.0
+            self.commands = self.watchdog_trips = 0
+            self.offsets = self.offsets - self.device.counts(self.x[0::2], self.offsets)  # read 0 now
             self._zero()
 
     def _due(self, name: str) -> bool:
