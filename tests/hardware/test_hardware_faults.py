@@ -141,8 +141,9 @@ def test_c_corrupted_duplicated_and_reordered_replies_are_rejected_and_never_act
 
 
 def test_d_a_crossed_limit_latches_and_the_force_stays_zero_until_a_new_arm(tmp_path):
-    """A push of 60 rad/s on link 1 crosses the speed limit: the loop latches the fault and
-    stops; the board is left disarmed with zero force and refuses commands until it is armed."""
+    """A push of 60 rad/s on link 1 crosses the speed limit: the loop latches the fault (the
+    raw counts' jump check sees it first) and stops; the board is left disarmed with zero force
+    and refuses commands until it is armed."""
     path, scenario = _scenario(
         tmp_path,
         emulator={"faults": {"push_at": 1.0, "push": [60.0, 0.0]}},
@@ -162,7 +163,7 @@ def test_d_a_crossed_limit_latches_and_the_force_stays_zero_until_a_new_arm(tmp_
         finally:
             client.close()
     m = check_folder(tmp_path / "run")
-    assert m["status"] == "fault" and m["message"].startswith("link speed limit")
+    assert m["status"] == "fault" and m["message"].startswith(("link speed limit", "encoder jump: link 1"))
     rec = run.record
     assert rec.t[-1] >= 0.9 and np.isnan(rec.u[-1])  # the faulted step sent no force
 
@@ -185,8 +186,8 @@ def test_e_ctrl_c_zeroes_disarms_and_writes_the_folder_with_the_reason(tmp_path)
             loop.kill()
             client.close()
     m = check_folder(tmp_path / "run")
-    assert m["status"] == "stopped" and m["message"] == "interrupted (Ctrl-C)"
-    assert "interrupted (Ctrl-C)" in out
+    assert m["status"] == "stopped" and m["message"] == "interrupted by SIGINT (Ctrl-C)"
+    assert "interrupted by SIGINT (Ctrl-C)" in out
 
 
 @pytest.mark.parametrize("how", ["reboot", "process"])
@@ -202,7 +203,7 @@ def test_f_an_emulator_restart_mid_run_is_not_resumed(tmp_path, how):
             flags, applied, _ = client.state()
             client.close()
         m = check_folder(tmp_path / "run")
-        assert m["status"] == "fault" and "disarmed (rebooted or stopped)" in m["message"]
+        assert m["status"] == "fault" and m["message"].startswith("the board rebooted: its clock went back")
         assert not flags & ARMED and applied == 0.0
         assert info["t_command_us"] == 0  # no command reached the rebooted board
         return
@@ -228,9 +229,9 @@ def test_f_an_emulator_restart_mid_run_is_not_resumed(tmp_path, how):
         if first.proc.poll() is None:
             first.proc.kill()
     m = check_folder(tmp_path / "run", acknowledged=None)  # whether the new board was up by then
-    # stale if the loop gave up before the new board came up, else the new board is disarmed
+    # stale if the loop gave up before the new board came up, else the new board's clock went back
     assert m["status"] == "fault"
-    assert m["message"].startswith("stale reading") or "disarmed (rebooted or stopped)" in m["message"]
+    assert m["message"].startswith(("stale reading", "the board rebooted: its clock went back"))
 
 
 def test_the_report_command_rebuilds_a_hil_folder(tmp_path):

@@ -57,7 +57,12 @@ def test_arming_zeroes_at_the_hanging_pose_and_the_states_follow_in_order(tmp_pa
 
 
 def test_zeroing_refuses_a_swinging_rig(tmp_path):
-    tables = {"x0": [0, 0, math.pi, 2.0, math.pi, 0], "hil": {"start": "hanging"}, "controller": ZERO_LAW}
+    tables = {
+        "x0": [0, 0, math.pi, 2.0, math.pi, 0],
+        "emulator": {"hold": False},  # swinging from the start, no hand holding it
+        "hil": {"start": "hanging"},
+        "controller": ZERO_LAW,
+    }
     run, _, (flags, _, _) = _run(tmp_path, tables)
     assert run.record.status == "fault" and run.record.message.startswith(
         "the rig is not at rest while zeroing"
@@ -67,7 +72,12 @@ def test_zeroing_refuses_a_swinging_rig(tmp_path):
 
 
 def test_an_unmet_start_condition_stops_the_run_at_zero_force(tmp_path):
-    tables = {"x0": HANGING, "hil": {"start": "upright", "wait_timeout": 0.1}, "controller": ZERO_LAW}
+    tables = {
+        "x0": HANGING,
+        "device": {"pose": "hanging"},
+        "hil": {"start": "upright", "wait_timeout": 0.1},
+        "controller": ZERO_LAW,
+    }
     run, _, _ = _run(tmp_path, tables)
     rec = run.record
     assert rec.status == "stopped" and "was not met in 0.1 s" in rec.message

@@ -10,7 +10,6 @@ scenario file of :mod:`dipcontrol.hardware.scenario`.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import signal
 import sys
 from typing import Any
@@ -25,7 +24,10 @@ from dipcontrol.cli.common import (
 )
 from dipcontrol.errors import ConfigError
 from dipcontrol.hardware.loop import STARTS
+from dipcontrol.hardware.realtime import RealtimeRequest
+from dipcontrol.hardware.realtime import describe as describe_realtime
 from dipcontrol.hardware.scenario import HilScenario
+from dipcontrol.interrupts import SignalGuard
 from dipcontrol.io.results import default_out_dir
 
 
@@ -39,7 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "Stop it with Ctrl-C.",
     )
     e.add_argument(
-        "--port", type=int, required=True, metavar="N", help="UDP port; 0 picks a free one and prints it"
+        "--port", type=_port, required=True, metavar="N", help="UDP port; 0 picks a free one and prints it"
     )
     e.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     e.add_argument(
@@ -47,6 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     e.add_argument("--lockstep", action="store_true", help="step on a simulated clock, one period per read")
     e.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of wall time")
+    _add_realtime_arguments(e, "the first")
     e.set_defaults(handler=run_emulate)
 
     h = sub.add_parser(
@@ -80,11 +83,46 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     h.add_argument("--name", help="scenario name (default the file's, else hil)")
     add_output_arguments(h, "<name>", "print metrics.json instead of the summary")
     h.add_argument("--no-plots", action="store_true", help="skip timing.png and states.png")
+    _add_realtime_arguments(h, "the last")
     h.set_defaults(handler=run_hil_command)
 
 
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"takes a UDP port from 0 to 65535 (0: a free one), got {text!r}")
+    return port
+
+
+def _add_realtime_arguments(parser: argparse.ArgumentParser, core: str) -> None:
+    """``--rt [PRIORITY]`` and ``--rt-optional`` (see :mod:`dipcontrol.hardware.realtime`)."""
+    parser.add_argument(
+        "--rt",
+        type=int,
+        nargs="?",
+        const=50,
+        metavar="PRIORITY",
+        help=f"real-time: SCHED_FIFO at PRIORITY (1-99, default 50), memory locked, pinned to {core} "
+        "core; refused, it is an error (exit 2)",
+    )
+    parser.add_argument(
+        "--rt-optional", action="store_true", help="with --rt: if refused, go on at normal priority"
+    )
+
+
+def _realtime(args: argparse.Namespace, first_cpu: bool) -> RealtimeRequest | None:
+    if args.rt is None:
+        if args.rt_optional:
+            raise ConfigError("--rt-optional goes with --rt; add --rt or drop it")
+        return None
+    return RealtimeRequest(args.rt, optional=args.rt_optional, first_cpu=first_cpu)
+
+
 def _stop_on_sigterm() -> None:
-    """SIGTERM ends a command like Ctrl-C does: the loop safes the device, the folder is written."""
+    """SIGTERM stops the emulator like Ctrl-C does."""
 
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
@@ -97,11 +135,14 @@ def run_emulate(args: argparse.Namespace) -> int:
     from dipcontrol.workflows.hil import emulator_server
 
     scenario = HilScenario.from_toml(args.config)
+    realtime = _realtime(args, first_cpu=True)
     server = emulator_server(scenario, args.port, args.host, lockstep=True if args.lockstep else None)
     mode = (
         f"lock-step, {server.emulator.config.period * 1e3:g} ms per read" if server.lockstep else "real time"
     )
     print(f"emulating udp://{args.host}:{server.transport.port} ({mode})", flush=True)
+    if realtime is not None:  # refused: the port is closed at exit, nothing was served
+        print(f"real-time: {describe_realtime(realtime.apply())}", flush=True)
     _stop_on_sigterm()
     try:
         server.serve(args.duration)
@@ -124,45 +165,60 @@ def run_emulate(args: argparse.Namespace) -> int:
 def scenario_from_args(args: argparse.Namespace) -> HilScenario:
     """The scenario file (if any) with the flags applied on top."""
     base = HilScenario.from_toml(args.config)
+    swingup = args.swingup or base.swingup is not None
     changes: dict[str, Any] = {}
     controller = controller_from_args(args)
-    if controller is not None and (args.swingup or base.swingup is not None):
+    if controller is not None and swingup:
         raise ConfigError("a swing-up runs its own plan's TVLQR; drop --controller or --swingup ([swingup])")
     if controller is not None:
         changes["controller"] = controller
     if args.swingup and base.swingup is None:
         changes["swingup"] = {}
     loop = {k: getattr(args, k) for k in ("rate", "duration", "start") if getattr(args, k) is not None}
-    if (args.swingup or base.swingup is not None) and args.start is None and args.config is None:
+    if swingup and args.start is None and args.config is None:
         loop["start"] = "hanging"
     if loop:
-        changes["loop"] = dataclasses.replace(base.loop, **loop)
+        changes["hil"] = loop
     limits = {k: v for k, v in (("u_max", args.u_max), ("x_limit", args.x_limit)) if v is not None}
     if limits:
         if "u_max" in limits:
             limits["u_fault"] = None  # the default, 3 u_max, follows the new force limit
-        changes["limits"] = dataclasses.replace(base.limits, **limits)
+        changes["limits"] = limits
     if args.name:
         changes["name"] = args.name
-    return dataclasses.replace(base, **changes)
+    return HilScenario.from_toml(args.config, changes) if changes else base
+
+
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def run_hil_command(args: argparse.Namespace) -> int:
-    """Run ``dipcontrol hil``; return the exit code (0, or 130 when interrupted: the folder is written)."""
+    """Run ``dipcontrol hil``; return the exit code: 0, or 128 + the signal (130 SIGINT, 143
+    SIGTERM) when one came after arming (the folder is written). A signal before arming raises
+    :class:`~dipcontrol.interrupts.Interrupted` (nothing armed, nothing written)."""
     from dipcontrol.workflows.hil import run_hil
 
-    scenario = scenario_from_args(args)
-    out = args.out or default_out_dir(scenario.name)
-    _stop_on_sigterm()
-    result = run_hil(
-        scenario, args.device, out, force=args.force, command=command_line(args), plots=not args.no_plots
-    )
+    with SignalGuard() as guard:  # from the loading on: a signal aborts, nothing armed
+        scenario = scenario_from_args(args)
+        out = args.out or default_out_dir(scenario.name)
+        result = run_hil(
+            scenario,
+            args.device,
+            out,
+            force=args.force,
+            command=command_line(args),
+            plots=not args.no_plots,
+            interrupts=guard,
+            notify=_say,
+            realtime=_realtime(args, first_cpu=False),
+        )
     m = result.metrics
     if args.json:
         print(dumps(m))
     else:
         print(summary(m, str(result.out_dir)))
-    return 130 if m["message"] == "interrupted (Ctrl-C)" else 0
+    return 128 + guard.first if guard.first is not None else 0
 
 
 def summary(m: dict[str, Any], out_dir: str) -> str:

@@ -51,11 +51,13 @@ def flag_names(flags: int) -> list[str]:
 
 
 class Reading(NamedTuple):
-    """One sample of the device: its time (s), the raw counts (n_channels,) and its status flags."""
+    """One sample of the device: its time (s), the raw counts (n_channels,), its status flags
+    and the command its drive applies (drive units)."""
 
     t_device: float
     counts: np.ndarray
     flags: int
+    applied: float = 0.0
 
 
 @dataclass(frozen=True)

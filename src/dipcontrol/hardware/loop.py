@@ -25,8 +25,19 @@
   a device that reports itself disarmed or its watchdog fired (it rebooted, or timed out).
   Rejected frames (duplicated, out of order, corrupted) are counted and never acted on: a step
   without a valid reading sends no command (the drive holds the last one).
-- **the way out**: whatever ends the run (a fault, the end, Ctrl-C, an exception), a ``finally``
-  commands zero and disarms the device (the device's watchdog covers a killed process).
+- **readings checked in full**: a value that is not finite (the device time, the applied
+  command, a count) latches a fault naming the field; the encoders are the board's 32-bit
+  counters, unwrapped across their wrap-around, and a count that moves more than
+  ``speed_limit`` times the time since the last reading (in the channel's counts, the cart's in
+  m/s) latches an encoder-jump fault; a board whose clock went back has rebooted (a fault,
+  never resumed).
+- **the way out**: whatever ends the run (a fault, the end, a signal, an exception), a ``finally``
+  commands zero and disarms the device (the device's watchdog covers a killed process). With a
+  :class:`~dipcontrol.interrupts.SignalGuard`, a signal before arming raises before
+  anything is sent, the first one after arming stops the run, and later ones cannot interrupt
+  the safe stop.
+- **what is missing**: while waiting for the start condition, ``notify`` is told once a second
+  what is missing ("link 1 is 172 deg from upright: lift it"), and every transition.
 - **estimation**: an output-feedback controller's filter (Kalman, EKF) runs on every reading
   at the loop's period; a state feedback gets the measured positions and velocities from
   differences over the device's clock, low-passed with time constant ``velocity_tau``.
@@ -39,7 +50,9 @@ from __future__ import annotations
 
 import gc
 import math
+import signal
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,12 +62,15 @@ from dipcontrol import validation as check
 from dipcontrol.analysis.benchmark import wrap_angle
 from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError
-from dipcontrol.hardware.device import ARMED, WATCHDOG, Device, DeviceConfig, flag_names
+from dipcontrol.hardware.device import ARMED, WATCHDOG, Device, DeviceConfig, Reading, flag_names
+from dipcontrol.interrupts import Interrupted, SignalGuard, signal_label
 
 STATES = ("disabled", "armed", "waiting", "running", "fault", "stopped")
 """The loop's states, in the order a run passes them (it ends in fault or stopped)."""
 STARTS = ("upright", "hanging", "now")
 """Start conditions of the waiting state."""
+COUNTER_BITS = 32
+"""Width of a board's encoder counters (the wire's i32): they wrap modulo 2**32."""
 
 
 @dataclass(frozen=True)
@@ -122,8 +138,9 @@ class LoopConfig:
         Largest spread of the zeroing readings (m, rad): the rig must be at rest; default
         (0.005, 0.02).
     velocity_tau : float
-        Low-pass time constant of the differenced velocities (s), >= 0; default 0 (plain
-        backward differences).
+        Low-pass time constant of the differenced velocities (s), >= 0 (0: plain backward
+        differences, whose count quantisation a stiff LQR turns into a chattering force);
+        default 0.01.
     """
 
     rate: float = 500.0
@@ -136,7 +153,7 @@ class LoopConfig:
     lockstep_timeout: float = 1.0
     zero_samples: int = 20
     rest_tolerance: tuple[float, float] = (0.005, 0.02)
-    velocity_tau: float = 0.0
+    velocity_tau: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("rate", "duration", "start_angle", "wait_timeout", "read_timeout", "lockstep_timeout"):
@@ -234,6 +251,8 @@ class HilLoop:
     table : the ``[device]`` conversions
     controller : a controller of the contract, built (and compiled) before the loop
     limits, config : the safety limits and the loop's settings
+    interrupts : the signal guard of the process (see the module docstring); default none
+    notify : called with each transition's and each waiting hint's line; default none
     """
 
     def __init__(
@@ -243,6 +262,8 @@ class HilLoop:
         controller: Controller,
         limits: Limits | None = None,
         config: LoopConfig | None = None,
+        interrupts: SignalGuard | None = None,
+        notify: Callable[[str], None] | None = None,
     ) -> None:
         if not isinstance(device, Device):
             raise ConfigError(
@@ -280,6 +301,8 @@ class HilLoop:
                 f"is {P} s; run at --rate {1 / device.period:g}"
             )
         self.state = "disabled"
+        self.interrupts = interrupts
+        self.notify = notify or (lambda line: None)
         self._record: HilRecord | None = None
 
     # ------------------------------------------------------------------ public
@@ -308,6 +331,11 @@ class HilLoop:
         self.device.timeout = cfg.lockstep_timeout if self.device.lockstep else cfg.read_timeout * P
         self._k = self._n = 0  # the current step, the rows recorded
         self._t = 0.0
+        near = None if self.table.zero_on_arm else self.table.zero_offsets
+        self._encoders = _Encoders(self.table, self.limits.speed_limit, P, near)
+        self._t_device: float | None = None
+        if self.interrupts is not None:  # a signal a solver swallowed: nothing is sent
+            self.interrupts.check(" before arming: nothing was armed or commanded")
         gc_was = gc.isenabled()
         try:
             self._arm_and_zero()
@@ -315,12 +343,14 @@ class HilLoop:
             self._steps()
         except _LatchedFaultError as fault:
             self._to("fault", str(fault))
-        except KeyboardInterrupt:
-            self._to("stopped", "interrupted (Ctrl-C)")
+        except KeyboardInterrupt as exc:
+            self._to("stopped", f"interrupted by {signal_label(getattr(exc, 'signum', signal.SIGINT))}")
         except Exception as exc:  # a bug or a transport error: still safe the rig, then report it
             rec.error = exc
             self._to("fault", f"exception: {type(exc).__name__}: {exc}")
         finally:
+            if self.interrupts is not None:  # nothing interrupts the safe stop and the writing
+                self.interrupts.set_mode("shield")
             if gc_was:
                 gc.enable()
             self._safe(rec)
@@ -336,6 +366,7 @@ class HilLoop:
     def _to(self, state: str, cause: str) -> None:
         rec = self._record
         rec.events.append((self._t, self._k, self.state, state, cause))
+        self.notify(f"{state}: {cause}" if state != self.state else cause)
         self.state = state
         if state in ("fault", "stopped"):
             rec.status, rec.message, rec.t_event = state, cause, self._t
@@ -343,6 +374,8 @@ class HilLoop:
     def _arm_and_zero(self) -> None:
         dev, cfg, table = self.device, self.config, self.table
         self._to("disabled", f"device open ({'lock-step' if dev.lockstep else 'real time'})")
+        if self.interrupts is not None:  # from here a signal stops the run safely
+            self.interrupts.set_mode("stop")
         if not dev.arm():
             flags = ", ".join(flag_names(dev.status)) or "none"
             raise _LatchedFaultError(f"the device refused to arm (flags: {flags})")
@@ -353,7 +386,7 @@ class HilLoop:
             reading = dev.read()
             dev.write(0.0)
             if reading is not None:
-                counts.append(reading.counts)
+                counts.append(self._take(reading))
             if len(counts) == cfg.zero_samples:
                 break
         if len(counts) < cfg.zero_samples:
@@ -391,6 +424,7 @@ class HilLoop:
         t_last_valid = 0.0
         t_run = None
         tick_run = 0
+        t_hint = 1.0  # the next waiting hint (s of loop time), once a second
         t0 = clock()
         k = tick = 0  # the row of the record, the deadline's index
         n_max = rec.t.size
@@ -403,6 +437,8 @@ class HilLoop:
             self._k, self._t, self._n = k, deadline, k + 1
             rec.t[k] = deadline
             rec.state[k] = STATES.index(self.state)
+            if self.interrupts is not None and self.interrupts.received:  # one a solver swallowed
+                raise Interrupted(self.interrupts.first)
             reading = dev.read()
             sent = None
             if reading is None:
@@ -412,16 +448,9 @@ class HilLoop:
                         f"(limit {lim.stale_periods:g} periods)"
                     )
             else:
-                if not reading.flags & ARMED or reading.flags & WATCHDOG:
-                    why = (
-                        "its watchdog fired"
-                        if reading.flags & WATCHDOG
-                        else "it is disarmed (rebooted or stopped)"
-                    )
-                    flags = ", ".join(flag_names(reading.flags)) or "none"
-                    raise _LatchedFaultError(f"the device reports that {why}; flags: {flags}")
+                counts = self._take(reading, armed=True)
                 t_last_valid = deadline
-                y = self.table.measurement(reading.counts, self._offsets)
+                y = self.table.measurement(counts, self._offsets)
                 rec.t_device[k], rec.y[k] = reading.t_device, y
                 c0 = clock()
                 if est is not None:
@@ -443,6 +472,9 @@ class HilLoop:
                     t_run, tick_run = deadline, tick
                     rec.t_run = deadline
                     rec.state[k] = STATES.index("running")
+                elif self.state == "waiting" and deadline >= t_hint:
+                    self.notify(f"waiting for the start condition ({cfg.start}): {self._missing(x_hat)}")
+                    t_hint = deadline + 1.0
                 u = 0.0
                 if self.state == "running":
                     if (tick - tick_run) % self.every == 0:
@@ -493,6 +525,42 @@ class HilLoop:
         if np.any(speed > lim.speed_limit):
             raise _LatchedFaultError(f"link speed limit: {speed.max():.1f} rad/s > {lim.speed_limit:g} rad/s")
 
+    def _take(self, reading: Reading, armed: bool = False) -> np.ndarray:
+        """The unwrapped counts of ``reading`` after its checks (see the module docstring);
+        ``armed``: the device must report itself armed, its watchdog quiet."""
+        values = {"device time": reading.t_device, "applied command": reading.applied}
+        values.update({_channel(i): c for i, c in enumerate(np.asarray(reading.counts, dtype=float))})
+        bad = [f"{name} = {value}" for name, value in values.items() if not math.isfinite(value)]
+        if bad:
+            raise _LatchedFaultError(f"a reading that is not finite: {', '.join(bad)}")
+        t_prev, self._t_device = self._t_device, reading.t_device
+        if t_prev is not None and reading.t_device < t_prev:
+            raise _LatchedFaultError(
+                f"the board rebooted: its clock went back from {t_prev:.3f} s to {reading.t_device:.3f} s "
+                "(its counters start over; the run is not resumed)"
+            )
+        if armed and (not reading.flags & ARMED or reading.flags & WATCHDOG):
+            why = "its watchdog fired" if reading.flags & WATCHDOG else "it is disarmed (rebooted or stopped)"
+            flags = ", ".join(flag_names(reading.flags)) or "none"
+            raise _LatchedFaultError(f"the device reports that {why}; flags: {flags}")
+        return self._encoders.update(reading.counts, reading.t_device)
+
+    def _missing(self, x: np.ndarray) -> str:
+        """What keeps the start condition from holding at state ``x``, for the user."""
+        cfg = self.config
+        pose = 0.0 if cfg.start == "upright" else math.pi
+        what = []
+        for i, angle in enumerate(x[2::2], start=1):
+            off = abs(float(wrap_angle(angle - pose)))
+            if off >= cfg.start_angle:
+                hint = "lift it" if cfg.start == "upright" else "let it hang"
+                what.append(f"link {i} is {math.degrees(off):.0f} deg from {cfg.start}: {hint}")
+        if cfg.start == "hanging":
+            for i, speed in enumerate(x[3::2], start=1):
+                if abs(speed) >= 0.5:
+                    what.append(f"link {i} moves at {abs(speed):.1f} rad/s: let it come to rest")
+        return "; ".join(what) or "nearly there"
+
     def _start_met(self, x: np.ndarray) -> bool:
         cfg = self.config
         if cfg.start == "now":
@@ -515,6 +583,55 @@ class HilLoop:
             rec.events.append((self._t, self._k, self.state, self.state, f"disarm failed: {exc}"))
         cause = "zero force sent and disarmed" if ok else "zero force sent; disarm not acknowledged"
         rec.events.append((self._t, self._k, self.state, self.state, cause))
+
+
+def _channel(i: int) -> str:
+    """The name of encoder channel ``i``: the cart, then the links from 1."""
+    return "cart" if i == 0 else f"link {i}"
+
+
+class _Encoders:
+    """A board's 32-bit counters, unwrapped, with the jump between two readings checked.
+
+    ``near``: the first reading is unwrapped nearest these counts (the table's offsets), else
+    taken as it is. A channel may move ``speed_limit`` (rad/s, the cart's m/s) times the time
+    since the last reading (at least one ``period``), in its counts, plus one count of noise.
+    """
+
+    def __init__(self, table: DeviceConfig, speed_limit: float, period: float, near: Any = None) -> None:
+        self.rate = speed_limit * table.scale  # counts/s per channel
+        self.period = period
+        self.near = None if near is None else np.asarray(near, dtype=np.int64)
+        self.raw: np.ndarray | None = None
+        self.counts: np.ndarray | None = None
+        self.t = 0.0
+
+    def update(self, raw: Any, t: float) -> np.ndarray:
+        """The unwrapped counts (int64) of the raw counts ``raw`` read at device time ``t`` (s)."""
+        raw = np.asarray(raw, dtype=np.int64)
+        if self.raw is None:
+            base = np.zeros_like(raw) if self.near is None else self.near
+            counts = base + _wrapped(raw - base)
+        else:
+            step = _wrapped(raw - self.raw)
+            dt = max(t - self.t, self.period)
+            limit = self.rate * dt + 1.0
+            over = np.flatnonzero(np.abs(step) > limit)
+            if over.size:
+                i = int(over[0])
+                raise _LatchedFaultError(
+                    f"encoder jump: {_channel(i)} moved {int(step[i])} counts in {dt * 1e3:.1f} ms "
+                    f"(limit {limit[i]:.0f}: speed_limit over that time); a glitch or a slipped encoder"
+                )
+            counts = self.counts + step
+        self.raw, self.counts, self.t = raw, counts, t
+        return counts
+
+
+def _wrapped(step: np.ndarray) -> np.ndarray:
+    """Differences of counters modulo 2**COUNTER_BITS, in [-2**31, 2**31)."""
+    half = 1 << (COUNTER_BITS - 1)
+    return (step + half) % (1 << COUNTER_BITS) - half
 
 
 def _state(y: np.ndarray, vel: np.ndarray) -> np.ndarray:

@@ -105,7 +105,7 @@ class RemoteDevice:
             return None
         self._t_last = frame.time_us
         self.applied = applied
-        return Reading(frame.time_us * 1e-6, np.asarray(counts, dtype=np.int64), flags)
+        return Reading(frame.time_us * 1e-6, np.asarray(counts, dtype=np.int64), flags, applied)
 
     def write(self, command: float) -> None:
         """Send a command (drive units), under the current sequence number."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,10 +32,13 @@ from dipcontrol.errors import ConfigError
 from dipcontrol.formats import compact_toml_arrays
 from dipcontrol.hardware.emulator import Emulator
 from dipcontrol.hardware.loop import STATES, HilLoop, HilRecord
+from dipcontrol.hardware.realtime import RealtimeRequest, current_policy
+from dipcontrol.hardware.realtime import describe as describe_realtime
 from dipcontrol.hardware.remote import RemoteDevice
 from dipcontrol.hardware.scenario import HilScenario
 from dipcontrol.hardware.server import EmulatorServer
 from dipcontrol.hardware.transport import UdpTransport
+from dipcontrol.interrupts import SignalGuard
 from dipcontrol.io.controller_spec import build_controller
 from dipcontrol.io.results import check_out_dir, write_results
 from dipcontrol.model.chain import state_names
@@ -192,19 +196,42 @@ def run_hil(
     command: str | None = None,
     plots: bool = True,
     built: HilController | None = None,
+    interrupts: SignalGuard | None = None,
+    notify: Callable[[str], None] | None = None,
+    realtime: RealtimeRequest | None = None,
 ) -> HilRun:
     """Design, arm, run and write (see the module docstring). ``device`` is a URL or a Device;
-    ``built`` a controller already designed for ``scenario`` (:func:`build_controller_for`).
+    ``built`` a controller already designed for ``scenario`` (:func:`build_controller_for`);
+    ``interrupts`` the process's signal guard (:mod:`dipcontrol.interrupts`): a signal
+    before arming raises :class:`~dipcontrol.interrupts.Interrupted` with nothing
+    armed; ``notify`` is told the slow phases and the loop's lines; ``realtime`` the real-time
+    scheduling to ask for after the design, before the device is opened (its refusal is a
+    ConfigError unless optional); what the process got is recorded either way.
 
     An exception inside the loop is re-raised after the device is safe and the folder written.
     """
+    say = notify or (lambda line: None)
+    guard = interrupts or SignalGuard()  # a guard not entered: it records nothing
+    before = " before arming: nothing was armed or commanded"
     out_dir = check_out_dir(out_dir, force)
-    built = built or build_controller_for(scenario)  # solvers and plans before anything is armed
+    if built is None:  # solvers and plans before anything is armed
+        if scenario.swingup is not None:
+            say("planning the swing-up (a signal now aborts: nothing is armed)")
+        built = build_controller_for(scenario)
+    guard.check(before)  # a signal a solver swallowed
+    if realtime is not None:  # after the design: a CPU-bound plan at FIFO priority is throttled
+        got = realtime.apply()
+        say(f"real-time: {describe_realtime(got)}")
+    else:
+        got = {**current_policy(), "memory_locked": False, "requested": False, "refused": ""}
     dev = RemoteDevice(device) if isinstance(device, str) else device
     url = device if isinstance(device, str) else repr(dev)
     dev.open()
     try:
-        record = HilLoop(dev, scenario.device, built.controller, scenario.limits, scenario.loop).run()
+        loop = HilLoop(
+            dev, scenario.device, built.controller, scenario.limits, scenario.loop, interrupts, notify
+        )
+        record = loop.run()
         info = dev.hello(timeout=0.2)
     finally:
         dev.close()
@@ -223,6 +250,7 @@ def run_hil(
         "limits": dataclasses.asdict(scenario.limits),
         "loop": dataclasses.asdict(scenario.loop),
         "outcome": outcome(traj, built.x_goal),
+        "realtime": got,
     }
     inputs = compact_toml_arrays(tomli_w.dumps(scenario.to_dict()))
     with write_results(out_dir, kind="hil", document=metrics, inputs=inputs, force=force) as tmp:
