@@ -24,6 +24,8 @@ from types import FrameType, TracebackType
 
 MODES = ("abort", "stop", "shield")
 """The guard's modes, in the order a run passes them."""
+BEFORE_ARMING = " before arming: nothing was armed or commanded"
+"""What an interruption in the ``abort`` mode adds to its message."""
 _ACTIVE: list[SignalGuard] = []  # the guards entered, innermost last
 
 
@@ -94,15 +96,16 @@ class SignalGuard:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         self.mode = mode
 
-    def check(self, when: str = "") -> None:
+    def check(self) -> None:
         """Raise :class:`Interrupted` if any signal was received (one a solver swallowed)."""
         if self.received:
-            raise Interrupted(self.received[0], when)
+            raise Interrupted(self.received[0], BEFORE_ARMING if self.mode == "abort" else "")
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.received.append(signum)
         if self.mode == "shield":
             return
+        when = BEFORE_ARMING if self.mode == "abort" else ""
         if self.mode == "stop":
             self.mode = "shield"  # only the first signal after arming stops the run
-        raise Interrupted(signum)
+        raise Interrupted(signum, when)

@@ -335,7 +335,7 @@ class HilLoop:
         self._encoders = _Encoders(self.table, self.limits.speed_limit, P, near)
         self._t_device: float | None = None
         if self.interrupts is not None:  # a signal a solver swallowed: nothing is sent
-            self.interrupts.check(" before arming: nothing was armed or commanded")
+            self.interrupts.check()
         gc_was = gc.isenabled()
         try:
             self._arm_and_zero()

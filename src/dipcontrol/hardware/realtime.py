@@ -44,6 +44,17 @@ def current_policy() -> dict[str, Any]:
     return {"policy": policy, "priority": priority, "cpus": cpus}
 
 
+def lock_memory() -> str:
+    """``mlockall(MCL_CURRENT | MCL_FUTURE)``; "" when done, else why not."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+            return ""
+        return os.strerror(ctypes.get_errno())
+    except (AttributeError, OSError) as exc:  # no libc (not Linux)
+        return str(exc)
+
+
 @dataclass(frozen=True)
 class RealtimeRequest:
     """SCHED_FIFO at ``priority`` (1 to 99), memory locked, pinned to ``cpu`` (None: the last
@@ -67,14 +78,10 @@ class RealtimeRequest:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
         except (AttributeError, OSError) as exc:
             refused.append(f"SCHED_FIFO {self.priority} ({getattr(exc, 'strerror', None) or exc})")
-        locked = False
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            locked = libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
-            if not locked:
-                refused.append(f"mlockall ({os.strerror(ctypes.get_errno())})")
-        except (AttributeError, OSError) as exc:
-            refused.append(f"mlockall ({exc})")
+        problem = lock_memory()
+        locked = not problem
+        if problem:
+            refused.append(f"mlockall ({problem})")
         try:
             allowed = sorted(os.sched_getaffinity(0))
             cpu = self.cpu if self.cpu is not None else allowed[0 if self.first_cpu else -1]

@@ -212,13 +212,12 @@ def run_hil(
     """
     say = notify or (lambda line: None)
     guard = interrupts or SignalGuard()  # a guard not entered: it records nothing
-    before = " before arming: nothing was armed or commanded"
     out_dir = check_out_dir(out_dir, force)
     if built is None:  # solvers and plans before anything is armed
         if scenario.swingup is not None:
             say("planning the swing-up (a signal now aborts: nothing is armed)")
         built = build_controller_for(scenario)
-    guard.check(before)  # a signal a solver swallowed
+    guard.check()  # a signal a solver swallowed
     if realtime is not None:  # after the design: a CPU-bound plan at FIFO priority is throttled
         got = realtime.apply()
         say(f"real-time: {describe_realtime(got)}")
