@@ -212,6 +212,21 @@ def test_the_loop_says_what_is_missing_while_it_waits(tmp_path):
     )
 
 
+def _check_report(folder, status: str, style: str) -> None:
+    """report.html: titled with the scenario's name, the status badge of its kind (a normal
+    end green, a fault red), no "stabilized" beside a fault, one number format for the timing."""
+    import re
+
+    html = (folder / "report.html").read_text(encoding="utf-8")
+    assert "<h1>trust</h1>" in html
+    assert f'<span class="badge {style}">{status}</span>' in html
+    if status == "fault":
+        assert "stabilized" not in html.split("<h2>Events</h2>")[0]
+    timing = html.split("<h2>Timing</h2>")[1].split("</table>")[0]
+    cells = [c for c in re.findall(r"<td>([^<]*)</td>", timing) if c[:1].isdigit()]  # not the labels
+    assert cells and all(re.fullmatch(r"\d+\.\d{3}", c) for c in cells), cells
+
+
 # ---------------------------------------------------------------------- readings checked in full
 @pytest.mark.parametrize(
     ("faults", "cause"),
@@ -225,6 +240,8 @@ def test_a_bad_reading_latches_a_fault_with_its_cause(tmp_path, faults, cause):
     m = check_folder(tmp_path / "run")
     assert m["status"] == "fault" and m["message"].startswith(cause), m["message"]
     assert np.isnan(run.record.u[-1])  # the bad reading sent no command
+    assert m["outcome"]["status"] == "faulted"  # what ran before the fault is no result
+    _check_report(tmp_path / "run", "fault", "bad")
 
 
 def test_counters_that_wrap_around_are_unwrapped(tmp_path):
@@ -243,6 +260,7 @@ def test_counters_that_wrap_around_are_unwrapped(tmp_path):
         m = check_folder(tmp_path / str(offset) / "run")
         assert m["status"] == "stopped" and m["message"] == "end of the run (1 s)"
     assert np.array_equal(runs[0].record.y, runs[1].record.y)
+    _check_report(tmp_path / "0" / "run", "stopped", "ok")
 
 
 # ---------------------------------------------------------------------- real time
@@ -295,6 +313,12 @@ def test_emulate_refuses_a_port_out_of_range(capsys, port):
     code = main(["emulate", "--port", port])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "takes a UDP port from 0 to 65535" in err
+
+
+def test_leaderboard_help_names_the_json_it_writes(capsys):
+    with pytest.raises(SystemExit):
+        main(["leaderboard", "--help"])
+    assert "leaderboard.json" in " ".join(capsys.readouterr().out.split())
 
 
 def test_a_config_error_names_its_table_and_file(tmp_path, capsys):

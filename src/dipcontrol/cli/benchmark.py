@@ -85,8 +85,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q = sub.add_parser(
         "leaderboard",
         help="rank benchmark folders per task",
-        description="Read the benchmark folders DIR... and write leaderboard.md and leaderboard.csv "
-        "(ranked per task by robustness, then performance score) into --out.",
+        description="Read the benchmark folders DIR... and write leaderboard.md, leaderboard.csv and "
+        "leaderboard.json (ranked per task by robustness, then performance score) into --out.",
     )
     q.add_argument("folders", nargs="+", metavar="DIR", help="benchmark folders (one per controller)")
     add_output_arguments(q, "leaderboard", "print the ranked rows as JSON")

@@ -84,12 +84,19 @@ def plot_hil_states(t: np.ndarray, y: np.ndarray, x_hat: np.ndarray, u: np.ndarr
     return fig
 
 
+def _ms(value: Any) -> str:
+    """A time in ms with three decimals (one format down the whole timing table); — if none."""
+    return (
+        f"{value:.3f}" if isinstance(value, (int, float)) and not isinstance(value, bool) else number(value)
+    )
+
+
 def _timing(doc: dict[str, Any]) -> str:
     timing = as_dict(doc.get("timing"))
     rows = []
     for key, label in (("jitter", "jitter"), ("latency", "read-to-write latency"), ("compute", "compute")):
         s = as_dict(timing.get(key))
-        rows.append([label, s.get("p50_ms"), s.get("p99_ms"), s.get("max_ms")])
+        rows.append([label, *(_ms(s.get(k)) for k in ("p50_ms", "p99_ms", "max_ms"))])
     loop = as_dict(doc.get("loop"))
     head = definition_list(
         [

@@ -49,6 +49,8 @@ IMAGE_TYPES = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"
 """MIME type of each image suffix a report embeds."""
 STATUS_STYLES = {
     "stabilized": "ok",
+    "stopped": "ok",  # a hardware run's normal end (its duration, a signal)
+    "completed": "ok",
     "found": "ok",
     "recovered": "ok",
     "not_settled": "warn",

@@ -155,7 +155,9 @@ def render_report(run_dir: str | Path, name: str | None = None) -> str:
     if kind == "run":
         title, subtitle, body = _run_page(run_dir, doc, name)
     elif kind in report_kinds.PAGES:
-        title, subtitle, body = name, *report_kinds.PAGES[kind](run_dir, doc)
+        scenario = doc.get("scenario")  # the scenario's name where the document has one
+        title = scenario if isinstance(scenario, str) and scenario else name
+        subtitle, body = report_kinds.PAGES[kind](run_dir, doc)
     else:
         raise DipcontrolError(f"{run_dir} holds results of unknown kind {kind!r}")
     return page(str(title), subtitle, body)

@@ -133,8 +133,9 @@ def running_trajectory(record: HilRecord, controller: Controller, x_goal: np.nda
     return Trajectory(t, x, u, status, message, float("nan"), {}, inputs)
 
 
-def outcome(traj: Trajectory | None, x_goal: np.ndarray) -> dict[str, Any]:
-    """The control outcome: final status, the time it entered the 1 cm / 0.5 deg bands of the
+def outcome(traj: Trajectory | None, x_goal: np.ndarray, faulted: bool = False) -> dict[str, Any]:
+    """The control outcome: final status ("faulted" when the loop ended in a fault: what the
+    states did until then is no result), the time it entered the 1 cm / 0.5 deg bands of the
     goal for good (NaN: it did not), max |u|, max |x| and the final state."""
     if traj is None:
         return {"status": "not_run", "t_caught": None}
@@ -143,7 +144,7 @@ def outcome(traj: Trajectory | None, x_goal: np.ndarray) -> dict[str, Any]:
     inside = np.all(np.abs(traj.x[-1] - x_goal) <= bands)
     caught = float(band_settling_times(traj.t, traj.x, x_goal, bands).max()) if inside else float("nan")
     return {
-        "status": traj.status,
+        "status": "faulted" if faulted else traj.status,
         "t_caught": caught,
         "max_abs_u": float(np.abs(traj.u).max()),
         "max_abs_x": float(np.abs(traj.x[:, 0]).max()),
@@ -248,7 +249,7 @@ def run_hil(
         "events": [dict(zip(("t", "step", "from", "to", "cause"), e, strict=True)) for e in record.events],
         "limits": dataclasses.asdict(scenario.limits),
         "loop": dataclasses.asdict(scenario.loop),
-        "outcome": outcome(traj, built.x_goal),
+        "outcome": outcome(traj, built.x_goal, faulted=record.status == "fault"),
         "realtime": got,
     }
     inputs = compact_toml_arrays(tomli_w.dumps(scenario.to_dict()))
