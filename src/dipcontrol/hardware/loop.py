@@ -63,14 +63,13 @@ from dipcontrol.analysis.benchmark import wrap_angle
 from dipcontrol.control.contract import Controller, require_controller
 from dipcontrol.errors import ConfigError
 from dipcontrol.hardware.device import ARMED, WATCHDOG, Device, DeviceConfig, Reading, flag_names
+from dipcontrol.hardware.readings import Encoders, LatchedFaultError, channel_name
 from dipcontrol.interrupts import Interrupted, SignalGuard, signal_label
 
 STATES = ("disabled", "armed", "waiting", "running", "fault", "stopped")
 """The loop's states, in the order a run passes them (it ends in fault or stopped)."""
 STARTS = ("upright", "hanging", "now")
 """Start conditions of the waiting state."""
-COUNTER_BITS = 32
-"""Width of a board's encoder counters (the wire's i32): they wrap modulo 2**32."""
 
 
 @dataclass(frozen=True)
@@ -238,10 +237,6 @@ class HilRecord:
         }
 
 
-class _LatchedFaultError(Exception):
-    """A latched limit or a device fault: ends the run in the fault state with ``cause``."""
-
-
 class HilLoop:
     """The loop of one run (see the module docstring).
 
@@ -332,7 +327,7 @@ class HilLoop:
         self._k = self._n = 0  # the current step, the rows recorded
         self._t = 0.0
         near = None if self.table.zero_on_arm else self.table.zero_offsets
-        self._encoders = _Encoders(self.table, self.limits.speed_limit, P, near)
+        self._encoders = Encoders(self.table, self.limits.speed_limit, P, near)
         self._t_device: float | None = None
         if self.interrupts is not None:  # a signal a solver swallowed: nothing is sent
             self.interrupts.check()
@@ -341,7 +336,7 @@ class HilLoop:
             self._arm_and_zero()
             gc.disable()
             self._steps()
-        except _LatchedFaultError as fault:
+        except LatchedFaultError as fault:
             self._to("fault", str(fault))
         except KeyboardInterrupt as exc:
             self._to("stopped", f"interrupted by {signal_label(getattr(exc, 'signum', signal.SIGINT))}")
@@ -378,7 +373,7 @@ class HilLoop:
             self.interrupts.set_mode("stop")
         if not dev.arm():
             flags = ", ".join(flag_names(dev.status)) or "none"
-            raise _LatchedFaultError(f"the device refused to arm (flags: {flags})")
+            raise LatchedFaultError(f"the device refused to arm (flags: {flags})")
         counts = []
         for _ in range(cfg.zero_samples * 10):
             if not dev.lockstep:  # one reading per period: the device's clock must advance
@@ -390,17 +385,20 @@ class HilLoop:
             if len(counts) == cfg.zero_samples:
                 break
         if len(counts) < cfg.zero_samples:
-            raise _LatchedFaultError(f"no valid readings while zeroing ({len(counts)} of {cfg.zero_samples})")
+            raise LatchedFaultError(f"no valid readings while zeroing ({len(counts)} of {cfg.zero_samples})")
         counts = np.array(counts)
         if table.zero_on_arm:
             spread = (counts.max(axis=0) - counts.min(axis=0)) / table.scale
             tol = np.array([cfg.rest_tolerance[0]] + [cfg.rest_tolerance[1]] * (table.n_channels - 1))
             if np.any(spread > tol):
-                raise _LatchedFaultError(
+                raise LatchedFaultError(
                     f"the rig is not at rest while zeroing (spread {np.round(spread, 4).tolist()} m, rad)"
                 )
             offsets = np.round(counts.mean(axis=0)).astype(np.int64)
-            cause = f"armed and zeroed at the {table.pose} pose: offsets {offsets.tolist()}"
+            cause = (
+                f"armed and zeroed at the {table.pose} pose (the links held there, still): "
+                f"offsets {offsets.tolist()}"
+            )
         else:
             offsets = np.asarray(table.zero_offsets, dtype=np.int64)
             cause = f"armed with the [device] table's offsets {offsets.tolist()}"
@@ -443,7 +441,7 @@ class HilLoop:
             sent = None
             if reading is None:
                 if deadline - t_last_valid > lim.stale_periods * P + 1e-9:
-                    raise _LatchedFaultError(
+                    raise LatchedFaultError(
                         f"stale reading: no valid one for {(deadline - t_last_valid) * 1e3:.1f} ms "
                         f"(limit {lim.stale_periods:g} periods)"
                     )
@@ -482,7 +480,7 @@ class HilLoop:
                     demand = u_law
                     rec.u_demand[k] = demand
                     if not math.isfinite(demand) or abs(demand) > lim.u_fault:
-                        raise _LatchedFaultError(
+                        raise LatchedFaultError(
                             f"force limit: the controller demands {demand:.3g} N (limit {lim.u_fault:g} N)"
                         )
                     u = float(np.clip(demand, -lim.u_max, lim.u_max))
@@ -520,29 +518,29 @@ class HilLoop:
     def _check_limits(self, x: np.ndarray) -> None:
         lim = self.limits
         if abs(x[0]) > lim.x_limit:
-            raise _LatchedFaultError(f"cart limit: |x| = {abs(x[0]):.3f} m > {lim.x_limit:g} m")
+            raise LatchedFaultError(f"cart limit: |x| = {abs(x[0]):.3f} m > {lim.x_limit:g} m")
         speed = np.abs(x[3::2])
         if np.any(speed > lim.speed_limit):
-            raise _LatchedFaultError(f"link speed limit: {speed.max():.1f} rad/s > {lim.speed_limit:g} rad/s")
+            raise LatchedFaultError(f"link speed limit: {speed.max():.1f} rad/s > {lim.speed_limit:g} rad/s")
 
     def _take(self, reading: Reading, armed: bool = False) -> np.ndarray:
         """The unwrapped counts of ``reading`` after its checks (see the module docstring);
         ``armed``: the device must report itself armed, its watchdog quiet."""
         values = {"device time": reading.t_device, "applied command": reading.applied}
-        values.update({_channel(i): c for i, c in enumerate(np.asarray(reading.counts, dtype=float))})
+        values.update({channel_name(i): c for i, c in enumerate(np.asarray(reading.counts, dtype=float))})
         bad = [f"{name} = {value}" for name, value in values.items() if not math.isfinite(value)]
         if bad:
-            raise _LatchedFaultError(f"a reading that is not finite: {', '.join(bad)}")
+            raise LatchedFaultError(f"a reading that is not finite: {', '.join(bad)}")
         t_prev, self._t_device = self._t_device, reading.t_device
         if t_prev is not None and reading.t_device < t_prev:
-            raise _LatchedFaultError(
+            raise LatchedFaultError(
                 f"the board rebooted: its clock went back from {t_prev:.3f} s to {reading.t_device:.3f} s "
                 "(its counters start over; the run is not resumed)"
             )
         if armed and (not reading.flags & ARMED or reading.flags & WATCHDOG):
             why = "its watchdog fired" if reading.flags & WATCHDOG else "it is disarmed (rebooted or stopped)"
             flags = ", ".join(flag_names(reading.flags)) or "none"
-            raise _LatchedFaultError(f"the device reports that {why}; flags: {flags}")
+            raise LatchedFaultError(f"the device reports that {why}; flags: {flags}")
         return self._encoders.update(reading.counts, reading.t_device)
 
     def _missing(self, x: np.ndarray) -> str:
@@ -583,55 +581,6 @@ class HilLoop:
             rec.events.append((self._t, self._k, self.state, self.state, f"disarm failed: {exc}"))
         cause = "zero force sent and disarmed" if ok else "zero force sent; disarm not acknowledged"
         rec.events.append((self._t, self._k, self.state, self.state, cause))
-
-
-def _channel(i: int) -> str:
-    """The name of encoder channel ``i``: the cart, then the links from 1."""
-    return "cart" if i == 0 else f"link {i}"
-
-
-class _Encoders:
-    """A board's 32-bit counters, unwrapped, with the jump between two readings checked.
-
-    ``near``: the first reading is unwrapped nearest these counts (the table's offsets), else
-    taken as it is. A channel may move ``speed_limit`` (rad/s, the cart's m/s) times the time
-    since the last reading (at least one ``period``), in its counts, plus one count of noise.
-    """
-
-    def __init__(self, table: DeviceConfig, speed_limit: float, period: float, near: Any = None) -> None:
-        self.rate = speed_limit * table.scale  # counts/s per channel
-        self.period = period
-        self.near = None if near is None else np.asarray(near, dtype=np.int64)
-        self.raw: np.ndarray | None = None
-        self.counts: np.ndarray | None = None
-        self.t = 0.0
-
-    def update(self, raw: Any, t: float) -> np.ndarray:
-        """The unwrapped counts (int64) of the raw counts ``raw`` read at device time ``t`` (s)."""
-        raw = np.asarray(raw, dtype=np.int64)
-        if self.raw is None:
-            base = np.zeros_like(raw) if self.near is None else self.near
-            counts = base + _wrapped(raw - base)
-        else:
-            step = _wrapped(raw - self.raw)
-            dt = max(t - self.t, self.period)
-            limit = self.rate * dt + 1.0
-            over = np.flatnonzero(np.abs(step) > limit)
-            if over.size:
-                i = int(over[0])
-                raise _LatchedFaultError(
-                    f"encoder jump: {_channel(i)} moved {int(step[i])} counts in {dt * 1e3:.1f} ms "
-                    f"(limit {limit[i]:.0f}: speed_limit over that time); a glitch or a slipped encoder"
-                )
-            counts = self.counts + step
-        self.raw, self.counts, self.t = raw, counts, t
-        return counts
-
-
-def _wrapped(step: np.ndarray) -> np.ndarray:
-    """Differences of counters modulo 2**COUNTER_BITS, in [-2**31, 2**31)."""
-    half = 1 << (COUNTER_BITS - 1)
-    return (step + half) % (1 << COUNTER_BITS) - half
 
 
 def _state(y: np.ndarray, vel: np.ndarray) -> np.ndarray:
