@@ -13,7 +13,14 @@ Measured in one run, on loopback:
    within 50 ms of the last command; the board's own clock).
 
 Goals (issue 20): 500 Hz p99 jitter <= 0.1 ms and <= 1 overrun per 1000 steps; stretch 1 kHz
-p99 <= 0.3 ms. ``python benchmarks/bench_hil.py [--seconds S] [--params PRESET] [--fifo N]``.
+p99 <= 0.3 ms. ``python benchmarks/bench_hil.py [--seconds S] [--params PRESET] [--fifo N | --rt N]
+[--only balance500,swingup] [--repeat K]``.
+
+``--rt N`` is what ``dipcontrol hil --rt N`` and ``dipcontrol emulate --rt N`` do
+(:mod:`dipcontrol.hardware.realtime`: SCHED_FIFO N, memory locked, the loop on the last core and
+the emulator on the first), taken by this process after the swing-up's plan; ``--only`` runs just
+those loop runs (no baseline, no fault latencies), each ``--repeat`` times (issue 25's goal:
+500 Hz balance for 30 s and the swing-up, three in a row, with their overruns).
 
 ``--params`` balances another plant (``cartpole``, ``triple``: N links, N + 1 encoder channels);
 the swing-up rows are the double's (skipped with it). Without ``--fifo`` everything runs at the
@@ -52,6 +59,7 @@ from dipcontrol.workflows.hil import build_controller_for, outcome, run_hil, sim
 
 ENV = {**os.environ, "PYTHONPATH": str(SRC)}
 PREFIX: list[str] = []  # ["chrt", "-f", "N"] with --fifo N: the emulator at that priority too
+EMULATE_FLAGS: list[str] = []  # ["--rt", "N"] with --rt N
 ECHO = """
 import socket, sys
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0))
@@ -160,6 +168,7 @@ class Emulator:
             "0",
             "--config",
             str(self.config),
+            *EMULATE_FLAGS,
         ]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
         line = self.proc.stdout.readline()
@@ -296,6 +305,16 @@ def main() -> None:
         help="run this process and the emulator at SCHED_FIFO priority N (as a rig's loop would; root)",
     )
     parser.add_argument(
+        "--rt",
+        type=int,
+        metavar="N",
+        help="as dipcontrol hil/emulate --rt N (SCHED_FIFO N, mlockall, a core each)",
+    )
+    parser.add_argument(
+        "--only", metavar="RUNS", help="comma-separated loop runs: balance500, balance1000, swingup"
+    )
+    parser.add_argument("--repeat", type=int, default=1, metavar="K", help="with --only: each run K times")
+    parser.add_argument(
         "--params",
         choices=sorted(N_LINKS),
         help="balance this preset's N links instead of the double (the swing-up rows are skipped)",
@@ -317,6 +336,11 @@ def main() -> None:
                 PREFIX[:] = ["chrt", "-f", str(args.fifo)]
             else:
                 print("no chrt: the emulator and the killed loop run at the default scheduling")
+    if args.rt:
+        from dipcontrol.hardware.realtime import RealtimeRequest, describe
+
+        print(f"--rt {args.rt}: this process {describe(RealtimeRequest(args.rt, optional=True).apply())}")
+        EMULATE_FLAGS[:] = ["--rt", str(args.rt), "--rt-optional"]
     mode = scheduling()
     print(
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; python {sys.version.split()[0]}; "
@@ -327,6 +351,23 @@ def main() -> None:
         "scheduling": {"requested": f"SCHED_FIFO {args.fifo}" if args.fifo else "default", "loop": mode},
         "params": args.params or "double",
     }
+    if args.only:
+        runs = {
+            "balance500": (balance, 500.0, args.seconds, "balance LQR 500 Hz", None),
+            "balance1000": (balance, 1000.0, args.seconds, "balance LQR 1 kHz", None),
+            "swingup": (swing, 500.0, swing_seconds, "swing-up TVLQR+EKF 500 Hz", planned),
+        }
+        with tempfile.TemporaryDirectory() as name:
+            for key in args.only.split(","):
+                tables, rate, seconds, label, built = runs[key]
+                for k in range(args.repeat):
+                    print(f"load average {os.getloadavg()[0]:.2f}")
+                    out[f"{key}_{k}"] = loop_run(
+                        tables, rate, seconds, Path(name), f"{label} #{k + 1}", built
+                    )
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=2, default=float), encoding="utf-8")
+        return
     for rate, steps in ((500.0, 5000), (1000.0, 10000)):
         j, over = bare_loop(rate, steps)
         print(f"bare sleep-then-spin {rate:6g} Hz {steps:6d} steps  jitter {stats_ms(j)}  overruns {over}")
