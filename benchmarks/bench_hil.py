@@ -170,7 +170,14 @@ class Emulator:
             str(self.config),
             *EMULATE_FLAGS,
         ]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+        mine = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))  # the child picks its own core, not the loop's
+        try:
+            self.proc = subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV
+            )
+        finally:
+            os.sched_setaffinity(0, mine)
         line = self.proc.stdout.readline()
         if not line.startswith("emulating udp://"):
             self.proc.kill()

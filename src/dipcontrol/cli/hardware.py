@@ -140,9 +140,10 @@ def run_emulate(args: argparse.Namespace) -> int:
     mode = (
         f"lock-step, {server.emulator.config.period * 1e3:g} ms per read" if server.lockstep else "real time"
     )
+    got = realtime.apply() if realtime is not None else None  # before the line that says it is ready
     print(f"emulating udp://{args.host}:{server.transport.port} ({mode})", flush=True)
-    if realtime is not None:  # refused: the port is closed at exit, nothing was served
-        print(f"real-time: {describe_realtime(realtime.apply())}", flush=True)
+    if got is not None:
+        print(f"real-time: {describe_realtime(got)}", flush=True)
     _stop_on_sigterm()
     try:
         server.serve(args.duration)
