@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,10 +32,13 @@ from dipcontrol.errors import ConfigError
 from dipcontrol.formats import compact_toml_arrays
 from dipcontrol.hardware.emulator import Emulator
 from dipcontrol.hardware.loop import STATES, HilLoop, HilRecord
+from dipcontrol.hardware.realtime import RealtimeRequest, current_policy
+from dipcontrol.hardware.realtime import describe as describe_realtime
 from dipcontrol.hardware.remote import RemoteDevice
 from dipcontrol.hardware.scenario import HilScenario
 from dipcontrol.hardware.server import EmulatorServer
 from dipcontrol.hardware.transport import UdpTransport
+from dipcontrol.interrupts import SignalGuard
 from dipcontrol.io.controller_spec import build_controller
 from dipcontrol.io.results import check_out_dir, write_results
 from dipcontrol.model.chain import state_names
@@ -129,8 +133,9 @@ def running_trajectory(record: HilRecord, controller: Controller, x_goal: np.nda
     return Trajectory(t, x, u, status, message, float("nan"), {}, inputs)
 
 
-def outcome(traj: Trajectory | None, x_goal: np.ndarray) -> dict[str, Any]:
-    """The control outcome: final status, the time it entered the 1 cm / 0.5 deg bands of the
+def outcome(traj: Trajectory | None, x_goal: np.ndarray, faulted: bool = False) -> dict[str, Any]:
+    """The control outcome: final status ("faulted" when the loop ended in a fault: what the
+    states did until then is no result), the time it entered the 1 cm / 0.5 deg bands of the
     goal for good (NaN: it did not), max |u|, max |x| and the final state."""
     if traj is None:
         return {"status": "not_run", "t_caught": None}
@@ -139,7 +144,7 @@ def outcome(traj: Trajectory | None, x_goal: np.ndarray) -> dict[str, Any]:
     inside = np.all(np.abs(traj.x[-1] - x_goal) <= bands)
     caught = float(band_settling_times(traj.t, traj.x, x_goal, bands).max()) if inside else float("nan")
     return {
-        "status": traj.status,
+        "status": "faulted" if faulted else traj.status,
         "t_caught": caught,
         "max_abs_u": float(np.abs(traj.u).max()),
         "max_abs_x": float(np.abs(traj.x[:, 0]).max()),
@@ -194,19 +199,41 @@ def run_hil(
     command: str | None = None,
     plots: bool = True,
     built: HilController | None = None,
+    interrupts: SignalGuard | None = None,
+    notify: Callable[[str], None] | None = None,
+    realtime: RealtimeRequest | None = None,
 ) -> HilRun:
     """Design, arm, run and write (see the module docstring). ``device`` is a URL or a Device;
-    ``built`` a controller already designed for ``scenario`` (:func:`build_controller_for`).
+    ``built`` a controller already designed for ``scenario`` (:func:`build_controller_for`);
+    ``interrupts`` the process's signal guard (:mod:`dipcontrol.interrupts`): a signal
+    before arming raises :class:`~dipcontrol.interrupts.Interrupted` with nothing
+    armed; ``notify`` is told the slow phases and the loop's lines; ``realtime`` the real-time
+    scheduling to ask for after the design, before the device is opened (its refusal is a
+    ConfigError unless optional); what the process got is recorded either way.
 
     An exception inside the loop is re-raised after the device is safe and the folder written.
     """
+    say = notify or (lambda line: None)
+    guard = interrupts or SignalGuard()  # a guard not entered: it records nothing
     out_dir = check_out_dir(out_dir, force)
-    built = built or build_controller_for(scenario)  # solvers and plans before anything is armed
+    if built is None:  # solvers and plans before anything is armed
+        if scenario.swingup is not None:
+            say("planning the swing-up (a signal now aborts: nothing is armed)")
+        built = build_controller_for(scenario)
+    guard.check()  # a signal a solver swallowed
+    if realtime is not None:  # after the design: a CPU-bound plan at FIFO priority is throttled
+        got = realtime.apply()
+        say(f"real-time: {describe_realtime(got)}")
+    else:
+        got = {**current_policy(), "memory_locked": False, "requested": False, "refused": ""}
     dev = RemoteDevice(device) if isinstance(device, str) else device
     url = device if isinstance(device, str) else repr(dev)
     dev.open()
     try:
-        record = HilLoop(dev, scenario.device, built.controller, scenario.limits, scenario.loop).run()
+        loop = HilLoop(
+            dev, scenario.device, built.controller, scenario.limits, scenario.loop, interrupts, notify
+        )
+        record = loop.run()
         info = dev.hello(timeout=0.2)
     finally:
         dev.close()
@@ -224,7 +251,8 @@ def run_hil(
         "events": [dict(zip(("t", "step", "from", "to", "cause"), e, strict=True)) for e in record.events],
         "limits": dataclasses.asdict(scenario.limits),
         "loop": dataclasses.asdict(scenario.loop),
-        "outcome": outcome(traj, built.x_goal),
+        "outcome": outcome(traj, built.x_goal, faulted=record.status == "fault"),
+        "realtime": got,
     }
     inputs = compact_toml_arrays(tomli_w.dumps(scenario.to_dict()))
     with write_results(out_dir, kind="hil", document=metrics, inputs=inputs, force=force) as tmp:
