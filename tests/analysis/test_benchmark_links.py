@@ -110,7 +110,7 @@ def test_the_cartpole_balances_a_reduced_suite_on_the_batch_kernel():
     assert set(scores) == set(bm.CRITERIA) and bm.robustness_score(scores) > 0
     assert scores["model"] == 1.0  # the ends of every +-25 % sweep stay balanced
     # the exact loop (a pushed closed-form chain) gives the kernel's verdicts on a sample
-    sample = [c for c in cases if c.criterion in ("pushes", "model")][-4:]
+    sample = [next(c for c in reversed(cases) if c.criterion == name) for name in ("pushes", "model")]
     batch, exact = (
         run_batch(lqr, sample, "balance", CARTPOLE),
         exact_verdicts(lqr, sample, "balance", CARTPOLE),

@@ -16,10 +16,9 @@ from dipcontrol.model.plant import EQUILIBRIA
 
 
 # ---------------------------------------------------------------- (a) the closed form against SymPy
-# derive(4) takes tens of seconds; its users share one worker (and its lru_cache) under xdist
-@pytest.mark.parametrize(
-    "n", [1, 2, 3, pytest.param(4, marks=[pytest.mark.slow, pytest.mark.xdist_group("derive-4")])]
-)
+# N = 4 (derive(4) takes a minute): tests/planning/test_n_links_swingup.py's four links with
+# friction compare the CasADi model of derive(4) with the closed form
+@pytest.mark.parametrize("n", [1, 2, 3])
 def test_closed_form_equals_the_sympy_derivation(n):
     sp = pytest.importorskip("sympy")
     from dipcontrol.model.symbolic import derive

@@ -64,8 +64,8 @@ def test_casadi_model_of_n_links_equals_the_closed_form(n_links, rng):
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("derive-4")  # with the closed form's check of derive(4): one derivation
 def test_casadi_model_of_four_links_with_friction(rng):
+    """derive(4) with friction, through CasADi, equals the closed form (the model's check at N = 4)."""
     _check_casadi_model(FOUR, rng)
 
 

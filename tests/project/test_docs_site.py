@@ -8,6 +8,7 @@ sources, and otherwise build one into a temporary folder (a few minutes: the not
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 import importlib.util
 import inspect
@@ -202,6 +203,14 @@ def test_every_public_name_has_a_docstring():
     assert not missing, f"{len(missing)} public names without a docstring:\n" + "\n".join(missing)
 
 
+@functools.cache
+def _module_body(module: str) -> list[ast.stmt]:
+    """The top-level statements of a dipcontrol module's source (parsed once)."""
+    path = SRC / Path(*module.split("."))
+    path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+    return ast.parse(path.read_text("utf-8")).body
+
+
 def _public_names() -> dict[str, str]:
     """Each public name of dipcontrol -> the anchor id of its entry in the API reference.
 
@@ -212,12 +221,11 @@ def _public_names() -> dict[str, str]:
     names: dict[str, str] = {}
     for module in _modules():
         names[module] = module
-        path = SRC / Path(*module.split("."))
-        path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
-        for node in ast.parse(path.read_text("utf-8")).body:
+        body = _module_body(module)
+        for node in body:
             if isinstance(node, (ast.ClassDef, ast.FunctionDef)) and not node.name.startswith("_"):
                 names[f"{module}.{node.name}"] = f"{module}.{node.name}"
-        if "__all__" not in path.read_text("utf-8"):
+        if not any(isinstance(n, ast.Name) and n.id == "__all__" for node in body for n in ast.walk(node)):
             continue
         loaded = importlib.import_module(module)
         for name in loaded.__all__:
@@ -234,9 +242,7 @@ def _public_names() -> dict[str, str]:
 def _defined_at(value, name: str) -> str:
     """The module that assigns ``name`` at its top level to ``value`` (a constant), as module.name."""
     for module in _modules():
-        path = SRC / Path(*module.split("."))
-        path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
-        for node in ast.parse(path.read_text("utf-8")).body:
+        for node in _module_body(module):
             targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
             names = {n.id for t in targets if t is not None for n in ast.walk(t) if isinstance(n, ast.Name)}
             if name in names and getattr(importlib.import_module(module), name, None) is value:
