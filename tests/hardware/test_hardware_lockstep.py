@@ -86,7 +86,9 @@ def test_the_lockstep_loop_and_simulate_give_the_same_commands(tmp_path, noise_s
         "x0": TILT,
         "rig": {"noise_std": list(noise_std), "actuator_tau": 0.002, "seed": 7},
         "device": {"zero_on_arm": False},
-        "hil": {"duration": DURATION, "start": "now"},
+        "emulator": {"hold": False},  # the plant moves from x0 while zeroing, as in simulate
+        # plain differences: the loop starts its estimate at the run, the simulator at its first sample
+        "hil": {"duration": DURATION, "start": "now", "velocity_tau": 0.0},
     }
     scenario = HilScenario.from_dict(tables)
     built = build_controller_for(scenario)
