@@ -46,7 +46,12 @@ def test_a_local_cluster_gives_the_local_verdicts():
         "lqg": _verdicts(run_cases(lqg, few, "balance", PARAMS)),
     }
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, death_timeout=120
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        scheduler_port=0,  # ports the OS picks: another run beside this one holds 8787
+        dashboard_address=":0",  # the HTTP server starts even without a dashboard
+        death_timeout=120,
     ) as cluster:
         remote = {
             "lqr": _verdicts(run_cases(lqr, cases, "balance", PARAMS, scheduler=cluster.scheduler_address)),
