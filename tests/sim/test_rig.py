@@ -181,28 +181,26 @@ def test_a_cart_push_is_the_same_plant_input_as_that_force_commanded(paper_plant
     is not in the effort; a link torque moves the plant too."""
     from dipcontrol.control.time_varying import OpenLoop
 
-    common = dict(dt=1e-3, dt_out=1e-3, fall_angle=None, method="rk4")
-    pushed = simulate(
-        paper_plant,
-        OpenLoop(),
-        PAPER_X0,
-        0.3,
-        effects=RigEffects(sample_time=2e-3, pushes=((0.1, 0.15, 0, 2.0),)),
-        **common,
-    )
-    schedule = OpenLoop(lambda t: 2.0 if 0.1 - 1e-12 <= t < 0.15 else 0.0, sample_time=2e-3)
-    commanded = simulate(paper_plant, schedule, PAPER_X0, 0.3, effects=RigEffects(sample_time=2e-3), **common)
+    def run(law, pushes=()):
+        effects = RigEffects(sample_time=2e-3, pushes=pushes)
+        return simulate(
+            paper_plant,
+            law,
+            PAPER_X0,
+            0.3,
+            effects=effects,
+            dt=1e-3,
+            dt_out=1e-3,
+            fall_angle=None,
+            method="rk4",
+        )
+
+    pushed = run(OpenLoop(), ((0.1, 0.15, 0, 2.0),))
+    commanded = run(OpenLoop(lambda t: 2.0 if 0.1 - 1e-12 <= t < 0.15 else 0.0, sample_time=2e-3))
     np.testing.assert_allclose(pushed.x, commanded.x, rtol=0, atol=1e-13)
     assert pushed.integrals["effort"] == 0.0 and commanded.integrals["effort"] > 0.0
-    torque = simulate(
-        paper_plant,
-        OpenLoop(),
-        PAPER_X0,
-        0.3,
-        effects=RigEffects(sample_time=2e-3, pushes=((0.1, 0.15, 2, 0.05),)),
-        **common,
-    )
-    quiet = simulate(paper_plant, OpenLoop(), PAPER_X0, 0.3, effects=RigEffects(sample_time=2e-3), **common)
+    torque = run(OpenLoop(), ((0.1, 0.15, 2, 0.05),))
+    quiet = run(OpenLoop())
     assert np.abs(torque.x[-1] - quiet.x[-1]).max() > 1e-4
     with pytest.raises(ConfigError, match="pushes must be"):
         RigEffects(pushes=((0.2, 0.1, 0, 1.0),))
